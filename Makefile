@@ -1,0 +1,47 @@
+# Two commands do all the set-up on a fresh machine:
+#   make run    install, then run the main job on the simulated conveyor (Ctrl-C to stop)
+#   make test   install with the test extras, then run every test
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+ARGS ?=
+
+.PHONY: run test bench snapshot setup setup-dev system-deps clean
+
+run: setup
+	$(BIN)/parcelorient run $(ARGS)
+
+test: setup-dev
+	$(BIN)/python -m pytest -q $(ARGS)
+
+bench: setup
+	$(BIN)/parcelorient bench --json docs/bench.json
+
+snapshot: setup
+	$(BIN)/parcelorient sim snapshot --scenario default --frame 45 --out docs/snapshot
+
+setup: $(VENV)/.installed
+
+setup-dev: $(VENV)/.installed-dev
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+# pyrealsense2 needs Debian's libusb-1.0-0; without it the RealSense tests skip (they say why).
+$(VENV)/.installed-dev: $(VENV)/.installed
+	$(MAKE) --no-print-directory system-deps
+	$(BIN)/python -m pip install --quiet -e '.[dev,realsense]'
+	touch $@
+
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || echo "warning: could not install libusb-1.0-0"; \
+	  else echo "warning: libusb-1.0-0 is missing (apt-get install libusb-1.0-0); RealSense tests will skip"; fi; \
+	fi
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,5 @@
+import sys
+
+from parcelorient.cli import main
+
+sys.exit(main())

@@ -1,0 +1,195 @@
+"""The `parcelorient` command line: main(argv) -> exit code; one add_<cmd>_parser() per subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from parcelorient import __version__
+from parcelorient.config import DEFAULT_TOML, Config, ConfigError, load_config, parse_method
+from parcelorient.sim.scenario import ScenarioError, load_scenario
+from parcelorient.sinks.csv import HistoryError
+from parcelorient.sources.base import SourceError
+from parcelorient.types import View
+
+log = logging.getLogger("parcelorient")
+USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError)
+
+
+def add_run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run the pipeline (the simulated conveyor by default)")
+    p.add_argument("--config", help="TOML config file (see `parcelorient config`)")
+    p.add_argument("--source", choices=("sim", "realsense", "video"), help="frame source (default: sim)")
+    p.add_argument("--scenario", help="simulator scenario: a .toml file or a built-in name (default: default)")
+    p.add_argument("--method", choices=("default", "thesis"), help="measurement method (default: default)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (simulated seconds on the sim)")
+    p.add_argument("--history", metavar="CSV", help="history CSV to append to (default: history.csv)")
+    p.add_argument("--top", metavar="PATH", help="top camera recording (video, image folder or .bag); implies --source video")
+    p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
+    p.add_argument("--no-realtime", action="store_true", help="sim: render as fast as possible instead of at 30 fps")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+
+
+def add_sim_parser(sub) -> None:
+    p = sub.add_parser("sim", help="the simulated conveyor")
+    simsub = p.add_subparsers(dest="sim_command", required=True)
+    s = simsub.add_parser("snapshot", help="write top/side PNGs, depth pictures and the ground truth JSON")
+    s.add_argument("--scenario", default="default", help="a .toml file or a built-in name")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--frame", type=int, default=45, help="frame index (at 30 fps; default 45)")
+    s.add_argument("--seed", type=int, help="override the scenario's seed")
+    s.add_argument("--no-annotate", action="store_true", help="skip the annotated pictures")
+    simsub.add_parser("scenarios", help="list the built-in scenarios")
+
+
+def add_cameras_parser(sub) -> None:
+    sub.add_parser("cameras", help="list connected RealSense cameras and their serial numbers")
+
+
+def add_bench_parser(sub) -> None:
+    p = sub.add_parser("bench", help="frames/s and latency of each method and of the simulator")
+    p.add_argument("--config", help="TOML config file")
+    p.add_argument("--scenario", default="bench", help="scenario to render (default: bench)")
+    p.add_argument("--frames", type=int, default=150, help="frames per camera (default 150)")
+    p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+
+
+def add_config_parser(sub) -> None:
+    p = sub.add_parser("config", help="print a config file with every key and its default, or check one")
+    p.add_argument("--check", metavar="FILE", help="validate FILE and say what is wrong")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="parcelorient", description="How each parcel lies on a conveyor belt.")
+    parser.add_argument("--version", action="version", version=f"parcelorient {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_config_parser):
+        add(sub)
+    return parser
+
+
+def _run_config(args) -> Config:
+    config = load_config(args.config)
+    source = args.source
+    if args.top or args.side:
+        source = source or "video"
+        cams = dict(config.cameras)
+        from dataclasses import replace
+
+        for view, path in ((View.TOP, args.top), (View.SIDE, args.side)):
+            if path:
+                cams[view] = replace(cams[view], path=path)
+        config = config.with_overrides(cameras=cams)
+    return config.with_overrides(
+        source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
+        duration_s=args.duration, history=Path(args.history) if args.history else None,
+        realtime=False if args.no_realtime else None)
+
+
+def cmd_run(args) -> int:
+    from parcelorient.console import LiveStatus
+    from parcelorient.pipeline import run
+
+    config = _run_config(args)
+    if config.source == "sim":
+        load_scenario(config.scenario)  # a bad scenario fails here, before any process starts
+    total = None
+    if config.source == "sim" and config.duration_s > 0:
+        total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))
+    log.info("parcelorient %s: source %s, method %s, history %s", __version__, config.source, config.method.value, config.history)
+    if args.quiet:
+        summary = run(config)
+    else:
+        with LiveStatus(total) as live:
+            summary = run(config, live.update)
+    s = summary.status
+    print(f"{s.rows} history rows written to {config.history}; frames top {s.frames.get('top', 0)}, side {s.frames.get('side', 0)}; "
+          f"{summary.elapsed_s:.1f} s ({summary.stopped_by})", file=sys.stderr)
+    if summary.error:
+        print(f"parcelorient: {summary.error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def cmd_sim(args) -> int:
+    from parcelorient.sim.scenario import BUILTIN_DIR
+
+    if args.sim_command == "scenarios":
+        for p in sorted(BUILTIN_DIR.rglob("*.toml")):
+            print(p.relative_to(BUILTIN_DIR).with_suffix(""))
+        return 0
+    from parcelorient.sim.snapshot import write_snapshot
+
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        scenario = scenario.with_seed(args.seed)
+    if args.frame < 0:
+        raise ConfigError(f"--frame {args.frame} must be >= 0")
+    written = write_snapshot(scenario, Path(args.out), args.frame, None if args.no_annotate else Config())
+    for p in written:
+        print(p)
+    return 0
+
+
+def cmd_cameras(args) -> int:
+    from parcelorient.sources.realsense import list_cameras
+
+    cams = list_cameras()
+    if not cams:
+        print("no RealSense camera connected", file=sys.stderr)
+        return 1
+    for c in cams:
+        print(f"{c.serial}\t{c.name}\tfirmware {c.firmware}\tusb {c.usb}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from rich.console import Console
+
+    from parcelorient.bench import run_bench
+
+    if args.frames < 2:
+        raise ConfigError(f"--frames {args.frames} must be at least 2")
+    console = Console(stderr=True)
+    with console.status("benchmarking") as status:
+        result = run_bench(load_config(args.config), load_scenario(args.scenario), args.frames,
+                           progress=lambda what, i, n: status.update(f"{what} {i}/{n}"))
+    print(f"simulator: {result['render_fps']} frames/s per camera (1280x720 colour + depth), "
+          f"p50 {result['render_ms']['p50']} ms")
+    for name, m in result["methods"].items():
+        print(f"{name:8s}: {m['fps_per_camera']} frames/s per camera on one thread, latency p50 {m['latency_ms']['p50']} ms, "
+              f"p99 {m['latency_ms']['p99']} ms")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    return 0
+
+
+def cmd_config(args) -> int:
+    if args.check:
+        load_config(args.check)
+        print(f"{args.check}: ok")
+        return 0
+    print(DEFAULT_TOML, end="")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "config": cmd_config}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    try:
+        return COMMANDS[args.command](args)
+    except USER_ERRORS as e:
+        print(f"parcelorient: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("parcelorient: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,295 @@
+"""The run configuration: a TOML file, then command-line overrides, into frozen dataclasses.
+
+Loaded once in cli.main and passed down. Every key, with its unit and default, is listed in
+DEFAULT_TOML below (also `parcelorient config` prints it) and in the README.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from parcelorient.detect.belt import BeltDetectorSettings
+from parcelorient.measure.angle_type import THESIS_RANGES, AngleTypes
+from parcelorient.types import AngleType, ArrowPosition, Method, View
+
+SOURCES = ("sim", "realsense", "video")
+QUEUE_POLICIES = ("drop-oldest", "block")
+
+DEFAULT_TOML = """\
+# parcelorient configuration. Every key is optional; these are the defaults.
+source = "sim"            # sim | realsense | video (video: set cameras.<view>.path)
+method = "default"        # default (ours) | thesis (the thesis's own algorithms)
+scenario = "default"      # simulator scenario: a built-in name or a path to a .toml file
+history = "history.csv"   # CSV history (thesis Table 4.3); appended to, created with its header
+duration_s = 0            # stop after this many seconds (0: run until the source ends or Ctrl-C)
+realtime = true           # sim: pace frames to the wall clock like a live camera
+pair_tolerance_s = 0.05   # top and side frames closer in time than this are merged
+
+[cameras.top]
+serial = ""               # RealSense serial ("" = first connected camera)
+path = ""                 # recording for --source video: video file, image folder or .bag
+roi = []                  # region of interest, [[u, v], ...] pixels; [] = the belt area
+belt_axis_deg = 0.0       # belt running direction in the image (uncalibrated cameras only)
+face = "horizontal"       # face the detector outlines: horizontal (top face) | vertical | any
+measure_angle = true      # this camera measures the rotation angle (thesis: the top camera)
+arrow_position = "Top"    # what an arrow seen by this camera means: Top | Side
+eye_mm = []               # camera pose in the belt frame for real cameras: centre [x, y, z] ...
+target_mm = []            # ... and a point it looks at; [] = uncalibrated
+
+[cameras.side]
+serial = ""
+path = ""
+roi = []
+belt_axis_deg = 0.0
+face = "vertical"
+measure_angle = false
+arrow_position = "Side"
+eye_mm = []
+target_mm = []
+
+[detect]                  # the model-free belt detector
+scale = 4                 # segmentation grid subsampling
+min_height_mm = 50.0      # lower things are belt (paper, stickers)
+max_height_mm = 1000.0
+belt_width_mm = 700.0
+jump_mm = 30.0            # depth step that separates two touching surfaces
+min_area_px = 1500        # smallest parcel, full-resolution pixels
+colour_threshold = 6.0    # without depth: distance from the belt colour
+
+[angle_types]             # thesis Table 4.4: [[low, high], ...] degrees, low included
+acute = [[50.0, 85.0]]
+right = [[85.0, 100.0]]
+obtuse = [[100.0, 130.0]]
+straight = [[40.0, 50.0], [130.0, 150.0]]
+
+[thesis]                  # the thesis method's colour threshold for "bourbon" parcels (OpenCV HSV)
+hsv_lower = [5, 60, 60]
+hsv_upper = [30, 255, 255]
+
+[queue]
+size = 64                 # observations waiting between a camera and the decision process
+policy = "drop-oldest"    # drop-oldest (count and show drops) | block
+"""
+
+
+class ConfigError(ValueError):
+    """A config file or value is wrong; the message names the key and what it must be."""
+
+
+@dataclass(frozen=True, slots=True)
+class CameraConfig:
+    """One camera's settings (see DEFAULT_TOML for each key)."""
+
+    view: View
+    serial: str = ""
+    path: str = ""
+    roi: tuple[tuple[float, float], ...] = ()
+    belt_axis_deg: float = 0.0
+    face: str = "horizontal"
+    measure_angle: bool = True
+    arrow_position: ArrowPosition = ArrowPosition.TOP
+    eye_mm: tuple[float, ...] = ()
+    target_mm: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        key = f"cameras.{self.view.value}"
+        if self.roi and (len(self.roi) < 3 or any(len(p) != 2 for p in self.roi)):
+            raise ConfigError(f"{key}.roi must be [] or at least 3 points [[u, v], ...]")
+        if self.face not in ("horizontal", "vertical", "any"):
+            raise ConfigError(f"{key}.face = {self.face!r} must be horizontal, vertical or any")
+        if self.arrow_position is ArrowPosition.NONE:
+            raise ConfigError(f"{key}.arrow_position must be Top or Side")
+        if (len(self.eye_mm), len(self.target_mm)) not in ((0, 0), (3, 3)):
+            raise ConfigError(f"{key}.eye_mm and target_mm must both be [] or both [x, y, z]")
+
+
+def _default_camera(view: View) -> CameraConfig:
+    if view is View.TOP:
+        return CameraConfig(View.TOP)
+    return CameraConfig(View.SIDE, face="vertical", measure_angle=False, arrow_position=ArrowPosition.SIDE)
+
+
+@dataclass(frozen=True, slots=True)
+class QueueConfig:
+    size: int = 64
+    policy: str = "drop-oldest"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.size, int) or self.size < 1:
+            raise ConfigError(f"queue.size = {self.size!r} must be an integer >= 1")
+        if self.policy not in QUEUE_POLICIES:
+            raise ConfigError(f"queue.policy = {self.policy!r} must be one of {', '.join(QUEUE_POLICIES)}")
+
+
+@dataclass(frozen=True, slots=True)
+class ThesisConfig:
+    hsv_lower: tuple[int, int, int] = (5, 60, 60)
+    hsv_upper: tuple[int, int, int] = (30, 255, 255)
+
+    def __post_init__(self) -> None:
+        for key in ("hsv_lower", "hsv_upper"):
+            v = getattr(self, key)
+            if len(v) != 3 or not all(isinstance(x, int) and 0 <= x <= 255 for x in v):
+                raise ConfigError(f"thesis.{key} = {list(v)} must be three integers 0-255 (OpenCV HSV)")
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    source: str = "sim"
+    method: Method = Method.DEFAULT
+    scenario: str = "default"
+    history: Path = Path("history.csv")
+    duration_s: float = 0.0
+    realtime: bool = True
+    pair_tolerance_s: float = 0.05
+    cameras: dict[View, CameraConfig] = field(default_factory=lambda: {v: _default_camera(v) for v in View})
+    detect: BeltDetectorSettings = field(default_factory=BeltDetectorSettings)
+    angle_types: AngleTypes = field(default_factory=AngleTypes)
+    thesis: ThesisConfig = field(default_factory=ThesisConfig)
+    queue: QueueConfig = field(default_factory=QueueConfig)
+    config_path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ConfigError(f"source = {self.source!r} must be one of {', '.join(SOURCES)}")
+        if self.duration_s < 0:
+            raise ConfigError(f"duration_s = {self.duration_s} must be >= 0")
+        if self.pair_tolerance_s <= 0:
+            raise ConfigError(f"pair_tolerance_s = {self.pair_tolerance_s} must be > 0")
+
+    def with_overrides(self, **changes: Any) -> Config:
+        """A copy with the given top-level keys changed (None values are ignored)."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+def _typed(key: str, value: Any, default: Any) -> Any:
+    """Check a TOML value against the type of its default and convert lists to tuples."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be true or false")
+        return value
+    if isinstance(default, int):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be an integer")
+        return value
+    if isinstance(default, float):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be a number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, list):
+            raise ConfigError(f"{key} = {value!r} must be a list")
+        return tuple(tuple(v) if isinstance(v, list) else v for v in value)
+    return value
+
+
+def _build(cls, key: str, values: Any, base: Any, **fixed: Any):
+    if not isinstance(values, dict):
+        raise ConfigError(f"[{key}] must be a table")
+    known = {f.name for f in fields(cls)} - set(fixed)
+    kwargs = {}
+    for name, value in values.items():
+        if name not in known:
+            raise ConfigError(f"unknown key {key}.{name}; known: {', '.join(sorted(known))}")
+        kwargs[name] = _typed(f"{key}.{name}", value, getattr(base, name))
+    try:
+        return replace(base, **kwargs, **fixed)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[{key}]: {e}") from None
+
+
+def _camera(view: View, values: Any) -> CameraConfig:
+    values = dict(values) if isinstance(values, dict) else values
+    if isinstance(values, dict) and "arrow_position" in values:
+        raw = values.pop("arrow_position")
+        try:
+            values_pos = ArrowPosition(str(raw).capitalize())
+        except ValueError:
+            raise ConfigError(f"cameras.{view.value}.arrow_position = {raw!r} must be Top or Side") from None
+        return _build(CameraConfig, f"cameras.{view.value}", values, replace(_default_camera(view), arrow_position=values_pos))
+    return _build(CameraConfig, f"cameras.{view.value}", values, _default_camera(view))
+
+
+def _angle_types(values: Any) -> AngleTypes:
+    if not isinstance(values, dict):
+        raise ConfigError("[angle_types] must be a table")
+    ranges = dict(THESIS_RANGES)
+    names = {t.value.lower(): t for t in AngleType if t is not AngleType.NONE}
+    for name, spans in values.items():
+        if name not in names:
+            raise ConfigError(f"unknown key angle_types.{name}; known: {', '.join(names)}")
+        if not isinstance(spans, list) or not all(isinstance(s, list) and len(s) == 2 for s in spans):
+            raise ConfigError(f"angle_types.{name} must be a list of [low, high] pairs, e.g. [[50, 85]]")
+        ranges[names[name]] = tuple((float(a), float(b)) for a, b in spans)
+    try:
+        return AngleTypes(ranges)
+    except ValueError as e:
+        raise ConfigError(f"angle_types: {e}") from None
+
+
+def config_from_dict(data: dict, path: Path | None = None) -> Config:
+    """Validate parsed TOML into a Config; every unknown key or bad value raises ConfigError."""
+    data = dict(data)
+    base = Config()
+    kwargs: dict[str, Any] = {"config_path": path}
+    cameras = dict(base.cameras)
+    for key, value in data.items():
+        if key == "cameras":
+            if not isinstance(value, dict):
+                raise ConfigError("[cameras] must hold [cameras.top] and [cameras.side]")
+            for name, cam in value.items():
+                try:
+                    view = View(name)
+                except ValueError:
+                    raise ConfigError(f"unknown camera cameras.{name}; use cameras.top and cameras.side") from None
+                cameras[view] = _camera(view, cam)
+        elif key == "detect":
+            kwargs["detect"] = _build(BeltDetectorSettings, "detect", value, base.detect)
+        elif key == "angle_types":
+            kwargs["angle_types"] = _angle_types(value)
+        elif key == "thesis":
+            kwargs["thesis"] = _build(ThesisConfig, "thesis", value, base.thesis)
+        elif key == "queue":
+            kwargs["queue"] = _build(QueueConfig, "queue", value, base.queue)
+        elif key == "method":
+            kwargs["method"] = parse_method(value)
+        elif key == "history":
+            kwargs["history"] = Path(_typed("history", value, ""))
+        elif key in ("source", "scenario", "duration_s", "realtime", "pair_tolerance_s"):
+            kwargs[key] = _typed(key, value, getattr(base, key))
+        else:
+            raise ConfigError(f"unknown key {key!r}; see `parcelorient config` for every key")
+    kwargs["cameras"] = cameras
+    return replace(base, **kwargs)
+
+
+def parse_method(value: Any) -> Method:
+    try:
+        return Method(value)
+    except ValueError:
+        raise ConfigError(f"method = {value!r} must be one of {', '.join(m.value for m in Method)}") from None
+
+
+def load_config(path: str | Path | None) -> Config:
+    """The defaults, or a TOML config file laid over them."""
+    if path is None:
+        return Config()
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"config file {p} not found; `parcelorient config > {p.name}` writes one with every key") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot read config file {p}: {e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
+    return config_from_dict(data, p)

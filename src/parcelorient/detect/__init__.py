@@ -1,0 +1,1 @@
+"""Parcel detectors behind one interface."""

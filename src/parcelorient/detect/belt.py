@@ -1,0 +1,340 @@
+"""Model-free parcel detection: whatever stands above the belt, split into parcels.
+
+With depth and a calibrated camera, every pixel becomes a point in the belt frame; a parcel is a
+connected region of points standing at least `min_height_mm` above the belt surface, inside the
+belt's width. This does not care about the parcel's colour, and ignores flat things on the belt
+(paper, stickers, stains). Touching parcels are separated where the depth jumps between them
+(different heights, or a gap the camera sees into), then grown back to their full extent by a
+watershed on the colour image. Each parcel's faces are told apart by their surface normals; the
+outline is the face asked for (`face`: "horizontal" = the top face, for the top camera;
+"vertical" = the side face turned most towards the camera, for the side camera).
+
+Without depth (a plain video), a belt colour model learned from the first frame stands in:
+what differs from the belt's colour is a parcel. That path does care about colour and is the
+weaker one; it exists so recordings without depth still run.
+
+Segmentation works on a grid subsampled by `scale` (4: 320 x 180 for a 1280 x 720 frame), which
+is what makes it fast; outlines are mapped back to full-resolution pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+from parcelorient.types import Detection, Frame
+
+FACES = ("horizontal", "vertical", "any")
+LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
+
+
+@dataclass(frozen=True, slots=True)
+class BeltDetectorSettings:
+    """scale: subsampling of the segmentation grid (1 = full resolution).
+    min_height_mm / max_height_mm: what counts as standing on the belt.
+    belt_width_mm: parcels lie within |y| <= belt_width_mm / 2.
+    jump_mm: depth step between neighbouring grid pixels that separates two surfaces.
+    min_area_px: smallest parcel, in full-resolution pixels.
+    face: which face to outline: "horizontal", "vertical" or "any" (the one most facing the camera).
+    colour_threshold: without depth, distance from the belt's colour (in robust standard deviations).
+    """
+
+    scale: int = 4
+    min_height_mm: float = 50.0
+    max_height_mm: float = 1000.0
+    belt_width_mm: float = 700.0
+    jump_mm: float = 30.0
+    min_area_px: int = 1500
+    face: str = "horizontal"
+    colour_threshold: float = 6.0
+
+    def __post_init__(self) -> None:
+        if self.scale < 1 or self.scale > 8:
+            raise ValueError(f"detect.scale = {self.scale} must be 1 to 8")
+        if not 0 < self.min_height_mm < self.max_height_mm:
+            raise ValueError("detect.min_height_mm must be > 0 and below detect.max_height_mm")
+        if self.belt_width_mm <= 0 or self.jump_mm <= 0 or self.min_area_px <= 0:
+            raise ValueError("detect.belt_width_mm, jump_mm and min_area_px must be positive")
+        if self.face not in FACES:
+            raise ValueError(f"face = {self.face!r} must be one of {', '.join(FACES)}")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Grid:
+    """Per-camera constants of the subsampled grid: pixel centres, ray directions, belt volume."""
+
+    u: np.ndarray  # (w,) full-resolution column of each grid column
+    v: np.ndarray  # (h,)
+    rays: np.ndarray  # (h, w, 3) belt-frame direction with unit camera-z: P = centre + depth * ray
+    inside: np.ndarray  # (h, w) bool: the ray passes through the volume above the belt
+
+
+def _grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSettings) -> _Grid:
+    h, w = shape
+    u = np.arange(s.scale // 2, w, s.scale, dtype=np.float64)
+    v = np.arange(s.scale // 2, h, s.scale, dtype=np.float64)
+    if camera is None:
+        return _Grid(u, v, np.zeros((len(v), len(u), 3), np.float32), np.ones((len(v), len(u)), bool))
+    k = camera.intrinsics
+    uu, vv = np.meshgrid((u - k.cx) / k.fx, (v - k.cy) / k.fy)
+    rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ camera.rotation  # camera -> belt frame
+    c = camera.centre_mm
+    # slab test: does the ray meet |y| <= W/2, min_h <= z <= max_h in front of the camera?
+    lo = np.zeros(uu.shape)
+    hi = np.full(uu.shape, np.inf)
+    for axis, a, b in ((1, -s.belt_width_mm / 2, s.belt_width_mm / 2), (2, s.min_height_mm, s.max_height_mm)):
+        d = rays[..., axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0, t1 = (a - c[axis]) / d, (b - c[axis]) / d
+        near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+        parallel = np.abs(d) < 1e-12
+        inside_slab = (c[axis] >= a) & (c[axis] <= b)
+        near = np.where(parallel, np.where(inside_slab, -np.inf, np.inf), near)
+        far = np.where(parallel, np.where(inside_slab, np.inf, -np.inf), far)
+        lo, hi = np.maximum(lo, near), np.minimum(hi, far)
+    return _Grid(u, v, rays.astype(np.float32), hi > lo)
+
+
+class BeltDetector:
+    """The model-free detector (see module docstring). `roi_uv`: optional polygon, full-res pixels."""
+
+    def __init__(self, settings: BeltDetectorSettings | None = None, roi_uv: np.ndarray | None = None) -> None:
+        self.settings = settings or BeltDetectorSettings()
+        self.roi_uv = None if roi_uv is None else np.asarray(roi_uv, dtype=np.float64).reshape(-1, 2)
+        self._grid: _Grid | None = None
+        self._grid_key: tuple | None = None
+        self._roi_small: np.ndarray | None = None
+        self._belt_colour: tuple[np.ndarray, np.ndarray] | None = None
+        self._focal_px = 1.0
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        grid = self._grid_for(frame)
+        s = self.settings.scale
+        small = np.ascontiguousarray(frame.color[s // 2::s, s // 2::s])
+        roi = self._roi_small & grid.inside
+        if frame.depth_mm is not None and frame.camera is not None:
+            depth = frame.depth_mm[s // 2::s, s // 2::s].astype(np.float32)
+            points = frame.camera.centre_mm.astype(np.float32) + depth[..., None] * grid.rays
+            fg = self._depth_foreground(depth, points) & roi
+            seeds = fg & ~self._depth_edges(depth)
+            labels = self._components(small, fg, seeds)
+            labels = self._extend_down(labels, depth, points, roi)
+        else:
+            points = None
+            fg = self._colour_foreground(small, roi)
+            labels = self._components(small, fg, fg)
+        return [d for d in (self._detection(frame, labels == k, points) for k in range(1, int(labels.max()) + 1)) if d]
+
+    # -- grid and region of interest ------------------------------------------------------------
+    def _grid_for(self, frame: Frame) -> _Grid:
+        key = (id(frame.camera), frame.color.shape)
+        if self._grid is None or key != self._grid_key:
+            self._grid = _grid(frame.camera, frame.color.shape[:2], self.settings)
+            self._focal_px = frame.camera.intrinsics.fx if frame.camera is not None else 1.0
+            self._grid_key = key
+            roi = np.ones(self._grid.inside.shape, bool)
+            if self.roi_uv is not None:
+                mask = np.zeros(frame.color.shape[:2], np.uint8)
+                cv2.fillPoly(mask, [np.round(self.roi_uv).astype(np.int32)], 1)
+                s = self.settings.scale
+                roi = mask[s // 2::s, s // 2::s] > 0
+            self._roi_small = roi
+        return self._grid
+
+    # -- foreground -------------------------------------------------------------------------------
+    def _depth_foreground(self, depth: np.ndarray, points: np.ndarray) -> np.ndarray:
+        s = self.settings
+        y, z = points[..., 1], points[..., 2]
+        fg = (depth > 0) & (z >= s.min_height_mm) & (z <= s.max_height_mm) & (np.abs(y) <= s.belt_width_mm / 2)
+        fg8 = fg.astype(np.uint8)
+        fg8 = cv2.morphologyEx(fg8, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+        fg8 = cv2.morphologyEx(fg8, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        return fg8 > 0
+
+    def _extend_down(self, labels: np.ndarray, depth: np.ndarray, points: np.ndarray, roi: np.ndarray) -> np.ndarray:
+        """Grow each parcel into the band just above the belt (below min_height_mm) that touches it,
+        so boxes and side faces reach down to the belt; flat things on their own stay out."""
+        s = self.settings
+        z, y = points[..., 2], points[..., 1]
+        low = (depth > 0) & (z >= LOW_BAND_MM) & (z < s.min_height_mm) & (np.abs(y) <= s.belt_width_mm / 2) & roi
+        if not low.any() or labels.max() == 0:
+            return labels
+        cell_mm = float(np.median(depth[depth > 0])) * s.scale / self._focal_px
+        steps = int(np.ceil(s.min_height_mm / max(cell_mm, 1.0))) + 1
+        grown = labels.astype(np.float32)
+        kernel = np.ones((3, 3), np.uint8)
+        for _ in range(steps):
+            wider = cv2.dilate(grown, kernel)
+            add = low & (grown == 0) & (wider > 0)
+            if not add.any():
+                break
+            grown[add] = wider[add]
+        return grown.astype(np.int32)
+
+    def _depth_edges(self, depth: np.ndarray) -> np.ndarray:
+        """Grid pixels next to a depth step larger than jump_mm (or next to missing depth)."""
+        j = self.settings.jump_mm
+        d = depth
+        edges = np.zeros(d.shape, bool)
+        dx = np.abs(d[:, 1:] - d[:, :-1]) > j
+        dy = np.abs(d[1:] - d[:-1]) > j
+        edges[:, 1:] |= dx
+        edges[:, :-1] |= dx
+        edges[1:] |= dy
+        edges[:-1] |= dy
+        return edges | (d <= 0)
+
+    def _colour_foreground(self, small: np.ndarray, roi: np.ndarray) -> np.ndarray:
+        lab = cv2.cvtColor(small, cv2.COLOR_BGR2Lab).reshape(-1, 3).astype(np.float32)
+        inside = roi.reshape(-1)
+        if self._belt_colour is None:
+            ref = lab[inside]
+            med = np.median(ref, axis=0)
+            mad = np.median(np.abs(ref - med), axis=0) * 1.4826 + 2.0
+            self._belt_colour = (med, mad)
+        med, mad = self._belt_colour
+        dist = np.sqrt((((lab - med) / mad) ** 2).sum(axis=1)).reshape(roi.shape)
+        fg8 = ((dist > self.settings.colour_threshold) & roi).astype(np.uint8)
+        fg8 = cv2.morphologyEx(fg8, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        fg8 = cv2.morphologyEx(fg8, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+        return fg8 > 0
+
+    # -- splitting --------------------------------------------------------------------------------
+    def _components(self, small: np.ndarray, fg: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """Label image (int32, 0 = background): one label per parcel."""
+        s = self.settings
+        min_seed = max(4, s.min_area_px // (s.scale * s.scale) // 4)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(seeds.astype(np.uint8), connectivity=4)
+        markers = np.zeros(fg.shape, np.int32)
+        k = 0
+        for i in range(1, n):
+            if stats[i, cv2.CC_STAT_AREA] >= min_seed:
+                k += 1
+                markers[labels == i] = k + 1
+        if k == 0:
+            return np.zeros(fg.shape, np.int32)
+        markers[~fg] = 1
+        cv2.watershed(small, markers)
+        out = markers - 1
+        out[(out < 1) | ~fg] = 0
+        return out
+
+    # -- one parcel ---------------------------------------------------------------------------------
+    def _detection(self, frame: Frame, comp: np.ndarray, points: np.ndarray | None) -> Detection | None:
+        s = self.settings
+        area = int(comp.sum())
+        if area * s.scale * s.scale < s.min_area_px:
+            return None
+        grid = self._grid
+        face = comp
+        face_height = None
+        centre = None
+        if points is not None:
+            pts = points[comp]
+            centre = tuple(float(c) for c in np.median(pts, axis=0))
+            face, horizontal = self._face(comp, points, frame.camera)
+            if face is None:
+                return None
+            if horizontal:
+                face_height = float(np.median(points[face][:, 2]))
+        ys, xs = np.nonzero(comp)
+        h, w = frame.color.shape[:2]
+        half = s.scale / 2
+        box = (max(0, int(grid.u[xs.min()] - half)), max(0, int(grid.v[ys.min()] - half)),
+               min(w, int(grid.u[xs.max()] + half + 1)), min(h, int(grid.v[ys.max()] + half + 1)))
+        found = self._outline(face)
+        if found is None:
+            return None
+        outline, face_area_px = found
+        rect_area = cv2.contourArea(cv2.boxPoints(cv2.minAreaRect(outline.astype(np.float32))))
+        rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
+        confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
+        return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4),
+                         face_height_mm=face_height, centre_mm=centre)
+
+    def _face(self, comp: np.ndarray, points: np.ndarray, camera: CameraModel) -> tuple[np.ndarray | None, bool]:
+        """The grid pixels of the outlined face, and whether it is horizontal."""
+        ys, xs = np.nonzero(comp)
+        y0, y1, x0, x1 = max(ys.min() - 1, 0), ys.max() + 2, max(xs.min() - 1, 0), xs.max() + 2
+        p = points[y0:y1, x0:x1]
+        c = comp[y0:y1, x0:x1]
+        z = p[..., 2]
+        top = float(np.percentile(z[c], 95))
+        # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
+        horizontal = c & (z > top - 18.0)
+        normals = np.zeros(p.shape, np.float32)
+        if p.shape[0] >= 5 and p.shape[1] >= 5:
+            q = cv2.blur(np.ascontiguousarray(p), (3, 3))
+            du = q[2:-2, 4:] - q[2:-2, :-4]
+            dv = q[4:, 2:-2] - q[:-4, 2:-2]
+            n = np.cross(du, dv)
+            n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-9
+            normals[2:-2, 2:-2] = n
+        to_cam = camera.centre_mm.astype(np.float32) - p
+        flip = np.sum(normals * to_cam, axis=-1) < 0
+        normals[flip] *= -1
+        nz = normals[..., 2]
+        if self.settings.face == "horizontal":
+            best, is_h = horizontal, True
+        else:
+            vertical = c & (np.abs(nz) < 0.45)
+            best, is_h = self._best_vertical(vertical, normals, to_cam)
+            if self.settings.face == "any" and horizontal.sum() * _facing(normals, to_cam, horizontal) > \
+                    best.sum() * _facing(normals, to_cam, best):
+                best, is_h = horizontal, True
+        best = _largest_piece(best)
+        if best is None:
+            return None, is_h
+        full = np.zeros(comp.shape, bool)
+        full[y0:y1, x0:x1] = best
+        return full, is_h
+
+    def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera most."""
+        if vertical.sum() == 0:
+            return vertical, False
+        az = np.degrees(np.arctan2(normals[..., 1], normals[..., 0]))
+        hist, edges = np.histogram(az[vertical], bins=36, range=(-180, 180))
+        peak = (edges[np.argmax(hist)] + 5.0)
+        diff = np.abs((az - peak + 180.0) % 360.0 - 180.0)
+        a = vertical & (diff <= 45.0)
+        b = vertical & (diff > 45.0)
+        score_a = a.sum() * _facing(normals, to_cam, a)
+        score_b = b.sum() * _facing(normals, to_cam, b)
+        return (a if score_a >= score_b else b), False
+
+    def _outline(self, face: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """Convex outline of the face in full-resolution pixels (N x 2), and the face's area there."""
+        contours, _ = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return None
+        c = max(contours, key=cv2.contourArea)
+        hull = cv2.convexHull(c.reshape(-1, 2).astype(np.float32)).reshape(-1, 2)
+        g = self._grid
+        s = self.settings.scale
+        # grid pixel centres -> full-res pixels; push out by half a cell to the true edge
+        uv = np.column_stack([g.u[0] + hull[:, 0] * s, g.v[0] + hull[:, 1] * s]).astype(np.float64)
+        centre = uv.mean(axis=0)
+        vec = uv - centre
+        norm = np.linalg.norm(vec, axis=1, keepdims=True) + 1e-9
+        area = float(np.count_nonzero(face)) * s * s
+        return uv + vec / norm * (s / 2.0), area
+
+
+def _facing(normals: np.ndarray, to_cam: np.ndarray, sel: np.ndarray) -> float:
+    if not sel.any():
+        return 0.0
+    n = normals[sel].mean(axis=0)
+    t = to_cam[sel].mean(axis=0)
+    return float(max(0.0, n @ t / (np.linalg.norm(n) * np.linalg.norm(t) + 1e-9)))
+
+
+def _largest_piece(mask: np.ndarray) -> np.ndarray | None:
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=4)
+    if n <= 1:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == k

@@ -1,0 +1,1 @@
+"""Per-parcel measurement: rotation angle and "this way up" arrows, ours and the thesis's."""

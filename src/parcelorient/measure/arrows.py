@@ -1,0 +1,392 @@
+"""The default arrow finder: the ISO 780 "this way up" mark, recognised by its structure.
+
+How it works, on the detected face only (the box, the parcel's mask, the face polygon eroded a little):
+  1. Ink is what differs from the paper around it: the face minus a large median of itself, darker
+     or lighter (both polarities), over a threshold set by the face's own noise. So kraft, white,
+     blue and black faces, and dim or bright light, all look alike.
+  2. Each blob of ink, and each pair of nearby blobs of similar size, is brought to a canonical
+     shape by whitening its second moments, which undoes any affine distortion (a face seen
+     obliquely looks square-on), and compared at all rotations with the mark's shape, whitened
+     the same way: one arrow, the two arrows, the two arrows with their bar. Blobs merged by blur
+     or small size (heads touching, bar touching the tails) are the same ink, so they still fit.
+  3. The best fits are verified in the image: the mark's model (two arrows and the bar), mapped
+     through the fitted affine map, must cover the ink there and leave little ink around it; the
+     bar adds to the score but may be missing. Two separate arrows must also each look like an
+     arrow pointing the same way as the other. Tape, labels, text, barcodes, stickers, stains and
+     box edges fail one of these tests.
+
+Convention: image vectors are (du right, dv down) in full-frame pixels; the returned direction_deg
+follows parcelorient.types.ArrowReading (counter-clockwise from +u, image-up positive).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from parcelorient.measure.base import image_direction_deg
+from parcelorient.sim.marks import mark_polygons
+from parcelorient.types import ArrowDirection, Detection, Frame
+
+logger = logging.getLogger(__name__)
+
+Vec = tuple[float, float]
+
+_RASTER = 32  # side of the canonical raster, pixels
+_EXTENT = 3.2  # half-side of the canonical raster in whitened units (a lone arrow reaches 3.06)
+_N_ROT = 72  # rotations tried per template (5 degree steps)
+_UP = np.array([0.0, -1.0])  # the mark's pointing direction in its template frame (v down)
+
+
+@dataclass(frozen=True, slots=True)
+class _Template:
+    """One part set of the mark (e.g. the two arrows), whitened and rasterised at every rotation.
+
+    Template frame: the mark's, in units of its side, u right and v down, arrows pointing to -v.
+    """
+
+    rasters: np.ndarray  # (n_rot, R*R) float32, coverage in [0, 1]
+    norms: np.ndarray  # (n_rot,) Euclidean norm of each raster
+    whiten: np.ndarray  # 2x2, W_t: template frame -> whitened
+    centre: np.ndarray  # (2,) the parts' centroid in the template frame
+
+
+@dataclass(frozen=True, slots=True)
+class _Fit:
+    """An affine map from the template frame to the face crop (p_crop = a @ p + b), with its fit."""
+
+    a: np.ndarray
+    b: np.ndarray
+    similarity: float  # cosine similarity of the canonical rasters, in [0, 1]
+
+
+@dataclass(frozen=True, slots=True)
+class _Face:
+    """The searched part of the detection: grey crop, the pixels to search, crop origin in the frame."""
+
+    gray: np.ndarray
+    region: np.ndarray  # bool, crop-sized
+    origin: Vec
+    short_side: int  # the shorter side of the region's bounding box, pixels
+
+
+@dataclass(frozen=True, slots=True)
+class _Found:
+    """A verified mark: its score in [0, 1], pointing vector and tip in crop pixels."""
+
+    score: float
+    direction: Vec
+    tip: Vec
+
+
+def _rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def _whitening(m: dict[str, float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(W, centroid) of a shape's moments, W = cov^(-1/2); None for a degenerate (line-thin) shape."""
+    if m["m00"] <= 0:
+        return None
+    cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[0] < 0.2:
+        return None
+    w = evecs @ np.diag(evals ** -0.5) @ evecs.T
+    return w, np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+
+
+def _template_parts() -> list[np.ndarray]:
+    """The mark's polygons (arrow, arrow, bar) in the template frame."""
+    return [p * np.array([1.0, -1.0]) for p in mark_polygons(1.0)]
+
+
+def _build_template(parts: list[np.ndarray], n_rot: int = _N_ROT) -> _Template:
+    """Whiten the union of `parts` and rasterise it at n_rot rotations."""
+    big = 800
+    canvas = np.zeros((big, big), np.uint8)
+    fill = [np.round((p * 0.7 * big + big / 2) * 16).astype(np.int32) for p in parts]
+    cv2.fillPoly(canvas, fill, 1, shift=4)
+    w, c = _whitening(cv2.moments(canvas, binaryImage=True))
+    w_t, c_t = w * (0.7 * big), (c - big / 2) / (0.7 * big)  # back to template units
+    sup, k = 8, _RASTER / (2 * _EXTENT)
+    rasters = np.empty((n_rot, _RASTER * _RASTER), np.float32)
+    for i in range(n_rot):
+        m = _rotation(2 * math.pi * i / n_rot) @ w_t
+        pts = [((p - c_t) @ m.T * k + (_RASTER - 1) / 2 + 0.5) * sup - 0.5 for p in parts]
+        hi = np.zeros((_RASTER * sup, _RASTER * sup), np.float32)
+        cv2.fillPoly(hi, [np.round(q * 16).astype(np.int32) for q in pts], 1.0, shift=4)
+        rasters[i] = cv2.resize(hi, (_RASTER, _RASTER), interpolation=cv2.INTER_AREA).ravel()
+    return _Template(rasters, np.linalg.norm(rasters, axis=1), w_t, c_t)
+
+
+def _canonical(mask: np.ndarray, origin: Vec) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(raster (R*R,), W_c, centroid in crop pixels) of a binary shape whose top-left is at `origin`."""
+    wc = _whitening(cv2.moments(mask, binaryImage=True))
+    if wc is None:
+        return None
+    w, c = wc
+    k = _RASTER / (2 * _EXTENT)
+    m = k * w
+    shrink = min(1.0, 2.0 * float(np.linalg.svd(m, compute_uv=False)[-1]))
+    src = mask.astype(np.float32)
+    if shrink < 1.0:
+        size = (max(1, round(mask.shape[1] * shrink)), max(1, round(mask.shape[0] * shrink)))
+        src = cv2.resize(src, size, interpolation=cv2.INTER_AREA)
+        sx, sy = size[0] / mask.shape[1], size[1] / mask.shape[0]
+        # a pixel p of the small image sits at (p + 0.5) / s - 0.5 in the mask
+        m = m @ np.diag([1 / sx, 1 / sy])
+        c_small = (c + 0.5) * np.array([sx, sy]) - 0.5
+    else:
+        c_small = c
+    t = (_RASTER - 1) / 2 - m @ c_small
+    raster = cv2.warpAffine(src, np.hstack([m, t[:, None]]), (_RASTER, _RASTER), flags=cv2.INTER_LINEAR)
+    return raster.ravel(), w, c + np.asarray(origin, dtype=np.float64)
+
+
+def _parabolic(y0: float, y1: float, y2: float) -> float:
+    """Offset in (-0.5, 0.5) of the peak of a parabola through three samples centred on the middle one."""
+    den = y0 - 2 * y1 + y2
+    return 0.0 if den >= 0 else float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+
+
+def _fit(raster: np.ndarray, w_c: np.ndarray, c_c: np.ndarray, tpl: _Template) -> _Fit:
+    """The best rotation of `tpl` against a canonical raster, as an affine map template -> crop."""
+    cos = (tpl.rasters @ raster) / (tpl.norms * max(float(np.linalg.norm(raster)), 1e-6))
+    i = int(np.argmax(cos))
+    n = len(cos)
+    step = _parabolic(float(cos[i - 1]), float(cos[i]), float(cos[(i + 1) % n]))
+    a = np.linalg.inv(w_c) @ _rotation(2 * math.pi * (i + step) / n) @ tpl.whiten
+    return _Fit(a, c_c - a @ tpl.centre, float(cos[i]))
+
+
+def _face(frame: Frame, detection: Detection, erosion_frac: float) -> _Face | None:
+    """The detection's crop in grey with the pixels to search: the mask and the eroded face polygon."""
+    h, w = frame.color.shape[:2]
+    bx0, by0, bx1, by1 = (int(round(v)) for v in detection.box_xyxy)
+    x0, y0, x1, y1 = max(0, bx0), max(0, by0), min(w, bx1), min(h, by1)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    gray = cv2.cvtColor(frame.color[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY)
+    region = np.full(gray.shape, 255, np.uint8)
+    if detection.mask is not None:
+        if detection.mask.shape != (by1 - by0, bx1 - bx0):
+            raise ValueError(f"detection mask {detection.mask.shape} does not match its box {detection.box_xyxy}")
+        region[~detection.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]] = 0
+    outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
+    if len(outline) >= 3:
+        poly = np.zeros_like(region)
+        cv2.fillPoly(poly, [np.round((outline - (x0, y0)) * 16).astype(np.int32)], 255, shift=4)
+        region &= poly
+    _, _, rw, rh = cv2.boundingRect(region)
+    e = max(1, round(erosion_frac * min(rw, rh)))
+    region = cv2.erode(region, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * e + 1, 2 * e + 1)))
+    _, _, rw, rh = cv2.boundingRect(region)
+    if min(rw, rh) < 8:
+        return None
+    return _Face(gray, region > 0, (float(x0), float(y0)), min(rw, rh))
+
+
+def _paper_noise(diff: np.ndarray, region: np.ndarray) -> float:
+    """The grey-level spread of plain paper: a low percentile of the local standard deviation,
+    so that ink, labels and tape edges (where the spread is large) do not count."""
+    d = diff.astype(np.float32)
+    mean = cv2.blur(d, (15, 15))
+    var = cv2.blur(d * d, (15, 15)) - mean * mean
+    local = var[::4, ::4][region[::4, ::4]]
+    return math.sqrt(max(float(np.percentile(local, 25)), 0.0)) if local.size else 0.0
+
+
+def _ink(face: _Face, k_sigma: float, min_contrast: float) -> tuple[np.ndarray, np.ndarray]:
+    """(dark, light) uint8 masks of the pixels that differ from the local paper by more than the noise."""
+    gray, region = face.gray, face.region
+    paper = float(np.median(gray[region][::3]))
+    filled = np.where(region, gray, np.uint8(paper))
+    h, w = gray.shape
+    f = max(1, min(h, w) // 64)
+    small = cv2.resize(filled, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+    k = max(3, (min(small.shape) // 2) | 1)
+    background = cv2.resize(cv2.medianBlur(small, k), (w, h), interpolation=cv2.INTER_LINEAR)
+    diff = cv2.GaussianBlur(gray, (3, 3), 0).astype(np.int16) - background.astype(np.int16)
+    sigma = _paper_noise(diff, region)
+    thr = max(k_sigma * sigma, min_contrast)
+    inside = region.view(np.uint8)
+    dark = ((diff < -thr).view(np.uint8) & inside)
+    light = ((diff > thr).view(np.uint8) & inside)
+    return dark, light
+
+
+@dataclass(frozen=True, slots=True)
+class _Blob:
+    """One connected blob of ink in the crop."""
+
+    contour: np.ndarray  # outer boundary, OpenCV contour in crop pixels
+    box: tuple[int, int, int, int]  # x, y, w, h in crop pixels
+    area: float  # inside the outer boundary, pixels
+    centre: np.ndarray  # (2,) of the bounding box, crop pixels
+
+    @property
+    def extent(self) -> float:
+        return math.hypot(self.box[2], self.box[3])
+
+
+def _blobs(ink: np.ndarray, min_area: float, max_area: float, max_side: float) -> list[_Blob]:
+    """The blobs of ink of a size that a mark, or a part of a mark, can have."""
+    contours, _ = cv2.findContours(ink, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    blobs = []
+    for c in contours:
+        x, y, w, h = cv2.boundingRect(c)
+        if max(w, h) > max_side or w * h < min_area:
+            continue
+        area = cv2.contourArea(c) + 0.5 * cv2.arcLength(c, True) + 1.0  # pixel area, boundary included
+        if min_area <= area <= max_area:
+            blobs.append(_Blob(c, (x, y, w, h), area, np.array([x + w / 2, y + h / 2])))
+    return blobs
+
+
+def _union_box(blobs: list[_Blob]) -> tuple[int, int, int, int]:
+    x0 = min(b.box[0] for b in blobs)
+    y0 = min(b.box[1] for b in blobs)
+    x1 = max(b.box[0] + b.box[2] for b in blobs)
+    y1 = max(b.box[1] + b.box[3] for b in blobs)
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def _shape(ink: np.ndarray, blobs: list[_Blob]) -> tuple[np.ndarray, Vec]:
+    """The binary mask of the union of `blobs` in their common box, and that box's top-left corner."""
+    x, y, w, h = _union_box(blobs)
+    mask = np.zeros((h, w), np.uint8)
+    cv2.drawContours(mask, [b.contour for b in blobs], -1, 1, thickness=cv2.FILLED, offset=(-x, -y))
+    return mask & ink[y:y + h, x:x + w], (float(x), float(y))
+
+
+def _direction(fit: _Fit) -> np.ndarray:
+    d = fit.a @ _UP
+    return d / max(float(np.linalg.norm(d)), 1e-9)
+
+
+def _near(p: _Blob, q: _Blob, max_area_ratio: float) -> bool:
+    """Whether two blobs could be parts of one mark: similar in size and close together."""
+    ratio = max(p.area, q.area) / max(1, min(p.area, q.area))
+    return ratio <= max_area_ratio and float(np.linalg.norm(p.centre - q.centre)) <= 0.9 * max(p.extent, q.extent)
+
+
+class MarkArrows:
+    """The default ArrowFinder: finds the ISO 780 mark on the detected face by its structure.
+
+    Settings (all optional):
+        min_mark_px: the smallest mark side searched for, pixels (default 24; marks of ~35 px are found).
+        max_mark_frac: the largest mark side, as a fraction of the face's shorter side (default 1.0).
+        accept_score: the verification score in [0, 1] from which a mark is reported (default 0.55).
+        k_sigma: ink must differ from the local paper by k_sigma times the face's noise (default 4).
+        min_contrast: ... and by at least this many grey levels (default 8).
+        face_erosion_frac: the face polygon is eroded by this fraction of its size (default 0.03),
+            so that its edges and the neighbouring faces are not searched.
+    """
+
+    def __init__(self, *, min_mark_px: float = 24.0, max_mark_frac: float = 1.0, accept_score: float = 0.55,
+                 k_sigma: float = 4.0, min_contrast: float = 8.0, face_erosion_frac: float = 0.03) -> None:
+        if min_mark_px < 8:
+            raise ValueError(f"min_mark_px {min_mark_px} must be at least 8 pixels")
+        if not 0.0 < max_mark_frac <= 2.0:
+            raise ValueError(f"max_mark_frac {max_mark_frac} must be in (0, 2]")
+        if not 0.0 < accept_score < 1.0:
+            raise ValueError(f"accept_score {accept_score} must be in (0, 1)")
+        if k_sigma <= 0 or min_contrast < 0 or not 0.0 <= face_erosion_frac < 0.5:
+            raise ValueError("k_sigma must be positive, min_contrast >= 0, face_erosion_frac in [0, 0.5)")
+        self._min_mark_px = float(min_mark_px)
+        self._max_mark_frac = float(max_mark_frac)
+        self._accept = float(accept_score)
+        self._k_sigma = float(k_sigma)
+        self._min_contrast = float(min_contrast)
+        self._erosion = float(face_erosion_frac)
+        self._parts = _template_parts()
+        self._tip = np.mean([p[4] for p in self._parts[:2]], axis=0)
+        self._arrow = _build_template(self._parts[:1])
+        self._groups = (_build_template(self._parts[:2]), _build_template(self._parts))
+
+    def find(self, frame: Frame, detection: Detection) -> tuple[ArrowDirection, float, float | None, Vec | None]:
+        """(direction, confidence, direction_deg, tip_uv) of the mark; see ArrowFinder."""
+        face = _face(frame, detection, self._erosion)
+        if face is None:
+            return ArrowDirection.NONE, 0.5, None, None
+        found = [self._search(ink, face) for ink in _ink(face, self._k_sigma, self._min_contrast)]
+        best = max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+        if best is None or best.score < self._accept:
+            score = 0.0 if best is None else best.score
+            return ArrowDirection.NONE, 1.0 - 0.5 * score / self._accept, None, None
+        du, dv = best.direction
+        confidence = 0.5 + 0.5 * (best.score - self._accept) / (1.0 - self._accept)
+        tip = (best.tip[0] + face.origin[0], best.tip[1] + face.origin[1])
+        return ArrowDirection.from_image_vector(du, dv), float(confidence), image_direction_deg(du, dv), tip
+
+    def _search(self, ink: np.ndarray, face: _Face) -> _Found | None:
+        """The best verified mark in one polarity's ink, or None."""
+        max_px = self._max_mark_frac * face.short_side
+        if max_px < self._min_mark_px:
+            return None
+        min_area = 0.04 * self._min_mark_px ** 2
+        blobs = _blobs(ink, min_area, 0.3 * max_px ** 2, 1.2 * max_px)
+        fits = sorted(self._hypotheses(ink, blobs), key=lambda f: f.similarity, reverse=True)
+        verified = (self._verify(ink, face.region, f, max_px) for f in fits[:8])
+        return max((v for v in verified if v is not None), key=lambda v: v.score, default=None)
+
+    def _hypotheses(self, ink: np.ndarray, blobs: list[_Blob]) -> list[_Fit]:
+        """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs."""
+        fits: list[_Fit] = []
+        arrows: dict[int, np.ndarray] = {}
+        for i, blob in enumerate(blobs):
+            canon = _canonical(*_shape(ink, [blob]))
+            if canon is None:
+                continue
+            arrow = _fit(*canon, self._arrow)
+            if arrow.similarity >= 0.8:
+                arrows[i] = _direction(arrow)
+            fits.extend(f for f in (_fit(*canon, t) for t in self._groups) if f.similarity >= 0.8)
+        for i, d in arrows.items():
+            for j, other in enumerate(blobs):
+                if j == i or (j in arrows and (j < i or float(d @ arrows[j]) < 0.85)):
+                    continue
+                if not _near(blobs[i], other, 3.0):
+                    continue
+                canon = _canonical(*_shape(ink, [blobs[i], other]))
+                if canon is not None:
+                    fits.extend(f for f in (_fit(*canon, t) for t in self._groups) if f.similarity >= 0.8)
+        return fits
+
+    def _verify(self, ink: np.ndarray, region: np.ndarray, fit: _Fit, max_px: float) -> _Found | None:
+        """Score the mark model mapped through `fit` against the ink around it; None if implausible."""
+        sv = np.linalg.svd(fit.a, compute_uv=False)
+        size = math.sqrt(float(sv[0] * sv[1]))
+        if not (self._min_mark_px <= size <= max_px) or sv[1] < 0.3 * sv[0]:
+            return None
+        polys = [p @ fit.a.T + fit.b for p in self._parts]
+        pts = np.vstack(polys)
+        margin = 0.15 * size + 2
+        x0, y0 = np.maximum(np.floor(pts.min(axis=0) - margin).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + margin).astype(int), ink.shape[::-1])
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return None
+        win = ink[y0:y1, x0:x1] > 0
+        arrows = np.zeros(win.shape, np.uint8)
+        bar = np.zeros(win.shape, np.uint8)
+        shift = np.array([x0, y0])
+        cv2.fillPoly(arrows, [np.round((p - shift) * 16).astype(np.int32) for p in polys[:2]], 1, shift=4)
+        cv2.fillPoly(bar, [np.round((polys[2] - shift) * 16).astype(np.int32)], 1, shift=4)
+        model = (arrows | bar) > 0
+        if np.count_nonzero(region[y0:y1, x0:x1] & model) < 0.9 * np.count_nonzero(model):
+            return None
+        t = round(0.05 * size) + 1
+        near = cv2.dilate(model.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1)))
+        a = arrows > 0
+        hit = np.count_nonzero(win & a)
+        stray = np.count_nonzero(win & (near == 0))
+        arrow_score = hit / (np.count_nonzero(a) + stray)
+        bar_fill = np.count_nonzero(win & (bar > 0)) / max(1, np.count_nonzero(bar))
+        d = _direction(fit)
+        tip = fit.a @ self._tip + fit.b
+        return _Found(arrow_score * (0.75 + 0.25 * bar_fill), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])))

@@ -1,0 +1,76 @@
+"""One camera's stage: a frame in, the observations of every parcel in it out.
+
+The same code serves the top and the side camera; what differs (which face to outline, whether
+to measure the angle, what an arrow seen here means) comes from that camera's config.
+The method (ours or the thesis's) picks the implementations of the two measurement stages.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from parcelorient.config import CameraConfig, Config
+from parcelorient.detect.base import Detector
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.measure.angle import OutlineAngle
+from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.measure.arrows import MarkArrows
+from parcelorient.measure.base import AngleMeasure, ArrowFinder
+from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
+from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowReading, Detection, Frame, FrameObservations, Method,
+                                ParcelObservation)
+
+
+class CameraStage:
+    """Detect, order by position along the belt (downstream first, as the thesis numbers its
+    boxes), then measure each parcel."""
+
+    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowFinder, camera: CameraConfig,
+                 angle_types: AngleTypes) -> None:
+        self.detector, self.angle, self.arrows = detector, angle, arrows
+        self.camera = camera
+        self.angle_types = angle_types
+
+    @classmethod
+    def from_config(cls, config: Config, camera: CameraConfig) -> CameraStage:
+        roi = np.array(camera.roi, dtype=np.float64) if camera.roi else None
+        detector = BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)
+        if config.method is Method.THESIS:
+            angle: AngleMeasure = ThesisAngle(hsv_lower=config.thesis.hsv_lower, hsv_upper=config.thesis.hsv_upper,
+                                              belt_axis_deg=camera.belt_axis_deg)
+            arrows: ArrowFinder = ThesisArrows()
+        else:
+            angle, arrows = OutlineAngle(belt_axis_deg=camera.belt_axis_deg), MarkArrows()
+        return cls(detector, angle if camera.measure_angle else None, arrows, camera, config.angle_types)
+
+    def process(self, frame: Frame) -> tuple[FrameObservations, list[Detection]]:
+        start = time.perf_counter()
+        detections = sorted(self.detector.detect(frame), key=_downstream_key, reverse=True)
+        parcels = tuple(self._observe(frame, i + 1, d) for i, d in enumerate(detections))
+        ms = (time.perf_counter() - start) * 1000.0
+        return FrameObservations(frame.view, frame.index, frame.timestamp_s, parcels, round(ms, 3)), detections
+
+    def _observe(self, frame: Frame, number: int, detection: Detection) -> ParcelObservation:
+        angle = self.angle.measure(frame, detection) if self.angle is not None else None
+        direction, confidence, direction_deg, tip = self.arrows.find(frame, detection)
+        if direction is ArrowDirection.NONE:
+            arrow = NO_ARROW if confidence == 0 else ArrowReading(confidence=float(confidence))
+        else:
+            arrow = ArrowReading(self.camera.arrow_position, direction, float(confidence), direction_deg,
+                                 None if tip is None else (float(tip[0]), float(tip[1])))
+        outline = tuple((round(float(u), 1), round(float(v), 1)) for u, v in np.asarray(detection.outline_uv).reshape(-1, 2))
+        return ParcelObservation(
+            box_number=number, box_xyxy=detection.box_xyxy, confidence=detection.confidence,
+            angle_deg=None if angle is None else round(float(angle), 2) % 180.0,
+            angle_type=self.angle_types.classify(angle), arrow=arrow, outline_uv=outline,
+        )
+
+
+def _downstream_key(d: Detection) -> float:
+    """Position along the belt: the belt-frame x of the parcel, or its image column uncalibrated."""
+    if d.centre_mm is not None:
+        return d.centre_mm[0]
+    return (d.box_xyxy[0] + d.box_xyxy[2]) / 2.0

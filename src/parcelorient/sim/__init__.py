@@ -1,0 +1,1 @@
+"""The simulated conveyor: scene, rendering and exact ground truth for both cameras."""

@@ -1,0 +1,264 @@
+"""The simulated conveyor: renders either camera's frame at any index, with its exact truth.
+
+Simulated time: frame i of a camera is taken at t = i / fps, whatever the wall clock does, so the
+truth is exact however slowly frames are rendered; a live source paces itself to the wall clock
+only when rendering is fast enough (parcelorient.sources.sim).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+from parcelorient.sim import textures
+from parcelorient.sim.render import (CODE_BELT, CODE_PARCEL0, CODE_STATIC, Canvas, DepthModel, NoiseBank, Quad,
+                                     box_quads, motion_blur, stereo_depth)
+from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.scene import FACE_NAMES, FLOOR_Z_MM, RAIL_HEIGHT_MM, Parcel, ParcelStream, make_cameras, view_span_x_mm
+from parcelorient.sim.truth import FrameTruth, parcel_view_truth
+from parcelorient.types import Frame, View
+
+LIGHT = {  # global gain, sensor noise sigma (8-bit levels), ambient share
+    "dim": (0.55, 6.0, 0.50),
+    "normal": (0.85, 3.5, 0.45),
+    "bright": (1.08, 2.2, 0.40),
+}
+PARCEL_PX_PER_MM = 1.1
+BELT_MM_PER_PX = 1.5
+BELT_PERIOD_MM = 7200.0
+
+
+class ParcelLook:
+    """A parcel's six shaded face textures and where its marks are printed (made once per parcel)."""
+
+    def __init__(self, parcel: Parcel, scenario: Scenario, light_dir: np.ndarray) -> None:
+        rng = np.random.default_rng([scenario.seed, 7, parcel.id])
+        gain, _, ambient = LIGHT[scenario.scene.light]
+        self.textures: dict[str, np.ndarray] = {}
+        self.mark_places: dict[str, tuple[float, float, float]] = {}
+        label_face = str(rng.choice(["+z", "+y", "-y", "+x"]))
+        for face in FACE_NAMES:
+            n, _, _, hw, hh = parcel.face_in_belt(face)
+            w, h = max(8, int(2 * hw * PARCEL_PX_PER_MM)), max(8, int(2 * hh * PARCEL_PX_PER_MM))
+            tex = textures.cardboard(rng, h, w, parcel.colour)
+            if face == "+z" or face in ("+x", "-x"):
+                textures.add_tape(tex, rng, PARCEL_PX_PER_MM, along_rows=face != "+z")
+            if face == label_face and rng.random() < 0.7:
+                textures.add_label(tex, rng, PARCEL_PX_PER_MM)
+            if face in parcel.marked_faces:
+                cu, cv, side = textures.add_mark(tex, PARCEL_PX_PER_MM, parcel.colour, rng)
+                self.mark_places[face] = (cu / w, cv / h, side / min(w, h))
+            shade = gain * (ambient + (1 - ambient) * max(0.0, float(n @ light_dir)))
+            self.textures[face] = np.clip(tex.astype(np.float32) * shade, 0, 255).astype(np.uint8)
+
+    def quads(self, parcel: Parcel, centre: np.ndarray, camera: CameraModel) -> list[tuple[int, Quad]]:
+        """(face index, quad) of the faces turned towards the camera."""
+        out = []
+        for f, face in enumerate(FACE_NAMES):
+            n, right, up, hw, hh = parcel.face_in_belt(face)
+            fc = parcel.face_centre(face, centre)
+            if n @ (camera.centre_mm - fc) <= 0:
+                continue
+            tex = self.textures[face]
+            th, tw = tex.shape[:2]
+            out.append((f, Quad(fc - right * hw + up * hh, right * (2 * hw / tw), -up * (2 * hh / th), tex)))
+        return out
+
+
+class ViewRenderer:
+    """Everything one camera needs to render frames: its still background, belt texture and noise."""
+
+    def __init__(self, scenario: Scenario, view: View, camera: CameraModel, light_dir: np.ndarray) -> None:
+        self.scenario, self.view, self.camera = scenario, view, camera
+        self.light_dir = light_dir
+        rng = np.random.default_rng([scenario.seed, 3, 0 if view is View.TOP else 1])
+        world_rng = np.random.default_rng([scenario.seed, 5])  # the same world for both cameras
+        gain, sigma, _ = LIGHT[scenario.scene.light]
+        k = camera.intrinsics
+        self.static_color = np.zeros((k.height, k.width, 3), np.uint8)
+        self.static_depth = np.full((k.height, k.width), np.inf, np.float32)
+        self.static_codes = np.zeros((k.height, k.width), np.uint16)
+        canvas = Canvas(camera, self.static_color, self.static_depth, self.static_codes)
+        for quad in _static_world(scenario, world_rng, gain):
+            canvas.draw(quad, CODE_STATIC)
+        half_w = scenario.belt.width_mm / 2
+        self._span = view_span_x_mm(scenario) + 600.0
+        belt_px_w = int(scenario.belt.width_mm / BELT_MM_PER_PX)
+        belt_px_l = int((BELT_PERIOD_MM + 2 * self._span) / BELT_MM_PER_PX)
+        period_px = int(BELT_PERIOD_MM / BELT_MM_PER_PX)
+        tex = textures.belt_texture(world_rng, belt_px_w, period_px, BELT_MM_PER_PX, scenario.scene.noise)
+        tex = np.concatenate([tex, tex[:, : belt_px_l - period_px]], axis=1)
+        self.belt_texture = np.clip(tex.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+        self._belt_y0 = half_w
+        # where the belt surface is seen (in front of the still world): draw it once with a blank texture
+        placeholder = Quad(np.array([-self._span, half_w, 0.0]), np.array([BELT_MM_PER_PX, 0, 0]),
+                           np.array([0, -BELT_MM_PER_PX, 0.0]), np.zeros((belt_px_w, belt_px_l, 3), np.uint8))
+        canvas.draw(placeholder, CODE_BELT)
+        self.static_depth[~np.isfinite(self.static_depth)] = 1e5  # nothing there: beyond the depth range
+        self.belt_mask = (self.static_codes == CODE_BELT).astype(np.uint8)
+        ys, xs = np.nonzero(self.belt_mask)
+        self.belt_roi = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1) if len(xs) else None
+        self.noise = NoiseBank(rng, k.height, k.width, sigma)
+        self.depth_model = DepthModel()
+        dist = float(np.linalg.norm(camera.centre_mm - np.array([camera.centre_mm[0], 0.0, 0.0])))
+        self._blur_px = int(round(scenario.belt.speed_mm_s * scenario.cameras.exposure_ms / 1000.0 * k.fx / dist))
+        near = max(dist - 450.0, 300.0)
+        dm = self.depth_model
+        self._band_px = int(round(k.fx * dm.baseline_mm * (1.0 / near - 1.0 / dist) * 0.5))
+
+    def _belt_quad(self, t_s: float) -> Quad:
+        shift = (self.scenario.belt.speed_mm_s * t_s) % BELT_PERIOD_MM
+        origin = np.array([-self._span - (BELT_PERIOD_MM - shift), self._belt_y0, 0.0])
+        return Quad(origin, np.array([BELT_MM_PER_PX, 0, 0]), np.array([0, -BELT_MM_PER_PX, 0.0]), self.belt_texture)
+
+    def render(self, index: int, t_s: float, parcels: list[tuple[Parcel, np.ndarray, ParcelLook]]):
+        """(colour BGR uint8, depth z16 mm uint16, code buffer) of frame `index` at time t_s."""
+        color = self.static_color.copy()
+        depth = self.static_depth.copy()
+        codes = self.static_codes.copy()
+        canvas = Canvas(self.camera, color, depth, codes)
+        self._draw_belt(canvas, t_s)
+        for centre_parcel in parcels:
+            self._draw_shadow(canvas, centre_parcel[0], centre_parcel[1])
+        for slot, (parcel, centre, look) in enumerate(parcels):
+            for f, quad in look.quads(parcel, centre, self.camera):
+                canvas.draw(quad, CODE_PARCEL0 + 6 * slot + f)
+        rng = np.random.default_rng([self.scenario.seed, 11, 0 if self.view is View.TOP else 1, index])
+        motion_blur(color, self._blur_px, self.static_color, codes)
+        self.noise.add_colour(color, rng)
+        depth_z16 = stereo_depth(depth, rng, self.noise, self.depth_model, self._band_px)
+        return color, depth_z16, codes
+
+    def _draw_belt(self, canvas: Canvas, t_s: float) -> None:
+        if self.belt_roi is None:
+            return
+        x0, y0, x1, y1 = self.belt_roi
+        quad = self._belt_quad(t_s)
+        shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], dtype=np.float64)
+        warped = cv2.warpPerspective(quad.texture, shift @ canvas.homography(quad), (x1 - x0, y1 - y0),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        cv2.copyTo(warped, self.belt_mask[y0:y1, x0:x1], canvas.color[y0:y1, x0:x1])
+
+    def _draw_shadow(self, canvas: Canvas, parcel: Parcel, centre: np.ndarray) -> None:
+        corners = parcel.corners(centre)
+        ld = self.light_dir
+        ground = corners[:, :2] - corners[:, 2:3] * (ld[:2] / ld[2])
+        hull = cv2.convexHull(ground.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+        uv = canvas.project_poly(np.column_stack([hull, np.zeros(len(hull))]))
+        if uv is None:
+            return
+        roi = canvas.roi_of(uv)
+        if roi is None:
+            return
+        x0, y0, x1, y1 = roi
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(mask, np.round((uv - (x0, y0)) * 16).astype(np.int32), 1, cv2.LINE_AA, 4)
+        mask &= self.belt_mask[y0:y1, x0:x1]
+        region = canvas.color[y0:y1, x0:x1]
+        _, _, ambient = LIGHT[self.scenario.scene.light]
+        darker = (region.astype(np.float32) * (0.35 + 0.65 * ambient)).astype(np.uint8)
+        cv2.copyTo(darker, mask, region)
+
+
+def _static_world(scenario: Scenario, rng: np.random.Generator, gain: float) -> list[Quad]:
+    """Floor, back wall, the conveyor's side frames and rails, and (with clutter) objects beside it."""
+    half_w = scenario.belt.width_mm / 2
+    length = 2 * view_span_x_mm(scenario) + 3000.0
+    wall = 4 * length
+
+    def tex(bgr, w_mm, h_mm, mm_px, grain=5.0, blotch=8.0):
+        t = textures.flat_texture(rng, max(4, int(h_mm / mm_px)), max(4, int(w_mm / mm_px)), bgr, grain, blotch)
+        return np.clip(t.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+
+    def plane(origin, u_dir, v_dir, w_mm, h_mm, bgr, mm_px, **kw) -> Quad:
+        t = tex(bgr, w_mm, h_mm, mm_px, **kw)
+        th, tw = t.shape[:2]
+        return Quad(np.asarray(origin, float), np.asarray(u_dir, float) * (w_mm / tw), np.asarray(v_dir, float) * (h_mm / th), t)
+
+    quads = [
+        plane((-wall / 2, 3000.0, FLOOR_Z_MM), (1, 0, 0), (0, -1, 0), wall, 4200.0, (118, 122, 120), 16.0, blotch=14.0),
+        plane((-wall / 2, 3000.0, 2600.0), (1, 0, 0), (0, 0, -1), wall, 2600.0 - FLOOR_Z_MM, (178, 182, 176), 16.0),
+    ]
+    for sgn in (-1.0, 1.0):
+        y_out = sgn * (half_w + 45.0)
+        quads.append(plane((-length / 2, y_out, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length, 320.0, (92, 98, 104), 6.0))
+        rail_lo, rail_hi = half_w + 10.0, half_w + 45.0
+        quads.append(plane((-length / 2, sgn * rail_hi, RAIL_HEIGHT_MM), (1, 0, 0), (0, -sgn, 0), length, rail_hi - rail_lo,
+                           (176, 178, 182), 4.0, grain=3.0))
+        quads.append(plane((-length / 2, sgn * rail_lo, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length, RAIL_HEIGHT_MM + 5.0,
+                           (150, 152, 156), 4.0, grain=3.0))
+    n_objects = {"clean": 0, "medium": 2, "hard": 6}[scenario.scene.noise]
+    for _ in range(n_objects):
+        size = rng.uniform(250, 650, 3)
+        sgn = 1.0 if rng.random() < 0.6 else -1.0
+        y = sgn * (half_w + 120 + size[1] / 2 + rng.uniform(0, 400))
+        centre = np.array([rng.uniform(-1200, 1200), y, FLOOR_Z_MM + size[2] / 2 + rng.uniform(0, 500)])
+        colour = str(rng.choice(["kraft", "white", "blue", "printed"]))
+        look_rng = np.random.default_rng(int(rng.integers(1 << 31)))
+        quads.extend(box_quads(centre, size, lambda w, h: np.clip(
+            textures.cardboard(look_rng, max(8, int(h / 3)), max(8, int(w / 3)), colour).astype(np.float32) * gain * 0.8,
+            0, 255).astype(np.uint8)))
+    return quads
+
+
+class FixedParcels:
+    """A parcel "stream" of given parcels only."""
+
+    def __init__(self, parcels: list[Parcel]) -> None:
+        self.parcels = list(parcels)
+
+    def parcels_near(self, t_s: float) -> list[Parcel]:
+        return list(self.parcels)
+
+
+class ConveyorSim:
+    """The simulated conveyor of one scenario: frames and truth of both cameras on simulated time."""
+
+    def __init__(self, scenario: Scenario, parcels: list[Parcel] | None = None) -> None:
+        """`parcels`: a fixed set of parcels (x0_mm = centre at t = 0) instead of the scenario's
+        stream, for tests and figures that need a parcel in a known pose."""
+        self.scenario = scenario
+        self.cameras = make_cameras(scenario)
+        ld = np.asarray(scenario.scene.light_dir, dtype=np.float64)
+        self.light_dir = ld / np.linalg.norm(ld)
+        self.stream = ParcelStream(scenario) if parcels is None else FixedParcels(parcels)
+        self._renderers: dict[View, ViewRenderer] = {}
+        self._looks: dict[int, ParcelLook] = {}
+
+    @property
+    def fps(self) -> float:
+        return self.scenario.cameras.fps
+
+    def renderer(self, view: View) -> ViewRenderer:
+        if view not in self._renderers:
+            self._renderers[view] = ViewRenderer(self.scenario, view, self.cameras[view], self.light_dir)
+        return self._renderers[view]
+
+    def parcels_at(self, t_s: float) -> list[tuple[Parcel, np.ndarray, ParcelLook]]:
+        speed = self.scenario.belt.speed_mm_s
+        near = self.stream.parcels_near(t_s)
+        ids = {p.id for p in near}
+        for pid in [pid for pid in self._looks if pid not in ids]:
+            del self._looks[pid]
+        out = []
+        for p in near:
+            if p.id not in self._looks:
+                self._looks[p.id] = ParcelLook(p, self.scenario, self.light_dir)
+            out.append((p, p.centre_at(t_s, speed), self._looks[p.id]))
+        return out
+
+    def render(self, view: View, index: int) -> tuple[Frame, FrameTruth]:
+        """Frame `index` of camera `view` and its ground truth."""
+        t = index / self.fps
+        parcels = self.parcels_at(t)
+        renderer = self.renderer(view)
+        color, depth, codes = renderer.render(index, t, parcels)
+        camera = self.cameras[view]
+        truths = []
+        for slot, (parcel, centre, look) in enumerate(parcels):
+            pt = parcel_view_truth(parcel, centre, view, camera, codes, slot, look.mark_places)
+            if pt is not None:
+                truths.append(pt)
+        frame = Frame(view=view, index=index, timestamp_s=t, color=color, depth_mm=depth, camera=camera)
+        return frame, FrameTruth(view, index, t, tuple(truths))

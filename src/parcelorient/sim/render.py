@@ -1,0 +1,204 @@
+"""A small z-buffered renderer of textured planar quads, made for the conveyor scene.
+
+Each quad is a texture laid on a plane; its image is the plane's homography (texture pixels ->
+image), so one cv2.warpPerspective per visible face draws it with exact perspective, and its depth
+comes from the plane equation (1/Z is affine in the pixel coordinates). The static world (floor,
+wall, conveyor frame, rails, objects beside the belt) is drawn once; each frame then copies it,
+lays the moving belt texture, casts parcel shadows on the belt, draws the parcels, blurs what moves
+during the exposure, and adds sensor and stereo-depth noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+
+CODE_STATIC = 0
+CODE_BELT = 1
+CODE_PARCEL0 = 2  # parcel slot k, face f -> CODE_PARCEL0 + 6 k + f
+NEAR_MM = 60.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Quad:
+    """A textured rectangle: texture pixel (s, t) lies at origin + s * axis_u + t * axis_v (mm)."""
+
+    origin: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+    texture: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class DepthModel:
+    """Stereo depth errors like a RealSense D4xx: RMS error growing with the square of distance
+    (sigma = z^2 * subpixel / (focal * baseline)), invalid bands left of near objects (the part one
+    imager cannot see), and the working range."""
+
+    baseline_mm: float = 50.0
+    focal_px: float = 640.0
+    subpixel: float = 0.08
+    min_mm: float = 280.0
+    max_mm: float = 6000.0
+    jump_mm: float = 40.0
+
+    def sigma_per_mm2(self) -> float:
+        return self.subpixel / (self.focal_px * self.baseline_mm)
+
+
+def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:
+    """Clip a convex polygon (N x 3, camera frame) to Z >= near (Sutherland-Hodgman, one plane)."""
+    out = []
+    n = len(pts)
+    for i in range(n):
+        a, b = pts[i], pts[(i + 1) % n]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            s = (near - a[2]) / (b[2] - a[2])
+            out.append(a + s * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+class Canvas:
+    """Colour, depth and code buffers of one frame being drawn, and the quad-drawing primitive."""
+
+    def __init__(self, camera: CameraModel, color: np.ndarray, depth: np.ndarray, codes: np.ndarray) -> None:
+        self.camera = camera
+        self.color, self.depth, self.codes = color, depth, codes
+        k = camera.intrinsics
+        self._xn = ((np.arange(k.width, dtype=np.float32) - k.cx) / k.fx)[None, :]
+        self._yn = ((np.arange(k.height, dtype=np.float32) - k.cy) / k.fy)[:, None]
+
+    def project_poly(self, pts_belt: np.ndarray) -> np.ndarray | None:
+        """Image polygon of a convex belt-frame polygon, clipped in front of the camera."""
+        cam = self.camera
+        pc = _clip_near(cam.to_camera(pts_belt), NEAR_MM)
+        if len(pc) < 3:
+            return None
+        k = cam.intrinsics
+        return np.stack([k.fx * pc[:, 0] / pc[:, 2] + k.cx, k.fy * pc[:, 1] / pc[:, 2] + k.cy], axis=1)
+
+    def roi_of(self, uv: np.ndarray) -> tuple[int, int, int, int] | None:
+        k = self.camera.intrinsics
+        x0, y0 = max(0, int(np.floor(uv[:, 0].min()))), max(0, int(np.floor(uv[:, 1].min())))
+        x1, y1 = min(k.width, int(np.ceil(uv[:, 0].max())) + 1), min(k.height, int(np.ceil(uv[:, 1].max())) + 1)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1, y1
+
+    def homography(self, quad: Quad) -> np.ndarray:
+        """3x3 map from the quad's texture pixels to image pixels."""
+        r, c = self.camera.rotation, self.camera.centre_mm
+        cols = np.stack([r @ quad.axis_u, r @ quad.axis_v, r @ (quad.origin - c)], axis=1)
+        return self.camera.intrinsics.matrix @ cols
+
+    def plane_depth(self, quad: Quad, roi: tuple[int, int, int, int]) -> np.ndarray:
+        """Depth along the optical axis of the quad's plane over an image ROI (float32)."""
+        r, c = self.camera.rotation, self.camera.centre_mm
+        n = r @ np.cross(quad.axis_u, quad.axis_v)
+        d = float(n @ (r @ (quad.origin - c)))
+        x0, y0, x1, y1 = roi
+        denom = np.float32(n[0]) * self._xn[:, x0:x1] + np.float32(n[1]) * self._yn[y0:y1] + np.float32(n[2])
+        with np.errstate(divide="ignore"):
+            return np.float32(d) / denom
+
+    def draw(self, quad: Quad, code: int) -> None:
+        h, w = quad.texture.shape[:2]
+        corners = np.array([quad.origin, quad.origin + w * quad.axis_u,
+                            quad.origin + w * quad.axis_u + h * quad.axis_v, quad.origin + h * quad.axis_v])
+        uv = self.project_poly(corners)
+        if uv is None:
+            return
+        roi = self.roi_of(uv)
+        if roi is None:
+            return
+        x0, y0, x1, y1 = roi
+        shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], dtype=np.float64)
+        warped = cv2.warpPerspective(quad.texture, shift @ self.homography(quad), (x1 - x0, y1 - y0),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(mask, np.round((uv - (x0, y0)) * 16).astype(np.int32), 255, cv2.LINE_8, 4)
+        z = self.plane_depth(quad, roi)
+        zroi = self.depth[y0:y1, x0:x1]
+        nearer = cv2.compare(z, zroi, cv2.CMP_LT)  # NaN/negative depths compare false or lie behind
+        cv2.bitwise_and(mask, nearer, dst=mask)
+        cv2.bitwise_and(mask, cv2.compare(z, 0.0, cv2.CMP_GT), dst=mask)
+        cv2.copyTo(warped, mask, self.color[y0:y1, x0:x1])
+        cv2.copyTo(z, mask, zroi)
+        self.codes[y0:y1, x0:x1][mask > 0] = code
+
+
+def box_quads(centre: np.ndarray, size: np.ndarray, texture_for) -> list[Quad]:
+    """The six faces of an axis-aligned box as quads (texture_for(face_w_mm, face_h_mm) -> image)."""
+    quads = []
+    half = np.asarray(size, dtype=np.float64) / 2
+    ex, ey, ez = np.eye(3)
+    for n, up in ((ex, ez), (-ex, ez), (ey, ez), (-ey, ez), (ez, ey), (-ez, ey)):
+        right = np.cross(up, n)
+        hw, hh = float(np.abs(right) @ half), float(np.abs(up) @ half)
+        tex = texture_for(2 * hw, 2 * hh)
+        th, tw = tex.shape[:2]
+        fc = centre + n * half
+        quads.append(Quad(fc - right * hw + up * hh, right * (2 * hw / tw), -up * (2 * hh / th), tex))
+    return quads
+
+
+class NoiseBank:
+    """Pre-drawn noise images, read through random windows, so each frame's noise costs two adds."""
+
+    PAD = 32
+
+    def __init__(self, rng: np.random.Generator, height: int, width: int, sigma: float, count: int = 3) -> None:
+        shape = (height + self.PAD, width + self.PAD)
+        self.h, self.w = height, width
+        self._colour = []
+        for _ in range(count):
+            n = rng.normal(0.0, sigma, shape + (3,)).astype(np.float32)
+            self._colour.append((np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8)))
+        self._unit = [rng.standard_normal(shape).astype(np.float32) for _ in range(count)]
+
+    def _window(self, rng: np.random.Generator) -> tuple[int, int, int]:
+        return int(rng.integers(len(self._unit))), int(rng.integers(self.PAD)), int(rng.integers(self.PAD))
+
+    def add_colour(self, img: np.ndarray, rng: np.random.Generator) -> None:
+        k, dy, dx = self._window(rng)
+        pos, neg = self._colour[k]
+        cv2.add(img, pos[dy:dy + self.h, dx:dx + self.w], dst=img)
+        cv2.subtract(img, neg[dy:dy + self.h, dx:dx + self.w], dst=img)
+
+    def unit(self, rng: np.random.Generator) -> np.ndarray:
+        k, dy, dx = self._window(rng)
+        return self._unit[k][dy:dy + self.h, dx:dx + self.w]
+
+
+def motion_blur(img: np.ndarray, length_px: int, static_img: np.ndarray, codes: np.ndarray) -> None:
+    """Blur along the image rows (the belt's running direction in both cameras) by the distance
+    the belt moves during the exposure, then restore the still background."""
+    if length_px < 2:
+        return
+    blurred = cv2.blur(img, (length_px, 1))
+    still = cv2.compare(codes, CODE_STATIC, cv2.CMP_EQ)
+    cv2.copyTo(static_img, still, blurred)
+    img[...] = blurred
+
+
+def stereo_depth(z: np.ndarray, rng: np.random.Generator, bank: NoiseBank, model: DepthModel,
+                 band_px: int) -> np.ndarray:
+    """Turn exact depth (float32 mm) into a RealSense-like z16 image (uint16 mm, 0 = no data)."""
+    sigma = cv2.multiply(z, z, scale=model.sigma_per_mm2())
+    noisy = cv2.add(z, cv2.multiply(sigma, bank.unit(rng)))
+    invalid = cv2.bitwise_not(cv2.inRange(z, model.min_mm, model.max_mm))
+    if band_px >= 2:
+        # the left imager's view is the reference: just left of a nearer surface it sees the far one
+        # the right imager cannot, so the matcher gives up there.
+        kernel = np.ones((1, band_px), np.uint8)
+        nearest_right = cv2.erode(z, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+        cv2.bitwise_or(invalid, cv2.compare(cv2.subtract(z, nearest_right), model.jump_mm, cv2.CMP_GT), dst=invalid)
+    noisy[invalid > 0] = 0
+    return noisy.astype(np.uint16)  # values lie in [0, max_mm + noise]: no overflow; truncation = z16 quantisation

@@ -1,0 +1,246 @@
+"""Scenario files: the thesis's test parameters (Tables 6.2 and 6.3) as small TOML files.
+
+A scenario may name a `base` scenario file (relative to itself) whose keys it overrides, so each
+test file states only the parameter it varies. Every key, its unit and default is documented here
+and in the README.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+SIZE_CLASSES_MM: dict[str, tuple[float, float, float]] = {
+    # length x width x height (height = the parcel's "this way up" axis); thesis Table 4.1 gives
+    # three classes without figures: these are common small / medium / large shipping cartons.
+    "small": (250.0, 180.0, 120.0),
+    "medium": (400.0, 300.0, 250.0),
+    "large": (600.0, 400.0, 400.0),
+}
+SPACING_MM: dict[str, float] = {"attached": 0.0, "short": 50.0, "medium": 200.0, "long": 500.0}
+SPEEDS_MM_S: dict[str, float] = {"slow": 300.0, "normal": 1000.0, "high": 2000.0}
+COLOURS = ("kraft", "white", "black", "blue", "printed")
+ORIENTATIONS = ("vertical", "horizontal", "z-horizontal")
+MARKS = ("none", "two", "four")
+LIGHTS = ("dim", "normal", "bright")
+NOISES = ("clean", "medium", "hard")
+
+BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, unreadable or holds a bad value; the message names the key."""
+
+
+def _one_of(key: str, value: Any, allowed) -> None:
+    if value not in allowed:
+        raise ScenarioError(f"{key} = {value!r} is not one of {', '.join(map(str, allowed))}")
+
+
+def _positive(key: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or value <= 0:
+        raise ScenarioError(f"{key} = {value!r} must be a positive number")
+
+
+@dataclass(frozen=True, slots=True)
+class BeltSpec:
+    """speed_mm_s: belt speed (slow 300, normal 1000, high 2000); width_mm: usable belt width."""
+
+    speed_mm_s: float = 1000.0
+    width_mm: float = 700.0
+
+    def __post_init__(self) -> None:
+        _positive("belt.speed_mm_s", self.speed_mm_s)
+        _positive("belt.width_mm", self.width_mm)
+
+
+@dataclass(frozen=True, slots=True)
+class RigSpec:
+    """Where the two cameras are (belt frame, mm) and what they are like.
+
+    top_height_mm: top camera above the belt surface, looking straight down at x = 0.
+    side_distance_mm: side camera from the belt's centreline, on its right (-y) side.
+    side_height_mm: side camera above the belt; side_target_height_mm: where it aims, above the belt.
+    side_offset_x_mm: side camera's position along the belt relative to the top camera.
+    hfov_deg, width, height, fps: both colour streams (RealSense D435-like defaults).
+    exposure_ms: shutter time (sets motion blur).
+    """
+
+    top_height_mm: float = 1200.0
+    side_distance_mm: float = 1300.0
+    side_height_mm: float = 450.0
+    side_target_height_mm: float = 120.0
+    side_offset_x_mm: float = 0.0
+    hfov_deg: float = 69.0
+    width: int = 1280
+    height: int = 720
+    fps: float = 30.0
+    exposure_ms: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("top_height_mm", "side_distance_mm", "hfov_deg", "width", "height", "fps", "exposure_ms"):
+            _positive(f"cameras.{name}", getattr(self, name))
+        if self.hfov_deg >= 170:
+            raise ScenarioError(f"cameras.hfov_deg = {self.hfov_deg} must be below 170")
+
+
+@dataclass(frozen=True, slots=True)
+class ParcelSpec:
+    """The parcel stream.
+
+    sizes / colours / orientations: each parcel draws one of the listed values.
+    marks: faces printed with the ISO 780 mark: "none", "two" (two opposing side faces) or "four".
+    unmarked_fraction: share of parcels with no mark at all, whatever `marks` says.
+    count_in_view: parcels travelling together as one group (1 to 10), so that many are in view.
+    spacing: gap between parcels of a group: attached 0, short 50, medium 200, long 500 mm.
+    yaw_deg: [min, max] of the parcel's turn on the belt; the default is any yaw.
+    lateral_jitter_mm: random shift across the belt.
+    """
+
+    sizes: tuple[str, ...] = ("medium",)
+    colours: tuple[str, ...] = ("kraft",)
+    orientations: tuple[str, ...] = ORIENTATIONS
+    marks: str = "two"
+    unmarked_fraction: float = 0.0
+    count_in_view: int = 1
+    spacing: str = "long"
+    yaw_deg: tuple[float, float] = (0.0, 360.0)
+    lateral_jitter_mm: float = 60.0
+
+    def __post_init__(self) -> None:
+        for key, values, allowed in (("sizes", self.sizes, SIZE_CLASSES_MM), ("colours", self.colours, COLOURS),
+                                     ("orientations", self.orientations, ORIENTATIONS)):
+            if not values:
+                raise ScenarioError(f"parcels.{key} must list at least one value")
+            for v in values:
+                _one_of(f"parcels.{key}", v, tuple(allowed))
+        _one_of("parcels.marks", self.marks, MARKS)
+        _one_of("parcels.spacing", self.spacing, tuple(SPACING_MM))
+        if not 0.0 <= self.unmarked_fraction <= 1.0:
+            raise ScenarioError(f"parcels.unmarked_fraction = {self.unmarked_fraction} must be in [0, 1]")
+        if not 1 <= self.count_in_view <= 10:
+            raise ScenarioError(f"parcels.count_in_view = {self.count_in_view} must be 1 to 10")
+        if len(self.yaw_deg) != 2 or self.yaw_deg[0] > self.yaw_deg[1]:
+            raise ScenarioError(f"parcels.yaw_deg = {self.yaw_deg} must be [min, max]")
+
+
+@dataclass(frozen=True, slots=True)
+class SceneSpec:
+    """light: dim / normal / bright; noise: clutter level clean / medium / hard (stickers, stains,
+    loose paper on the belt, objects beside it); light_dir: direction towards the light (belt frame)."""
+
+    light: str = "normal"
+    noise: str = "clean"
+    light_dir: tuple[float, float, float] = (-0.35, -0.45, 1.0)
+
+    def __post_init__(self) -> None:
+        _one_of("scene.light", self.light, LIGHTS)
+        _one_of("scene.noise", self.noise, NOISES)
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One simulated run. duration_s: default length of a run on it (0 = endless)."""
+
+    name: str = "default"
+    seed: int = 1
+    duration_s: float = 0.0
+    belt: BeltSpec = field(default_factory=BeltSpec)
+    cameras: RigSpec = field(default_factory=RigSpec)
+    parcels: ParcelSpec = field(default_factory=ParcelSpec)
+    scene: SceneSpec = field(default_factory=SceneSpec)
+
+    def with_seed(self, seed: int) -> Scenario:
+        return replace(self, seed=seed)
+
+
+_SECTIONS = {"belt": BeltSpec, "cameras": RigSpec, "parcels": ParcelSpec, "scene": SceneSpec}
+_NAMED_VALUES = {("belt", "speed_mm_s"): SPEEDS_MM_S}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    if path in seen:
+        raise ScenarioError(f"scenario {path} includes itself through 'base'")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {path} not found; see {BUILTIN_DIR} for examples") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"cannot read scenario file {path}: {e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"scenario file {path} is not valid TOML: {e}") from None
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    return _merge(_read_toml((path.parent / base).resolve(), seen + (path,)), data)
+
+
+def _section(name: str, cls, values: dict):
+    if not isinstance(values, dict):
+        raise ScenarioError(f"[{name}] must be a table")
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        if key not in known:
+            raise ScenarioError(f"unknown key {name}.{key}; known: {', '.join(known)}")
+        named = _NAMED_VALUES.get((name, key))
+        if named and isinstance(value, str):
+            if value not in named:
+                raise ScenarioError(f"{name}.{key} = {value!r} is not a number or one of {', '.join(named)}")
+            value = named[value]
+        if isinstance(value, list):
+            value = tuple(value)
+        if isinstance(value, str) and isinstance(getattr(cls(), key), tuple) and key != "yaw_deg":
+            value = (value,)
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as e:
+        raise ScenarioError(f"[{name}]: {e}") from None
+
+
+def scenario_from_dict(data: dict, default_name: str = "scenario") -> Scenario:
+    """Build a Scenario from parsed TOML, checking every key and value."""
+    data = dict(data)
+    top = {}
+    for key in ("name", "seed", "duration_s"):
+        if key in data:
+            top[key] = data.pop(key)
+    if "seed" in top and not isinstance(top["seed"], int):
+        raise ScenarioError(f"seed = {top['seed']!r} must be an integer")
+    if "duration_s" in top and (not isinstance(top["duration_s"], (int, float)) or top["duration_s"] < 0):
+        raise ScenarioError(f"duration_s = {top['duration_s']!r} must be a number >= 0")
+    sections = {}
+    for key, value in data.items():
+        if key not in _SECTIONS:
+            raise ScenarioError(f"unknown section [{key}]; known: name, seed, duration_s, {', '.join(_SECTIONS)}")
+        sections[key] = _section(key, _SECTIONS[key], value)
+    return Scenario(name=top.get("name", default_name), seed=top.get("seed", 1),
+                    duration_s=float(top.get("duration_s", 0.0)), **sections)
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given, or the name of a built-in scenario ("default", "lab/light_bright")."""
+    p = Path(name_or_path)
+    if p.exists():
+        return p.resolve()
+    builtin = BUILTIN_DIR / (str(name_or_path) if str(name_or_path).endswith(".toml") else f"{name_or_path}.toml")
+    if builtin.exists():
+        return builtin
+    raise ScenarioError(f"scenario {name_or_path} not found: give a path to a .toml file or a built-in name "
+                        f"(e.g. 'default', 'lab/light_bright'; see {BUILTIN_DIR})")
+
+
+def load_scenario(name_or_path: str | Path = "default") -> Scenario:
+    """Read a scenario file (following its `base` chain) into a validated Scenario."""
+    path = resolve_scenario_path(name_or_path)
+    return scenario_from_dict(_read_toml(path), default_name=path.stem)

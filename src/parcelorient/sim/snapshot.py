@@ -1,0 +1,58 @@
+"""`parcelorient sim snapshot`: one frame of both cameras to files a person can look at."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import Scenario
+from parcelorient.types import View
+
+
+def depth_image(depth_mm: np.ndarray, near_mm: float = 500.0, far_mm: float = 2500.0) -> np.ndarray:
+    """A colour picture of a z16 depth image: near is red, far is blue, no data is black."""
+    scaled = np.clip((far_mm - depth_mm.astype(np.float32)) / (far_mm - near_mm) * 255.0, 0, 255).astype(np.uint8)
+    img = cv2.applyColorMap(scaled, cv2.COLORMAP_JET)
+    img[depth_mm == 0] = 0
+    return img
+
+
+def write_snapshot(scenario: Scenario, out_dir: Path, frame_index: int, annotate_with=None) -> list[Path]:
+    """Write <view>.png, <view>_depth.png, <view>_depth_mm.png (16-bit) and truth.json for both
+    cameras; with `annotate_with` (a config), also <view>_annotated.png from that pipeline."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sim = ConveyorSim(scenario)
+    written = []
+    truth = {"scenario": scenario.name, "seed": scenario.seed, "frame": frame_index, "views": {}}
+    for view in View:
+        frame, ft = sim.render(view, frame_index)
+        paths = {"color": out_dir / f"{view.value}.png", "depth": out_dir / f"{view.value}_depth.png",
+                 "depth_mm": out_dir / f"{view.value}_depth_mm.png"}
+        cv2.imwrite(str(paths["color"]), frame.color)
+        cv2.imwrite(str(paths["depth"]), depth_image(frame.depth_mm))
+        cv2.imwrite(str(paths["depth_mm"]), frame.depth_mm)
+        written.extend(paths.values())
+        cam = frame.camera
+        truth["views"][view.value] = {
+            "camera": {"intrinsics": {"width": cam.intrinsics.width, "height": cam.intrinsics.height, "fx": cam.intrinsics.fx,
+                                      "fy": cam.intrinsics.fy, "cx": cam.intrinsics.cx, "cy": cam.intrinsics.cy},
+                       "rotation": cam.rotation.tolist(), "centre_mm": cam.centre_mm.tolist()},
+            **ft.to_dict(),
+        }
+        if annotate_with is not None:
+            from parcelorient.annotate import annotate
+            from parcelorient.observe import CameraStage
+
+            stage = CameraStage.from_config(annotate_with, annotate_with.cameras[view])
+            obs, _ = stage.process(frame)
+            p = out_dir / f"{view.value}_annotated.png"
+            cv2.imwrite(str(p), annotate(frame.color, obs))
+            written.append(p)
+    p = out_dir / "truth.json"
+    p.write_text(json.dumps(truth, indent=1))
+    written.append(p)
+    return written

@@ -1,0 +1,187 @@
+"""Exact ground truth of every simulated frame: per parcel and camera, what is really there.
+
+Truth per camera follows the same rules the pipeline is judged by:
+    arrow on TOP   (top camera): a marked face is the parcel's top face and the mark is in view.
+    arrow on SIDE  (side camera): a marked side face is turned to the camera (at most ~70 degrees
+                   off) and the mark's centre is in view, not hidden by another parcel.
+    arrow direction: where the mark's arrows point in that camera's image, nearest of the four.
+    orientation type: the thesis's rule (4.3.12.2) on the two cameras' true arrows.
+    rotation angle: the long edge of the top face, convention of types.ParcelObservation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+from parcelorient.decide import orientation_type
+from parcelorient.sim.render import CODE_PARCEL0
+from parcelorient.sim.scene import FACE_NAMES, Parcel
+from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
+
+MIN_MARK_COS = 0.34  # a mark seen more than ~70 degrees off its face normal is not legible
+MIN_MARK_PX = 14.0
+
+
+@dataclass(frozen=True, slots=True)
+class ParcelViewTruth:
+    """One parcel as one camera sees it in one frame."""
+
+    parcel_id: int
+    size_mm: tuple[float, float, float]
+    size_class: str
+    colour: str
+    centre_mm: tuple[float, float, float]
+    rotation: tuple[tuple[float, ...], ...]
+    yaw_deg: float
+    rotate_angle_deg: float
+    angle_symmetry_deg: float
+    box_xyxy: tuple[int, int, int, int] | None
+    visible_fraction: float
+    top_face_uv: tuple[tuple[float, float], ...]
+    visible_faces: tuple[str, ...]
+    arrow_position: ArrowPosition
+    arrow_direction: ArrowDirection
+    marked_faces: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        return {
+            "id": self.parcel_id, "size_mm": list(self.size_mm), "size_class": self.size_class,
+            "colour": self.colour, "centre_mm": list(self.centre_mm),
+            "rotation": [list(r) for r in self.rotation], "yaw_deg": self.yaw_deg,
+            "rotate_angle_deg": self.rotate_angle_deg, "angle_symmetry_deg": self.angle_symmetry_deg,
+            "box_xyxy": list(self.box_xyxy) if self.box_xyxy else None,
+            "visible_fraction": self.visible_fraction,
+            "top_face_uv": [list(p) for p in self.top_face_uv], "visible_faces": list(self.visible_faces),
+            "arrow_position": self.arrow_position.value, "arrow_direction": self.arrow_direction.value,
+            "marked_faces": list(self.marked_faces),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class FrameTruth:
+    view: View
+    index: int
+    timestamp_s: float
+    parcels: tuple[ParcelViewTruth, ...]
+
+    def to_dict(self) -> dict:
+        return {"view": self.view.value, "index": self.index, "timestamp_s": self.timestamp_s,
+                "parcels": [p.to_dict() for p in self.parcels]}
+
+    def by_id(self) -> dict[int, ParcelViewTruth]:
+        return {p.parcel_id: p for p in self.parcels}
+
+
+def rotate_angle(parcel: Parcel) -> tuple[float, float]:
+    """(angle in [0, 180), symmetry) of the parcel's top face long edge, seen from above."""
+    top = parcel.top_face
+    _, right, up, hw, hh = parcel.face_in_belt(top)
+    edge = right if hw >= hh else up
+    symmetry = 90.0 if abs(hw - hh) < 1e-6 else 180.0
+    return math.degrees(math.atan2(edge[1], edge[0])) % 180.0 % 180.0, symmetry
+
+
+def mark_centre(parcel: Parcel, face: str, centre: np.ndarray, mark_uv_frac: tuple[float, float]) -> np.ndarray:
+    """Belt-frame centre of the mark printed on `face`, from its place in the face texture (fractions)."""
+    n, right, up, hw, hh = parcel.face_in_belt(face)
+    fc = parcel.face_centre(face, centre)
+    fu, fv = mark_uv_frac
+    return fc + right * (2 * fu - 1) * hw + up * (1 - 2 * fv) * hh
+
+
+def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
+                slot: int, mark_places: dict[str, tuple[float, float, float]]) -> tuple[ArrowPosition, ArrowDirection]:
+    """The mark this camera can really read on the parcel, by the rules in the module docstring."""
+    top = parcel.top_face
+    k = camera.intrinsics
+    best: tuple[float, ArrowDirection] | None = None
+    for face in parcel.marked_faces:
+        is_top = face == top
+        if (view is View.TOP) != is_top:
+            continue
+        n = parcel.face_in_belt(face)[0]
+        fu, fv, side_frac = mark_places[face]
+        m = mark_centre(parcel, face, centre, (fu, fv))
+        to_cam = camera.centre_mm - m
+        dist = float(np.linalg.norm(to_cam))
+        cos = float(n @ to_cam) / dist
+        if cos < MIN_MARK_COS:
+            continue
+        size_mm = side_frac * min(parcel.face_in_belt(face)[3] * 2, parcel.face_in_belt(face)[4] * 2)
+        if size_mm * k.fx / dist * math.sqrt(cos) < MIN_MARK_PX:
+            continue
+        uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
+        u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
+        if not (0 <= u < k.width and 0 <= v < k.height):
+            continue
+        if codes[v, u] != CODE_PARCEL0 + 6 * slot + FACE_NAMES.index(face):
+            continue
+        d = uv[1] - uv[0]
+        direction = ArrowDirection.from_image_vector(float(d[0]), float(d[1]))
+        if best is None or cos > best[0]:
+            best = (cos, direction)
+    if best is None:
+        return ArrowPosition.NONE, ArrowDirection.NONE
+    return (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE), best[1]
+
+
+def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
+                      slot: int, mark_places: dict[str, tuple[float, float, float]]) -> ParcelViewTruth | None:
+    """Truth of one parcel in one rendered frame, or None when none of it is in view."""
+    corners = parcel.corners(centre)
+    uv, z = camera.project(corners)
+    if np.any(z <= 0):
+        return None
+    k = camera.intrinsics
+    x0, y0 = max(0, int(np.floor(uv[:, 0].min()))), max(0, int(np.floor(uv[:, 1].min())))
+    x1, y1 = min(k.width, int(np.ceil(uv[:, 0].max())) + 1), min(k.height, int(np.ceil(uv[:, 1].max())) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    roi = codes[y0:y1, x0:x1]
+    first = CODE_PARCEL0 + 6 * slot
+    mine = cv2.inRange(roi, first, first + 5)
+    count = cv2.countNonZero(mine)
+    if count == 0:
+        return None
+    bx, by, bw, bh = cv2.boundingRect(mine)
+    box = (bx + x0, by + y0, bx + bw + x0, by + bh + y0)
+    visible = tuple(face for f, face in enumerate(FACE_NAMES)
+                    if parcel.face_in_belt(face)[0] @ (camera.centre_mm - parcel.face_centre(face, centre)) > 0
+                    and cv2.countNonZero(cv2.compare(roi, first + f, cv2.CMP_EQ)) > 0)
+    projected = 0.0
+    for f, face in enumerate(FACE_NAMES):
+        n, right, up, hw, hh = parcel.face_in_belt(face)
+        fc = parcel.face_centre(face, centre)
+        if n @ (camera.centre_mm - fc) <= 0:
+            continue
+        quad = np.array([fc - right * hw + up * hh, fc + right * hw + up * hh, fc + right * hw - up * hh, fc - right * hw - up * hh])
+        q, _ = camera.project(quad)
+        projected += 0.5 * abs(float(np.dot(q[:, 0], np.roll(q[:, 1], 1)) - np.dot(q[:, 1], np.roll(q[:, 0], 1))))
+    top = parcel.top_face
+    n, right, up, hw, hh = parcel.face_in_belt(top)
+    fc = parcel.face_centre(top, centre)
+    top_uv, _ = camera.project(np.array([fc - right * hw + up * hh, fc + right * hw + up * hh,
+                                         fc + right * hw - up * hh, fc - right * hw - up * hh]))
+    angle, symmetry = rotate_angle(parcel)
+    position, direction = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places)
+    return ParcelViewTruth(
+        parcel_id=parcel.id, size_mm=parcel.size_mm, size_class=parcel.size_class, colour=parcel.colour,
+        centre_mm=tuple(float(c) for c in centre), rotation=tuple(tuple(float(x) for x in r) for r in parcel.rotation),
+        yaw_deg=parcel.yaw_deg, rotate_angle_deg=round(angle, 4), angle_symmetry_deg=symmetry,
+        box_xyxy=box, visible_fraction=round(min(1.0, count / max(projected, 1.0)), 4),
+        top_face_uv=tuple((round(float(a), 2), round(float(b), 2)) for a, b in top_uv),
+        visible_faces=visible, arrow_position=position, arrow_direction=direction,
+        marked_faces=parcel.marked_faces,
+    )
+
+
+def true_orientation(top: ParcelViewTruth | None, side: ParcelViewTruth | None) -> OrientationType:
+    """The thesis's decision rule applied to the two cameras' true arrows for one parcel."""
+    top_arrow = (top.arrow_position, top.arrow_direction) if top else (ArrowPosition.NONE, ArrowDirection.NONE)
+    side_arrow = (side.arrow_position, side.arrow_direction) if side else (ArrowPosition.NONE, ArrowDirection.NONE)
+    return orientation_type(top_arrow, side_arrow)[0]

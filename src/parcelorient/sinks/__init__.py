@@ -1,0 +1,1 @@
+"""Where decisions go: the CSV history, and later the dashboard and messaging."""

@@ -1,0 +1,91 @@
+"""The CSV history of thesis Table 4.3 / Figure 4.9: one row per box per merged pair of frames.
+
+Exactly these columns, in this order. The file is created with its header when missing (or
+empty) and appended to otherwise; every row is flushed as it is written, so a crash or a power cut
+loses at most the row being written. A file whose header differs is refused, never overwritten.
+
+Formats: rotate_angle in degrees with one decimal ("81.0"); arrow_position Top/Side/None;
+arrow_direction Left/Right/Up/Down/None; orientation_type e.g. "Vertical-Right" or "None";
+confidences as percentages with two decimals ("93.12%"), empty when that camera did not see the
+box; angle_type Acute/Right/Obtuse/Straight/None; data_write_time local ISO 8601 date and time
+with microseconds. A value that could not be measured is left empty.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+import os
+from pathlib import Path
+
+from parcelorient.types import Decision
+
+COLUMNS = ("box_number", "rotate_angle", "arrow_position", "arrow_direction", "orientation_type",
+           "box_detect_confidence_top_cam", "box_detect_confidence_side_cam", "total_boxes", "angle_type",
+           "data_write_time")
+
+
+class HistoryError(RuntimeError):
+    """The history file cannot be used; the message says what to do."""
+
+
+def _pct(x: float | None) -> str:
+    return "" if x is None else f"{x * 100:.2f}%"
+
+
+def decision_row(d: Decision, now: dt.datetime | None = None) -> list[str]:
+    stamp = d.write_time or (now or dt.datetime.now()).isoformat(timespec="microseconds")
+    return [str(d.box_number), "" if d.rotate_angle_deg is None else f"{d.rotate_angle_deg:.1f}",
+            d.arrow_position.value, d.arrow_direction.value, d.orientation_type.value,
+            _pct(d.confidence_top), _pct(d.confidence_side), str(d.total_boxes), d.angle_type.value, stamp]
+
+
+class HistoryCsv:
+    """Appends decisions to the history file (see module docstring)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.rows = 0
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fresh = not self.path.exists() or self.path.stat().st_size == 0
+            if not fresh:
+                self._check_header()
+            self._file = open(self.path, "a", newline="", encoding="utf-8")
+        except OSError as e:
+            raise HistoryError(f"cannot open history file {self.path}: {e.strerror or e}; choose another with --history") from None
+        self._writer = csv.writer(self._file)
+        if fresh:
+            self._writer.writerow(COLUMNS)
+            self._flush()
+
+    def _check_header(self) -> None:
+        with open(self.path, "rb") as f:
+            first = f.readline().decode("utf-8", errors="replace")
+            f.seek(-1, os.SEEK_END)
+            last = f.read(1)
+        header = next(csv.reader(io.StringIO(first)), [])
+        if tuple(header) != COLUMNS:
+            raise HistoryError(f"{self.path} is not a parcelorient history (its header is {','.join(header)[:80]!r}); "
+                               "move it away or choose another file with --history")
+        if last not in (b"\n", b"\r"):
+            raise HistoryError(f"{self.path} ends in the middle of a row; repair or move it before appending")
+
+    def _flush(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def write(self, decisions: list[Decision]) -> None:
+        if not decisions:
+            return
+        now = dt.datetime.now()
+        for d in decisions:
+            self._writer.writerow(decision_row(d, now))
+        self.rows += len(decisions)
+        self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._flush()
+            self._file.close()

@@ -1,0 +1,1 @@
+"""Frame sources: the simulated conveyor, RealSense cameras and recordings, behind one protocol."""

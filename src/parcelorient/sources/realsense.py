@@ -1,0 +1,340 @@
+"""Intel RealSense cameras and their recordings as frame sources (pyrealsense2, imported lazily).
+
+One read path serves a live camera, a recording (.bag, or .db3 as SDK 2.59 writes them) and
+frames pushed through an `rs.software_device`: wait for a frameset, align depth to colour, convert.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel, Intrinsics
+from parcelorient.sources.base import SourceBase, SourceError
+from parcelorient.types import Frame, View
+
+log = logging.getLogger(__name__)
+
+NO_CAMERA = "no RealSense camera connected; plug in two cameras or use --source sim / --top PATH --side PATH"
+FRAME_TIMEOUT_S = 5.0  # a live camera that sends nothing for this long is treated as lost
+_POLL_MS = 100  # how long one wait for a frameset lasts before the end of a recording is checked
+
+_COLOR_TO_BGR = {"bgr8": None, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
+
+
+def _import_rs() -> ModuleType:
+    """pyrealsense2, or a SourceError saying what to install."""
+    try:
+        import pyrealsense2 as rs
+    except ModuleNotFoundError as e:
+        if e.name != "pyrealsense2":
+            raise SourceError(f"pyrealsense2 cannot be imported: {e}") from e
+        raise SourceError(
+            "pyrealsense2 is not installed; install the 'realsense' extra: pip install 'parcelorient[realsense]'"
+        ) from e
+    except ImportError as e:
+        if "libusb" in str(e):
+            raise SourceError(f"pyrealsense2 needs libusb ({e}); install it: apt-get install libusb-1.0-0") from e
+        raise SourceError(f"pyrealsense2 cannot be imported: {e}") from e
+    return rs
+
+
+@dataclass(frozen=True, slots=True)
+class CameraInfo:
+    """A connected RealSense device as the SDK describes it."""
+
+    name: str
+    serial: str
+    firmware: str
+    usb: str
+
+
+def list_cameras() -> list[CameraInfo]:
+    """The RealSense devices connected now, in the SDK's order."""
+    rs = _import_rs()
+    try:
+        devices = rs.context().query_devices()
+        return [_camera_info(rs, d) for d in devices]
+    except RuntimeError as e:
+        raise SourceError(f"cannot list RealSense cameras: {e}") from e
+
+
+def _camera_info(rs: ModuleType, device: Any) -> CameraInfo:
+    def info(key: Any) -> str:
+        return device.get_info(key) if device.supports(key) else ""
+
+    ci = rs.camera_info
+    return CameraInfo(info(ci.name), info(ci.serial_number), info(ci.firmware_version), info(ci.usb_type_descriptor))
+
+
+def select_serials(wanted: tuple[str | None, str | None]) -> tuple[str, str]:
+    """(top, side) serials: the ones named, the rest filled with the first connected cameras in order.
+
+    The thesis (4.3.1) uses the serial numbers of the first two cameras found.
+    """
+    connected = [c.serial for c in list_cameras()]
+    if not connected:
+        raise SourceError(NO_CAMERA)
+    named = [w or None for w in wanted]
+    for serial in named:
+        if serial is not None and serial not in connected:
+            raise SourceError(f"RealSense camera {serial} is not connected; connected: {', '.join(connected)}")
+    if named[0] is not None and named[0] == named[1]:
+        raise SourceError(f"top and side must be two different cameras, both are {named[0]}")
+    spare = iter(s for s in connected if s not in named)
+    chosen = [serial if serial is not None else next(spare, None) for serial in named]
+    if None in chosen:
+        raise SourceError(
+            f"the top and side views need two RealSense cameras, only {', '.join(connected)} is connected; "
+            "plug in a second one or use --source sim / --top PATH --side PATH"
+        )
+    return chosen[0], chosen[1]
+
+
+def intrinsics_of(video_profile: Any) -> Intrinsics:
+    """The pinhole intrinsics of an SDK video stream profile (its lens distortion is not kept)."""
+    k = video_profile.as_video_stream_profile().get_intrinsics()
+    return Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
+
+
+def depth_to_mm(raw: np.ndarray, depth_scale_m: float) -> np.ndarray:
+    """z16 depth units as uint16 millimetres (0 stays 0 = no data; beyond 65535 mm is clipped)."""
+    scale = depth_scale_m * 1000.0
+    if abs(scale - 1.0) < 1e-6:
+        return raw.astype(np.uint16, copy=True)
+    mm = np.rint(raw.astype(np.float32) * np.float32(scale))
+    return np.clip(mm, 0, np.iinfo(np.uint16).max).astype(np.uint16)
+
+
+def frameset_to_frame(
+    frameset: Any, view: View, index: int, timestamp_s: float, camera: CameraModel | None = None
+) -> Frame:
+    """A Frame from an SDK frameset whose depth is already aligned to its colour (copies the pixels)."""
+    color_frame, depth_frame = frameset.get_color_frame(), frameset.get_depth_frame()
+    if not color_frame or not depth_frame:
+        raise SourceError("a RealSense frameset lacks colour or depth; enable both streams")
+    fmt = color_frame.profile.format().name
+    if fmt not in _COLOR_TO_BGR:
+        raise SourceError(f"RealSense colour format {fmt} is not supported; record colour as bgr8 or rgb8")
+    color = np.asanyarray(color_frame.get_data())
+    code = _COLOR_TO_BGR[fmt]
+    color = color.copy() if code is None else cv2.cvtColor(color, code)
+    depth_mm = depth_to_mm(np.asanyarray(depth_frame.get_data()), depth_frame.get_units())
+    return Frame(view, index, timestamp_s, color, depth_mm, camera)
+
+
+class FrameWaiter(Protocol):
+    """What frames are read from: an rs.pipeline, or an rs.syncer fed by an rs.software_device."""
+
+    def try_wait_for_frames(self, timeout_ms: int = ...) -> tuple[bool, Any]: ...
+
+
+class _Clock:
+    """Device timestamps (ms) as seconds since the first frame, kept increasing when a recording loops."""
+
+    def __init__(self, fps: float) -> None:
+        self._period_ms = 1000.0 / fps
+        self._first_ms: float | None = None
+        self._offset_ms = 0.0
+        self._last_ms: float | None = None
+
+    def seconds(self, device_ms: float) -> float:
+        if self._first_ms is None:
+            self._first_ms = device_ms
+        t = device_ms + self._offset_ms
+        if self._last_ms is not None and t <= self._last_ms:
+            self._offset_ms += self._last_ms + self._period_ms - t
+            t = device_ms + self._offset_ms
+        self._last_ms = t
+        return (t - self._first_ms) / 1000.0
+
+
+class RealSenseSource(SourceBase):
+    """Colour (bgr8) and depth (z16, aligned to colour, in mm) from one RealSense camera or recording.
+
+    A recording plays as fast as it is read (not in real time), so no frame is dropped; `read()`
+    returns None when it has played to its end. `pose` = (rotation 3x3, centre_mm) places the camera
+    in the belt frame; without it frames carry no CameraModel.
+    """
+
+    def __init__(
+        self,
+        view: View,
+        serial: str | None = None,
+        bag_path: str | Path | None = None,
+        width: int = 1280,
+        height: int = 720,
+        fps: int = 30,
+        pose: tuple[np.ndarray, np.ndarray] | None = None,
+        loop_bag: bool = False,
+        *,
+        frame_timeout_s: float = FRAME_TIMEOUT_S,
+    ) -> None:
+        if serial and bag_path is not None:
+            raise ValueError("give a camera serial or a bag_path, not both")
+        if pose is not None:
+            CameraModel(Intrinsics(1, 1, 1.0, 1.0, 0.0, 0.0), *pose)  # raises ValueError on a bad pose
+        self.view = view
+        self.serial = serial or None
+        self.bag_path = Path(bag_path) if bag_path is not None else None
+        self.width, self.height, self.fps = width, height, fps
+        self.pose = pose
+        self.loop_bag = loop_bag
+        self.frame_timeout_s = frame_timeout_s
+        self._given: FrameWaiter | None = None
+        self._given_name = ""
+        self._rs: ModuleType | None = None
+        self._align: Any = None
+        self._pipeline: Any = None
+        self._playback: Any = None
+        self._frames: FrameWaiter | None = None
+        self._reset()
+
+    @classmethod
+    def from_frames(
+        cls,
+        view: View,
+        frames: FrameWaiter,
+        *,
+        name: str = "software",
+        fps: int = 30,
+        pose: tuple[np.ndarray, np.ndarray] | None = None,
+        frame_timeout_s: float = FRAME_TIMEOUT_S,
+    ) -> RealSenseSource:
+        """A source on framesets from `frames` (e.g. an rs.syncer of an rs.software_device), owned by the caller."""
+        source = cls(view, fps=fps, pose=pose, frame_timeout_s=frame_timeout_s)
+        source._given, source._given_name = frames, name
+        return source
+
+    @property
+    def description(self) -> str:
+        if self._given is not None:
+            return f"realsense:{self._given_name}"
+        if self.bag_path is not None:
+            return f"bag:{self.bag_path}"
+        return f"realsense:{self.serial or 'first camera'}"
+
+    @property
+    def length(self) -> int | None:
+        return None
+
+    def _reset(self) -> None:
+        self._index = 0
+        self._clock = _Clock(self.fps)
+        self._camera: CameraModel | None = None
+
+    def open(self) -> None:
+        rs = self._rs = _import_rs()
+        self._reset()
+        self._align = rs.align(rs.stream.color)
+        if self._given is not None:
+            self._frames = self._given
+        elif self.bag_path is not None:
+            self._open_bag(rs)
+        else:
+            self._open_camera(rs)
+        log.info("opened %s", self.description)
+
+    def _open_bag(self, rs: ModuleType) -> None:
+        path = self.bag_path
+        if not path.is_file():
+            raise SourceError(f"RealSense recording {path} does not exist; check the path")
+        config = rs.config()
+        try:
+            config.enable_device_from_file(str(path), repeat_playback=self.loop_bag)
+            config.enable_stream(rs.stream.color)
+            config.enable_stream(rs.stream.depth)
+            self._start(rs, config)
+            self._playback = self._pipeline.get_active_profile().get_device().as_playback()
+            self._playback.set_real_time(False)
+        except RuntimeError as e:
+            self.close()
+            raise SourceError(
+                f"cannot play RealSense recording {path}: {e}; it must be a .bag/.db3 file recorded by the "
+                "RealSense SDK with colour and depth streams"
+            ) from e
+
+    def _open_camera(self, rs: ModuleType) -> None:
+        connected = [c.serial for c in list_cameras()]
+        if not connected:
+            raise SourceError(NO_CAMERA)
+        if self.serial is not None and self.serial not in connected:
+            raise SourceError(f"RealSense camera {self.serial} is not connected; connected: {', '.join(connected)}")
+        config = rs.config()
+        if self.serial is not None:
+            config.enable_device(self.serial)
+        config.enable_stream(rs.stream.color, self.width, self.height, rs.format.bgr8, self.fps)
+        config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)
+        name = self.serial or connected[0]
+        try:
+            self._start(rs, config)
+        except RuntimeError as e:
+            self.close()
+            if "resolve" in str(e).lower():
+                raise SourceError(
+                    f"RealSense camera {name} cannot stream colour {self.width}x{self.height} bgr8 and depth z16 at "
+                    f"{self.fps} fps ({e}); choose a mode it supports, or plug it into a USB 3 port"
+                ) from e
+            raise SourceError(
+                f"cannot start RealSense camera {name}: {e}; is another program (realsense-viewer, a second "
+                "parcelorient) using it? if not, unplug and replug it"
+            ) from e
+        self.serial = self._pipeline.get_active_profile().get_device().get_info(rs.camera_info.serial_number)
+
+    def _start(self, rs: ModuleType, config: Any) -> None:
+        pipeline = rs.pipeline()
+        pipeline.start(config)
+        self._pipeline = self._frames = pipeline
+
+    def read(self) -> Frame | None:
+        if self._frames is None:
+            raise SourceError(f"{self.description} is not open; use it as `with source: ...`")
+        frameset = self._next_frameset()
+        if frameset is None:
+            return None
+        color = frameset.get_color_frame()
+        if self._camera is None and self.pose is not None:
+            self._camera = CameraModel(intrinsics_of(color.profile), *self.pose)
+        timestamp_s = self._clock.seconds(color.get_timestamp())
+        frame = frameset_to_frame(frameset, self.view, self._index, timestamp_s, self._camera)
+        self._index += 1
+        return frame
+
+    def _next_frameset(self) -> Any:
+        """The next frameset with both streams, aligned; None at the end of a recording."""
+        deadline = time.monotonic() + self.frame_timeout_s
+        while True:
+            try:
+                ok, frameset = self._frames.try_wait_for_frames(_POLL_MS)
+                if ok and frameset.get_color_frame() and frameset.get_depth_frame():
+                    return self._align.process(frameset)
+            except RuntimeError as e:
+                raise SourceError(f"{self.description} stopped sending frames: {e}; check its USB cable") from e
+            if ok:
+                log.debug("%s: skipped a frameset without both colour and depth", self.description)
+            elif self._ended():
+                return None
+            if time.monotonic() > deadline:
+                raise SourceError(
+                    f"no frames from {self.description} for {self.frame_timeout_s:g} s; is it still connected "
+                    "(to a USB 3 port)?"
+                )
+
+    def _ended(self) -> bool:
+        return self._playback is not None and self._playback.current_status() == self._rs.playback_status.stopped
+
+    def close(self) -> None:
+        pipeline, self._pipeline, self._frames, self._playback = self._pipeline, None, None, None
+        if pipeline is None:
+            return
+        try:
+            pipeline.stop()
+        except RuntimeError as e:
+            log.warning("stopping %s: %s", self.description, e)

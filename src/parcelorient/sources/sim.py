@@ -1,0 +1,64 @@
+"""The simulated conveyor as a frame source: one camera of a scenario, on simulated time."""
+
+from __future__ import annotations
+
+import time
+
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.truth import FrameTruth
+from parcelorient.sources.base import SourceBase
+from parcelorient.types import Frame, View
+
+
+class SimSource(SourceBase):
+    """Frames of one simulated camera. Each camera process builds its own; the same scenario and
+    seed give both the same parcels at the same simulated times.
+
+    realtime: wait for the wall clock to reach a frame's simulated time (as a live camera would);
+    when rendering falls behind, frames come as fast as they can and the simulated clock stretches.
+    frames: number of frames to give (None: the scenario's duration_s, or endless when that is 0).
+    """
+
+    def __init__(self, view: View, scenario: Scenario, realtime: bool = True, frames: int | None = None) -> None:
+        self.view = view
+        self.scenario = scenario
+        self.realtime = realtime
+        if frames is None and scenario.duration_s > 0:
+            frames = int(round(scenario.duration_s * scenario.cameras.fps))
+        self._frames = frames
+        self._sim: ConveyorSim | None = None
+        self._index = 0
+        self._t0 = 0.0
+        self.last_truth: FrameTruth | None = None
+
+    @property
+    def description(self) -> str:
+        return f"sim:{self.scenario.name} (seed {self.scenario.seed})"
+
+    @property
+    def length(self) -> int | None:
+        return self._frames
+
+    def open(self) -> None:
+        self._sim = ConveyorSim(self.scenario)
+        self._sim.renderer(self.view)
+        self._index = 0
+        self._t0 = time.monotonic()
+
+    def read(self) -> Frame | None:
+        if self._sim is None:
+            raise RuntimeError("SimSource.read() before open()")
+        if self._frames is not None and self._index >= self._frames:
+            return None
+        frame, truth = self._sim.render(self.view, self._index)
+        self.last_truth = truth
+        self._index += 1
+        if self.realtime:
+            wait = self._t0 + frame.timestamp_s - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        return frame
+
+    def close(self) -> None:
+        self._sim = None

@@ -1,0 +1,35 @@
+"""Factories shared by the tests: scenarios, simulated scenes with parcels in known poses."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import ParcelSpec, Scenario, SceneSpec
+from parcelorient.sim.scene import make_parcel
+
+
+def quiet_scenario(**parcels) -> Scenario:
+    """A clean, normally lit scenario (clutter and parcels as given)."""
+    return Scenario(name="test", seed=3, parcels=ParcelSpec(**parcels), scene=SceneSpec(light="normal", noise="clean"))
+
+
+def sim_with(*parcel_kwargs: dict, scenario: Scenario | None = None) -> ConveyorSim:
+    """A simulator showing exactly the given parcels (make_parcel keyword arguments), ids from 1."""
+    parcels = [make_parcel(i + 1, **kw) for i, kw in enumerate(parcel_kwargs)]
+    return ConveyorSim(scenario or quiet_scenario(), parcels=parcels)
+
+
+@pytest.fixture
+def scenario() -> Scenario:
+    return quiet_scenario()
+
+
+@pytest.fixture
+def with_light():
+    def make(light: str) -> Scenario:
+        s = quiet_scenario()
+        return replace(s, scene=replace(s.scene, light=light))
+    return make

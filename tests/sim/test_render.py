@@ -1,0 +1,97 @@
+"""The renderer and its ground truth, checked against hand-computed geometry."""
+
+import numpy as np
+import pytest
+
+from conftest import quiet_scenario, sim_with
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import SIZE_CLASSES_MM
+from parcelorient.sim.snapshot import write_snapshot
+from parcelorient.types import ArrowDirection, ArrowPosition, View
+
+
+def test_same_seed_same_frames_and_truth():
+    a, b = ConveyorSim(quiet_scenario(count_in_view=2)), ConveyorSim(quiet_scenario(count_in_view=2))
+    for view in View:
+        fa, ta = a.render(view, 40)
+        fb, tb = b.render(view, 40)
+        assert np.array_equal(fa.color, fb.color) and np.array_equal(fa.depth_mm, fb.depth_mm)
+        assert ta.to_dict() == tb.to_dict()
+
+
+def test_frames_are_timestamped_on_simulated_time():
+    sim = sim_with({})
+    f, t = sim.render(View.TOP, 45)
+    assert f.timestamp_s == t.timestamp_s == pytest.approx(45 / 30)
+    assert f.color.shape == (720, 1280, 3) and f.depth_mm.shape == (720, 1280) and f.depth_mm.dtype == np.uint16
+
+
+def test_depth_of_a_top_face_is_camera_height_minus_parcel_height():
+    sim = sim_with({"size_class": "medium"})
+    frame, truth = sim.render(View.TOP, 0)
+    (p,) = truth.parcels
+    u, v = np.mean(p.top_face_uv, axis=0).round().astype(int)
+    patch = frame.depth_mm[v - 5:v + 5, u - 5:u + 5].astype(float)
+    expected = 1200.0 - SIZE_CLASSES_MM["medium"][2]
+    assert np.median(patch) == pytest.approx(expected, abs=6)  # RealSense-like noise at ~1 m: a few mm
+    assert 0.5 < patch.std() < 8
+
+
+def test_parcels_move_downstream_at_belt_speed():
+    sim = sim_with({"x0_mm": -300.0})
+    _, t0 = sim.render(View.TOP, 0)
+    _, t1 = sim.render(View.TOP, 15)
+    dx = t1.parcels[0].centre_mm[0] - t0.parcels[0].centre_mm[0]
+    assert dx == pytest.approx(1000.0 * 0.5)
+    assert t1.parcels[0].box_xyxy[0] > t0.parcels[0].box_xyxy[0]  # moving to the image right
+
+
+def test_truth_box_holds_the_parcel_pixels():
+    sim = sim_with({"colour": "blue"})
+    frame, truth = sim.render(View.TOP, 0)
+    x0, y0, x1, y1 = truth.parcels[0].box_xyxy
+    b, g, r = (frame.color[..., i].astype(int) for i in range(3))
+    blue = (b - r > 40)
+    ys, xs = np.nonzero(blue)
+    assert abs(xs.min() - x0) <= 3 and abs(xs.max() - x1) <= 3 and abs(ys.min() - y0) <= 3 and abs(ys.max() - y1) <= 3
+
+
+@pytest.mark.parametrize("kwargs,top,side", [
+    # upright: marks on the sides, the side camera sees arrows pointing up
+    ({"family": "z-horizontal", "yaw_deg": 0.0}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.UP)),
+    ({"family": "z-horizontal", "flip": True}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.DOWN)),
+    # a marked face on top: arrows along the belt plane, seen by the top camera
+    ({"family": "vertical", "yaw_deg": 0.0}, (ArrowPosition.TOP, ArrowDirection.DOWN), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    ({"family": "vertical", "yaw_deg": 180.0}, (ArrowPosition.TOP, ArrowDirection.UP), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    ({"family": "vertical", "yaw_deg": 90.0}, (ArrowPosition.TOP, ArrowDirection.RIGHT), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    ({"family": "vertical", "yaw_deg": 270.0}, (ArrowPosition.TOP, ArrowDirection.LEFT), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    # standing on its end: marked faces to the sides, arrows along the belt
+    ({"family": "horizontal", "yaw_deg": 0.0}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.LEFT)),
+    ({"family": "horizontal", "flip": True}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.RIGHT)),
+    ({"family": "z-horizontal", "marks": "none"}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.NONE, ArrowDirection.NONE)),
+])
+def test_arrow_truth_by_pose(kwargs, top, side):
+    sim = sim_with(kwargs)
+    _, tt = sim.render(View.TOP, 0)
+    _, ts = sim.render(View.SIDE, 0)
+    assert (tt.parcels[0].arrow_position, tt.parcels[0].arrow_direction) == top
+    assert (ts.parcels[0].arrow_position, ts.parcels[0].arrow_direction) == side
+
+
+def test_rotation_angle_truth_follows_the_convention():
+    for yaw, expected in ((0.0, 0.0), (30.0, 30.0), (90.0, 90.0), (135.0, 135.0), (200.0, 20.0), (-10.0, 170.0)):
+        _, t = sim_with({"yaw_deg": yaw}).render(View.TOP, 0)
+        assert t.parcels[0].rotate_angle_deg == pytest.approx(expected, abs=1e-6)
+
+
+def test_an_occluded_parcel_has_a_small_visible_fraction():
+    sim = sim_with({"x0_mm": 0.0, "y_mm": -200.0, "size_class": "large"}, {"x0_mm": 0.0, "y_mm": 200.0, "size_class": "small"})
+    _, t = sim.render(View.SIDE, 0)
+    frac = {p.parcel_id: p.visible_fraction for p in t.parcels}
+    assert frac[1] > 0.95 and frac.get(2, 0.0) < 0.5
+
+
+def test_snapshot_writes_pictures_and_truth(tmp_path):
+    written = write_snapshot(quiet_scenario(), tmp_path, 30)
+    names = {p.name for p in written}
+    assert {"top.png", "side.png", "top_depth.png", "side_depth.png", "truth.json"} <= names

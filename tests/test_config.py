@@ -1,0 +1,62 @@
+import pytest
+
+from parcelorient.cli import main
+from parcelorient.config import DEFAULT_TOML, ConfigError, config_from_dict, load_config
+from parcelorient.types import ArrowPosition, Method, View
+
+
+def test_the_printed_defaults_are_the_defaults(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(DEFAULT_TOML)
+    c = load_config(p)
+    assert c.source == "sim" and c.method is Method.DEFAULT
+    assert c.cameras[View.SIDE].arrow_position is ArrowPosition.SIDE and not c.cameras[View.SIDE].measure_angle
+    assert c.cameras[View.TOP].face == "horizontal"
+
+
+def test_values_are_read():
+    c = config_from_dict({"method": "thesis", "cameras": {"top": {"roi": [[0, 0], [10, 0], [10, 10]], "serial": "123"}},
+                          "detect": {"min_height_mm": 40}, "angle_types": {"acute": [[50, 80]], "right": [[80, 100]]}})
+    assert c.method is Method.THESIS and c.cameras[View.TOP].roi == ((0, 0), (10, 0), (10, 10))
+    assert c.detect.min_height_mm == 40.0 and c.angle_types.classify(82.0).value == "Right"
+
+
+@pytest.mark.parametrize("data,words", [
+    ({"source": "webcam"}, "source"),
+    ({"method": "magic"}, "method"),
+    ({"duration_s": -1}, "duration_s"),
+    ({"duration_s": "long"}, "duration_s"),
+    ({"realtime": "yes"}, "realtime"),
+    ({"cameras": {"front": {}}}, "cameras.front"),
+    ({"cameras": {"top": {"roi": [[0, 0], [1, 1]]}}}, "cameras.top.roi"),
+    ({"cameras": {"top": {"face": "diagonal"}}}, "face"),
+    ({"cameras": {"side": {"arrow_position": "front"}}}, "arrow_position"),
+    ({"cameras": {"top": {"eye_mm": [0, 0, 1000]}}}, "eye_mm"),
+    ({"detect": {"scale": 0}}, "scale"),
+    ({"detect": {"scale": 2.5}}, "detect.scale"),
+    ({"detect": {"min_height_mm": 2000}}, "min_height"),
+    ({"angle_types": {"obtuse": [[130, 100]]}}, "angle range"),
+    ({"angle_types": {"reflex": [[180, 360]]}}, "angle_types.reflex"),
+    ({"angle_types": {"right": [[80, 100]]}}, "overlap"),
+    ({"thesis": {"hsv_lower": [0, 0]}}, "hsv_lower"),
+    ({"queue": {"size": 0}}, "queue.size"),
+    ({"queue": {"policy": "drop-newest"}}, "queue.policy"),
+    ({"colour": "red"}, "unknown key"),
+])
+def test_bad_values_are_refused_with_the_key(data, words):
+    with pytest.raises(ConfigError, match=words):
+        config_from_dict(data)
+
+
+@pytest.mark.parametrize("text", ["source = ", "[detect]\nscale = -2", "method = 'x'"])
+def test_the_cli_turns_a_bad_config_into_one_line(tmp_path, capsys, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    assert main(["run", "--config", str(p), "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("parcelorient: ") and "Traceback" not in err[0]
+
+
+def test_a_missing_config_file_says_how_to_make_one(capsys):
+    assert main(["config", "--check", "/nonexistent/parcelorient.toml"]) == 2
+    assert "parcelorient config" in capsys.readouterr().err

@@ -1,0 +1,68 @@
+"""One camera stage end to end on rendered frames: detections, angles and arrows against truth."""
+
+import pytest
+
+from conftest import sim_with
+from parcelorient.config import Config
+from parcelorient.observe import CameraStage
+from parcelorient.types import ArrowDirection, ArrowPosition, Method, View
+
+CASES = [  # pose, camera that sees the mark, expected direction there
+    ({"family": "vertical", "yaw_deg": 0.0}, View.TOP, ArrowDirection.DOWN),
+    ({"family": "vertical", "yaw_deg": 180.0}, View.TOP, ArrowDirection.UP),
+    ({"family": "vertical", "yaw_deg": 90.0}, View.TOP, ArrowDirection.RIGHT),
+    ({"family": "vertical", "yaw_deg": 270.0}, View.TOP, ArrowDirection.LEFT),
+    ({"family": "z-horizontal"}, View.SIDE, ArrowDirection.UP),
+    ({"family": "z-horizontal", "flip": True}, View.SIDE, ArrowDirection.DOWN),
+    ({"family": "horizontal"}, View.SIDE, ArrowDirection.LEFT),
+    ({"family": "horizontal", "flip": True}, View.SIDE, ArrowDirection.RIGHT),
+]
+
+
+def observe(config: Config, sim, view: View):
+    stage = CameraStage.from_config(config, config.cameras[view])
+    frame, truth = sim.render(view, 0)
+    obs, _ = stage.process(frame)
+    return obs, truth
+
+
+@pytest.mark.parametrize("pose,view,direction", CASES)
+@pytest.mark.parametrize("colour", ["kraft", "white", "black"])
+def test_arrow_on_rendered_faces_in_all_four_directions(pose, view, direction, colour):
+    sim = sim_with({**pose, "colour": colour})
+    obs, truth = observe(Config(), sim, view)
+    assert (truth.parcels[0].arrow_direction) is direction  # the scene is what the case says
+    (p,) = obs.parcels
+    assert p.arrow.position is (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE)
+    assert p.arrow.direction is direction
+
+
+@pytest.mark.parametrize("pose", [{"family": "z-horizontal", "marks": "none"}, {"family": "vertical", "marks": "none"},
+                                  {"family": "z-horizontal", "yaw_deg": 90.0}])  # marks turned away from the side camera
+@pytest.mark.parametrize("view", list(View))
+def test_no_arrow_is_said_when_there_is_none(pose, view):
+    sim = sim_with(pose)
+    obs, truth = observe(Config(), sim, view)
+    assert truth.parcels[0].arrow_position is ArrowPosition.NONE
+    (p,) = obs.parcels
+    assert p.arrow.position is ArrowPosition.NONE and p.arrow.direction is ArrowDirection.NONE
+
+
+def test_the_side_camera_does_not_read_the_mark_on_the_top_face():
+    sim = sim_with({"family": "vertical", "yaw_deg": 0.0})
+    obs, _ = observe(Config(), sim, View.SIDE)
+    assert obs.parcels[0].arrow.position is ArrowPosition.NONE
+
+
+def test_boxes_are_numbered_downstream_first():
+    sim = sim_with({"x0_mm": -350.0, "size_class": "small"}, {"x0_mm": 350.0, "size_class": "small"})
+    obs, truth = observe(Config(), sim, View.TOP)
+    assert [p.box_number for p in obs.parcels] == [1, 2]
+    assert obs.parcels[0].box_xyxy[0] > obs.parcels[1].box_xyxy[0]
+
+
+def test_the_thesis_method_runs_through_the_same_stage():
+    sim = sim_with({"family": "vertical", "yaw_deg": 90.0})
+    obs, truth = observe(Config(method=Method.THESIS), sim, View.TOP)
+    (p,) = obs.parcels
+    assert p.angle_deg is not None  # kraft parcel: the thesis's colour threshold finds it
