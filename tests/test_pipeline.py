@@ -101,7 +101,10 @@ def test_a_missing_camera_is_one_line_and_a_non_zero_exit(tmp_path, capsys):
 
 def test_missing_recordings_are_named(tmp_path, capsys):
     assert main(["run", "--top", str(tmp_path / "nope.avi"), "--history", str(tmp_path / "h.csv")]) == 2
-    assert "side" in capsys.readouterr().err
+    assert "nope.avi does not exist" in capsys.readouterr().err
+    (tmp_path / "top.avi").write_bytes(b"")
+    assert main(["run", "--top", str(tmp_path / "top.avi"), "--history", str(tmp_path / "h.csv")]) == 2
+    assert "--side PATH" in capsys.readouterr().err
 
 
 def test_a_history_that_is_not_ours_is_kept_and_refused(tmp_path, capsys):

@@ -92,11 +92,12 @@ def _run_config(args) -> Config:
 
 def cmd_run(args) -> int:
     from parcelorient.console import LiveStatus
-    from parcelorient.pipeline import run
+    from parcelorient.pipeline import preflight, run
 
     config = _run_config(args)
     if config.source == "sim":
         load_scenario(config.scenario)  # a bad scenario fails here, before any process starts
+    preflight(config)  # so does a missing camera or recording
     total = None
     if config.source == "sim" and config.duration_s > 0:
         total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))

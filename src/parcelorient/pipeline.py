@@ -27,7 +27,7 @@ from parcelorient.sources.base import SourceError
 from parcelorient.types import EndOfStream, FrameObservations, View, WorkerFailed
 
 log = logging.getLogger(__name__)
-STALL_FRAMES = 45  # frames one camera may run ahead before its frames are decided alone
+STALL_S = 1.0  # a camera silent this long is treated as stalled: the other's frames are decided alone
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,14 +119,17 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
 
 
 class _Pairing:
-    """Matches top and side observations by timestamp; a frame with no partner is decided alone."""
+    """Matches top and side observations by timestamp. A frame is decided without a partner once
+    no partner can come: the other camera has sent a later frame, has ended, or has stalled."""
 
     def __init__(self, tolerance_s: float) -> None:
         self.tolerance_s = tolerance_s
         self.pending: dict[View, deque[FrameObservations]] = {View.TOP: deque(), View.SIDE: deque()}
+        self.last_arrival: dict[View, float] = {}
 
     def add(self, obs: FrameObservations, ended: set[View]) -> list[tuple[FrameObservations | None, FrameObservations | None]]:
         self.pending[obs.view].append(obs)
+        self.last_arrival[obs.view] = time.monotonic()
         return self.flush(ended)
 
     def flush(self, ended: set[View]) -> list[tuple[FrameObservations | None, FrameObservations | None]]:
@@ -140,9 +143,11 @@ class _Pairing:
                 out.append((top.popleft(), None))
             else:
                 out.append((None, side.popleft()))
+        now = time.monotonic()
         for view, q in ((View.TOP, top), (View.SIDE, side)):
             other = View.SIDE if view is View.TOP else View.TOP
-            while q and (other in ended or len(q) > STALL_FRAMES):
+            silent = now - self.last_arrival.get(other, now) > STALL_S
+            while q and (other in ended or silent):
                 o = q.popleft()
                 out.append((o, None) if view is View.TOP else (None, o))
         return out
@@ -193,6 +198,7 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
             except queue.Empty:
                 if stop.is_set() and time.monotonic() - quiet_since > 3.0:
                     break  # a worker died without saying so: keep what we have
+                decide(pairing.flush(ended))  # a stalled camera: decide the other's frames alone
                 continue
             quiet_since = time.monotonic()
             if isinstance(msg, Hello):

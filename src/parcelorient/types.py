@@ -134,7 +134,8 @@ class Detection:
     `mask` is a boolean image of the parcel's pixels inside `box_xyxy` (shape = box height x width).
     `face_height_mm` is the height above the belt of the outlined face when it is horizontal (the top
     face), and `centre_mm` the centre of the parcel's seen surface in the belt frame, where depth
-    and calibration give them.
+    and calibration give them. `truncated` says the parcel runs out of the image or the region of
+    interest, so its outline is not the whole face.
     """
 
     box_xyxy: tuple[int, int, int, int]
@@ -143,6 +144,7 @@ class Detection:
     mask: np.ndarray | None = None
     face_height_mm: float | None = None
     centre_mm: tuple[float, float, float] | None = None
+    truncated: bool = False
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)

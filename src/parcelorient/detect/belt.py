@@ -109,6 +109,7 @@ class BeltDetector:
         self._roi_small: np.ndarray | None = None
         self._belt_colour: tuple[np.ndarray, np.ndarray] | None = None
         self._focal_px = 1.0
+        self._border: np.ndarray | None = None
 
     def detect(self, frame: Frame) -> list[Detection]:
         grid = self._grid_for(frame)
@@ -126,7 +127,18 @@ class BeltDetector:
             points = None
             fg = self._colour_foreground(small, roi)
             labels = self._components(small, fg, fg)
-        return [d for d in (self._detection(frame, labels == k, points) for k in range(1, int(labels.max()) + 1)) if d]
+        out = []
+        for k in range(1, int(labels.max()) + 1):
+            comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+            x, y, w, h = cv2.boundingRect(comp8)
+            if w == 0:
+                continue
+            y0, x0 = max(y - 1, 0), max(x - 1, 0)
+            roi = (slice(y0, y + h + 1), slice(x0, x + w + 1))
+            d = self._detection(frame, comp8[roi] > 0, None if points is None else points[roi], (x0, y0))
+            if d is not None:
+                out.append(d)
+        return out
 
     # -- grid and region of interest ------------------------------------------------------------
     def _grid_for(self, frame: Frame) -> _Grid:
@@ -142,6 +154,8 @@ class BeltDetector:
                 s = self.settings.scale
                 roi = mask[s // 2::s, s // 2::s] > 0
             self._roi_small = roi
+            usable = roi.astype(np.uint8)  # the user's ROI (the belt's own edges cut no parcel off)
+            self._border = (usable - cv2.erode(usable, np.ones((5, 5), np.uint8), borderValue=1)) > 0
         return self._grid
 
     # -- foreground -------------------------------------------------------------------------------
@@ -223,29 +237,30 @@ class BeltDetector:
         return out
 
     # -- one parcel ---------------------------------------------------------------------------------
-    def _detection(self, frame: Frame, comp: np.ndarray, points: np.ndarray | None) -> Detection | None:
+    def _detection(self, frame: Frame, comp: np.ndarray, points: np.ndarray | None,
+                   offset: tuple[int, int]) -> Detection | None:
+        """One parcel from its grid pixels `comp` (a window of the grid starting at `offset`)."""
         s = self.settings
-        area = int(comp.sum())
+        area = int(np.count_nonzero(comp))
         if area * s.scale * s.scale < s.min_area_px:
             return None
-        grid = self._grid
-        face = comp
-        face_height = None
-        centre = None
+        face, face_height, centre = comp, None, None
         if points is not None:
             pts = points[comp]
-            centre = tuple(float(c) for c in np.median(pts, axis=0))
+            centre = tuple(float(c) for c in np.median(pts[:: max(1, len(pts) // 400)], axis=0))
             face, horizontal = self._face(comp, points, frame.camera)
             if face is None:
                 return None
             if horizontal:
                 face_height = float(np.median(points[face][:, 2]))
+        g = self._grid
         ys, xs = np.nonzero(comp)
+        ox, oy = offset
         h, w = frame.color.shape[:2]
         half = s.scale / 2
-        box = (max(0, int(grid.u[xs.min()] - half)), max(0, int(grid.v[ys.min()] - half)),
-               min(w, int(grid.u[xs.max()] + half + 1)), min(h, int(grid.v[ys.max()] + half + 1)))
-        found = self._outline(face)
+        box = (max(0, int(g.u[ox + xs.min()] - half)), max(0, int(g.v[oy + ys.min()] - half)),
+               min(w, int(g.u[ox + xs.max()] + half + 1)), min(h, int(g.v[oy + ys.max()] + half + 1)))
+        found = self._outline(face, offset)
         if found is None:
             return None
         outline, face_area_px = found
@@ -253,18 +268,25 @@ class BeltDetector:
         rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
         confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
         return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4),
-                         face_height_mm=face_height, centre_mm=centre)
+                         face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset))
 
-    def _face(self, comp: np.ndarray, points: np.ndarray, camera: CameraModel) -> tuple[np.ndarray | None, bool]:
-        """The grid pixels of the outlined face, and whether it is horizontal."""
-        ys, xs = np.nonzero(comp)
-        y0, y1, x0, x1 = max(ys.min() - 1, 0), ys.max() + 2, max(xs.min() - 1, 0), xs.max() + 2
-        p = points[y0:y1, x0:x1]
-        c = comp[y0:y1, x0:x1]
+    def _truncated(self, face: np.ndarray, offset: tuple[int, int]) -> bool:
+        """Does the face reach the edge of the image or of the region of interest?"""
+        ys, xs = np.nonzero(face)
+        ys, xs = ys + offset[1], xs + offset[0]
+        h, w = self._border.shape
+        if ys.min() <= 2 or xs.min() <= 2 or ys.max() >= h - 3 or xs.max() >= w - 3:
+            return True
+        return bool(self._border[ys, xs].any())
+
+    def _face(self, c: np.ndarray, p: np.ndarray, camera: CameraModel) -> tuple[np.ndarray | None, bool]:
+        """The pixels of the outlined face within the parcel's window, and whether it is horizontal."""
         z = p[..., 2]
         top = float(np.percentile(z[c], 95))
         # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
         horizontal = c & (z > top - 18.0)
+        if self.settings.face == "horizontal":
+            return _largest_piece(horizontal), True
         normals = np.zeros(p.shape, np.float32)
         if p.shape[0] >= 5 and p.shape[1] >= 5:
             q = cv2.blur(np.ascontiguousarray(p), (3, 3))
@@ -276,21 +298,12 @@ class BeltDetector:
         to_cam = camera.centre_mm.astype(np.float32) - p
         flip = np.sum(normals * to_cam, axis=-1) < 0
         normals[flip] *= -1
-        nz = normals[..., 2]
-        if self.settings.face == "horizontal":
+        vertical = c & (np.abs(normals[..., 2]) < 0.45)
+        best, is_h = self._best_vertical(vertical, normals, to_cam)
+        if self.settings.face == "any" and horizontal.sum() * _facing(normals, to_cam, horizontal) > \
+                best.sum() * _facing(normals, to_cam, best):
             best, is_h = horizontal, True
-        else:
-            vertical = c & (np.abs(nz) < 0.45)
-            best, is_h = self._best_vertical(vertical, normals, to_cam)
-            if self.settings.face == "any" and horizontal.sum() * _facing(normals, to_cam, horizontal) > \
-                    best.sum() * _facing(normals, to_cam, best):
-                best, is_h = horizontal, True
-        best = _largest_piece(best)
-        if best is None:
-            return None, is_h
-        full = np.zeros(comp.shape, bool)
-        full[y0:y1, x0:x1] = best
-        return full, is_h
+        return _largest_piece(best), is_h
 
     def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> tuple[np.ndarray, bool]:
         """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera most."""
@@ -306,13 +319,13 @@ class BeltDetector:
         score_b = b.sum() * _facing(normals, to_cam, b)
         return (a if score_a >= score_b else b), False
 
-    def _outline(self, face: np.ndarray) -> tuple[np.ndarray, float] | None:
+    def _outline(self, face: np.ndarray, offset: tuple[int, int]) -> tuple[np.ndarray, float] | None:
         """Convex outline of the face in full-resolution pixels (N x 2), and the face's area there."""
         contours, _ = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
             return None
         c = max(contours, key=cv2.contourArea)
-        hull = cv2.convexHull(c.reshape(-1, 2).astype(np.float32)).reshape(-1, 2)
+        hull = cv2.convexHull(c.reshape(-1, 2).astype(np.float32)).reshape(-1, 2) + np.asarray(offset, np.float32)
         g = self._grid
         s = self.settings.scale
         # grid pixel centres -> full-res pixels; push out by half a cell to the true edge

@@ -1,5 +1,6 @@
 """Our rotation angle: the long edge of the top face's minimum-area rectangle, measured on the belt.
 
+A parcel the image or the region of interest cuts off gets no angle (its outline is not its face).
 The detector outlines the top face from depth, so this does not depend on the parcel's colour.
 With a calibrated camera, the outline is cast onto the plane of the top face (its height from
 depth) and the rectangle is fitted there, in millimetres: perspective and the camera's mounting
@@ -38,8 +39,9 @@ class OutlineAngle:
         self.belt_axis_deg = belt_axis_deg
 
     def measure(self, frame: Frame, detection: Detection) -> float | None:
+        """None for a parcel cut off by the image or ROI edge: its outline is not its top face."""
         outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
-        if len(outline) < 3:
+        if len(outline) < 3 or detection.truncated:
             return None
         if frame.camera is not None and detection.face_height_mm is not None:
             on_plane = frame.camera.to_plane(outline, detection.face_height_mm)

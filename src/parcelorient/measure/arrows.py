@@ -40,6 +40,9 @@ _RASTER = 32  # side of the canonical raster, pixels
 _EXTENT = 3.2  # half-side of the canonical raster in whitened units (a lone arrow reaches 3.06)
 _N_ROT = 72  # rotations tried per template (5 degree steps)
 _UP = np.array([0.0, -1.0])  # the mark's pointing direction in its template frame (v down)
+_MAX_SOLIDITY = 0.95  # blobs more convex than this (bars, tape, labels, dots) are not fitted
+_ARROW_SIMILARITY = 0.9  # a blob this similar to one arrow may pair with a neighbour
+_GROUP_SIMILARITY = 0.75  # fits this similar to the two arrows (with or without bar) are verified
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,8 +52,8 @@ class _Template:
     Template frame: the mark's, in units of its side, u right and v down, arrows pointing to -v.
     """
 
-    rasters: np.ndarray  # (n_rot, R*R) float32, coverage in [0, 1]
-    norms: np.ndarray  # (n_rot,) Euclidean norm of each raster
+    rasters: np.ndarray  # (n_rot, R*R) float32, coverage less its mean (zero-mean rows)
+    norms: np.ndarray  # (n_rot,) Euclidean norm of each row
     whiten: np.ndarray  # 2x2, W_t: template frame -> whitened
     centre: np.ndarray  # (2,) the parts' centroid in the template frame
 
@@ -61,15 +64,15 @@ class _Fit:
 
     a: np.ndarray
     b: np.ndarray
-    similarity: float  # cosine similarity of the canonical rasters, in [0, 1]
+    similarity: float  # correlation of the canonical rasters, in [-1, 1]
 
 
 @dataclass(frozen=True, slots=True)
 class _Face:
     """The searched part of the detection: grey crop, the pixels to search, crop origin in the frame."""
 
-    gray: np.ndarray
-    region: np.ndarray  # bool, crop-sized
+    color: np.ndarray  # BGR crop
+    region: np.ndarray  # uint8, 255 where searched, crop-sized
     origin: Vec
     short_side: int  # the shorter side of the region's bounding box, pixels
 
@@ -121,6 +124,7 @@ def _build_template(parts: list[np.ndarray], n_rot: int = _N_ROT) -> _Template:
         hi = np.zeros((_RASTER * sup, _RASTER * sup), np.float32)
         cv2.fillPoly(hi, [np.round(q * 16).astype(np.int32) for q in pts], 1.0, shift=4)
         rasters[i] = cv2.resize(hi, (_RASTER, _RASTER), interpolation=cv2.INTER_AREA).ravel()
+    rasters -= rasters.mean(axis=1, keepdims=True)
     return _Template(rasters, np.linalg.norm(rasters, axis=1), w_t, c_t)
 
 
@@ -156,7 +160,8 @@ def _parabolic(y0: float, y1: float, y2: float) -> float:
 
 def _fit(raster: np.ndarray, w_c: np.ndarray, c_c: np.ndarray, tpl: _Template) -> _Fit:
     """The best rotation of `tpl` against a canonical raster, as an affine map template -> crop."""
-    cos = (tpl.rasters @ raster) / (tpl.norms * max(float(np.linalg.norm(raster)), 1e-6))
+    spread = float(np.linalg.norm(raster - raster.mean()))
+    cos = (tpl.rasters @ raster) / (tpl.norms * max(spread, 1e-6))
     i = int(np.argmax(cos))
     n = len(cos)
     step = _parabolic(float(cos[i - 1]), float(cos[i]), float(cos[(i + 1) % n]))
@@ -171,8 +176,8 @@ def _face(frame: Frame, detection: Detection, erosion_frac: float) -> _Face | No
     x0, y0, x1, y1 = max(0, bx0), max(0, by0), min(w, bx1), min(h, by1)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    gray = cv2.cvtColor(frame.color[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY)
-    region = np.full(gray.shape, 255, np.uint8)
+    color = frame.color[y0:y1, x0:x1]
+    region = np.full(color.shape[:2], 255, np.uint8)
     if detection.mask is not None:
         if detection.mask.shape != (by1 - by0, bx1 - bx0):
             raise ValueError(f"detection mask {detection.mask.shape} does not match its box {detection.box_xyxy}")
@@ -188,36 +193,69 @@ def _face(frame: Frame, detection: Detection, erosion_frac: float) -> _Face | No
     _, _, rw, rh = cv2.boundingRect(region)
     if min(rw, rh) < 8:
         return None
-    return _Face(gray, region > 0, (float(x0), float(y0)), min(rw, rh))
+    return _Face(color, region, (float(x0), float(y0)), min(rw, rh))
 
 
-def _paper_noise(diff: np.ndarray, region: np.ndarray) -> float:
-    """The grey-level spread of plain paper: a low percentile of the local standard deviation,
-    so that ink, labels and tape edges (where the spread is large) do not count."""
-    d = diff.astype(np.float32)
-    mean = cv2.blur(d, (15, 15))
-    var = cv2.blur(d * d, (15, 15)) - mean * mean
-    local = var[::4, ::4][region[::4, ::4]]
-    return math.sqrt(max(float(np.percentile(local, 25)), 0.0)) if local.size else 0.0
+def _tones(face: _Face) -> list[np.ndarray]:
+    """The grey images to search: luminance, and for a strongly coloured face also its colour's own
+    tone (the projection on the paper's colour), in which dark ink of any colour stands out most."""
+    gray = cv2.cvtColor(face.color, cv2.COLOR_BGR2GRAY)
+    paper = np.array(cv2.mean(face.color, mask=face.region)[:3])
+    norm = float(np.linalg.norm(paper))
+    if norm < 1 or paper.sum() / (math.sqrt(3) * norm) > math.cos(math.radians(25)):
+        return [gray]
+    weights = (paper / paper.sum()).reshape(1, 3)
+    return [gray, cv2.transform(face.color, weights)]
 
 
-def _ink(face: _Face, k_sigma: float, min_contrast: float) -> tuple[np.ndarray, np.ndarray]:
-    """(dark, light) uint8 masks of the pixels that differ from the local paper by more than the noise."""
-    gray, region = face.gray, face.region
-    paper = float(np.median(gray[region][::3]))
-    filled = np.where(region, gray, np.uint8(paper))
-    h, w = gray.shape
-    f = max(1, min(h, w) // 64)
+def _background(tone: np.ndarray, region: np.ndarray, stroke_px: float) -> np.ndarray:
+    """The paper's grey level under each pixel: a median over half the face (ink and clutter are the
+    minority there), held between the image with its dark strokes up to `stroke_px` wide removed and
+    the image with its light ones removed (a closing and an opening), so that it follows what is
+    wider than a mark's strokes: tape, labels, shading, the edges of shadows."""
+    filled = tone.copy()
+    filled[region == 0] = round(cv2.mean(tone, mask=region)[0])
+    h, w = region.shape
+    f = max(1, round(stroke_px / 6))
     small = cv2.resize(filled, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
-    k = max(3, (min(small.shape) // 2) | 1)
-    background = cv2.resize(cv2.medianBlur(small, k), (w, h), interpolation=cv2.INTER_LINEAR)
-    diff = cv2.GaussianBlur(gray, (3, 3), 0).astype(np.int16) - background.astype(np.int16)
-    sigma = _paper_noise(diff, region)
-    thr = max(k_sigma * sigma, min_contrast)
-    inside = region.view(np.uint8)
-    dark = ((diff < -thr).view(np.uint8) & inside)
-    light = ((diff > thr).view(np.uint8) & inside)
-    return dark, light
+    k = max(3, 2 * round(stroke_px / f / 2) + 1)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+    upper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
+    lower = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+    median = cv2.medianBlur(small, max(3, (min(small.shape) // 2) | 1))
+    paper = cv2.min(cv2.max(median, lower), upper)
+    return cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _noise_floor(contrast: np.ndarray, region: np.ndarray, k_sigma: float) -> float:
+    """Median plus k_sigma robust standard deviations (1.4826 MAD) of the contrast over the face:
+    the level that plain paper stays under. Ink and narrow clutter are a minority of the pixels."""
+    values = contrast[::2, ::2][region[::2, ::2] > 0]
+    if values.size == 0:
+        return 0.0
+    hist = np.bincount(values, minlength=256)
+    half = values.size / 2
+    median = int(np.searchsorted(np.cumsum(hist), half))
+    spread = np.bincount(np.abs(values.astype(np.int16) - median), minlength=256)
+    mad = int(np.searchsorted(np.cumsum(spread), half))
+    return median + k_sigma * 1.4826 * max(mad, 1)
+
+
+def _ink(tone: np.ndarray, face: _Face, stroke_px: float, k_sigma: float, min_contrast: float,
+         ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """(dark, light) uint8 masks of ink: pixels that differ from the paper around them by more than
+    the paper's noise and by at least `ratio` times the strongest ink near them (a local half-maximum,
+    which keeps the shapes of blurred marks and of marks beside darker clutter)."""
+    paper = _background(tone, face.region, stroke_px)
+    smooth = cv2.GaussianBlur(tone, (3, 3), 0)
+    window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * (face.short_side // 8) + 1,) * 2)
+    masks = []
+    for c in (cv2.subtract(paper, smooth), cv2.subtract(smooth, paper)):
+        floor = max(_noise_floor(c, face.region, k_sigma), min_contrast)
+        strong = cv2.compare(c, cv2.multiply(cv2.dilate(c, window), ratio), cv2.CMP_GT)
+        ink = cv2.bitwise_and(strong, cv2.compare(c, floor, cv2.CMP_GT))
+        masks.append(cv2.bitwise_and(ink, face.region))
+    return masks[0], masks[1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,6 +266,7 @@ class _Blob:
     box: tuple[int, int, int, int]  # x, y, w, h in crop pixels
     area: float  # inside the outer boundary, pixels
     centre: np.ndarray  # (2,) of the bounding box, crop pixels
+    solidity: float  # area over the area of the convex hull
 
     @property
     def extent(self) -> float:
@@ -244,7 +283,9 @@ def _blobs(ink: np.ndarray, min_area: float, max_area: float, max_side: float) -
             continue
         area = cv2.contourArea(c) + 0.5 * cv2.arcLength(c, True) + 1.0  # pixel area, boundary included
         if min_area <= area <= max_area:
-            blobs.append(_Blob(c, (x, y, w, h), area, np.array([x + w / 2, y + h / 2])))
+            hull = cv2.convexHull(c)
+            solidity = area / (cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0)
+            blobs.append(_Blob(c, (x, y, w, h), area, np.array([x + w / 2, y + h / 2]), solidity))
     return blobs
 
 
@@ -269,10 +310,24 @@ def _direction(fit: _Fit) -> np.ndarray:
     return d / max(float(np.linalg.norm(d)), 1e-9)
 
 
-def _near(p: _Blob, q: _Blob, max_area_ratio: float) -> bool:
-    """Whether two blobs could be parts of one mark: similar in size and close together."""
-    ratio = max(p.area, q.area) / max(1, min(p.area, q.area))
-    return ratio <= max_area_ratio and float(np.linalg.norm(p.centre - q.centre)) <= 0.9 * max(p.extent, q.extent)
+def _pairs(blobs: list[_Blob], arrows: dict[int, np.ndarray]) -> list[tuple[int, int]]:
+    """Pairs (i, j) of blobs that could be two parts of one mark: i fits an arrow, j is close to it
+    and of similar size, and if j fits an arrow too, both point the same way."""
+    if not arrows:
+        return []
+    centre = np.array([b.centre for b in blobs])
+    area = np.array([b.area for b in blobs])
+    extent = np.array([b.extent for b in blobs])
+    pairs = []
+    for i, d in arrows.items():
+        ratio = np.maximum(area, area[i]) / np.minimum(area, area[i])
+        dist = np.linalg.norm(centre - centre[i], axis=1)
+        for j in np.flatnonzero((ratio <= 3.0) & (dist <= 0.9 * np.maximum(extent, extent[i]))):
+            j = int(j)
+            if j == i or (j in arrows and (j < i or float(d @ arrows[j]) < 0.85)):
+                continue
+            pairs.append((i, j))
+    return pairs
 
 
 class MarkArrows:
@@ -314,7 +369,9 @@ class MarkArrows:
         face = _face(frame, detection, self._erosion)
         if face is None:
             return ArrowDirection.NONE, 0.5, None, None
-        found = [self._search(ink, face) for ink in _ink(face, self._k_sigma, self._min_contrast)]
+        stroke_px = 0.3 * self._max_mark_frac * face.short_side
+        found = [self._search(ink, face) for tone in _tones(face)
+                 for ink in _ink(tone, face, stroke_px, self._k_sigma, self._min_contrast, 0.35)]
         best = max((f for f in found if f is not None), key=lambda f: f.score, default=None)
         if best is None or best.score < self._accept:
             score = 0.0 if best is None else best.score
@@ -336,27 +393,30 @@ class MarkArrows:
         return max((v for v in verified if v is not None), key=lambda v: v.score, default=None)
 
     def _hypotheses(self, ink: np.ndarray, blobs: list[_Blob]) -> list[_Fit]:
-        """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs."""
+        """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs.
+
+        Only blobs that are not convex (an arrow, or merged parts of the mark) are fitted; pairs are
+        formed from a blob that fits one arrow well and a nearby blob of similar size.
+        """
         fits: list[_Fit] = []
         arrows: dict[int, np.ndarray] = {}
         for i, blob in enumerate(blobs):
-            canon = _canonical(*_shape(ink, [blob]))
+            canon = _canonical(*_shape(ink, [blob])) if blob.solidity <= _MAX_SOLIDITY else None
             if canon is None:
                 continue
             arrow = _fit(*canon, self._arrow)
-            if arrow.similarity >= 0.8:
+            if arrow.similarity >= _ARROW_SIMILARITY:
                 arrows[i] = _direction(arrow)
-            fits.extend(f for f in (_fit(*canon, t) for t in self._groups) if f.similarity >= 0.8)
-        for i, d in arrows.items():
-            for j, other in enumerate(blobs):
-                if j == i or (j in arrows and (j < i or float(d @ arrows[j]) < 0.85)):
-                    continue
-                if not _near(blobs[i], other, 3.0):
-                    continue
-                canon = _canonical(*_shape(ink, [blobs[i], other]))
-                if canon is not None:
-                    fits.extend(f for f in (_fit(*canon, t) for t in self._groups) if f.similarity >= 0.8)
+            fits.extend(self._group_fits(canon))
+        for i, j in _pairs(blobs, arrows):
+            canon = _canonical(*_shape(ink, [blobs[i], blobs[j]]))
+            if canon is not None:
+                fits.extend(self._group_fits(canon))
         return fits
+
+    def _group_fits(self, canon: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[_Fit]:
+        fits = (_fit(*canon, t) for t in self._groups)
+        return [f for f in fits if f.similarity >= _GROUP_SIMILARITY]
 
     def _verify(self, ink: np.ndarray, region: np.ndarray, fit: _Fit, max_px: float) -> _Found | None:
         """Score the mark model mapped through `fit` against the ink around it; None if implausible."""
@@ -378,7 +438,7 @@ class MarkArrows:
         cv2.fillPoly(arrows, [np.round((p - shift) * 16).astype(np.int32) for p in polys[:2]], 1, shift=4)
         cv2.fillPoly(bar, [np.round((polys[2] - shift) * 16).astype(np.int32)], 1, shift=4)
         model = (arrows | bar) > 0
-        if np.count_nonzero(region[y0:y1, x0:x1] & model) < 0.9 * np.count_nonzero(model):
+        if np.count_nonzero((region[y0:y1, x0:x1] > 0) & model) < 0.9 * np.count_nonzero(model):
             return None
         t = round(0.05 * size) + 1
         near = cv2.dilate(model.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1)))

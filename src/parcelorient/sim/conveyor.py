@@ -135,9 +135,12 @@ class ViewRenderer:
             return
         x0, y0, x1, y1 = self.belt_roi
         quad = self._belt_quad(t_s)
-        shift = np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], dtype=np.float64)
-        warped = cv2.warpPerspective(quad.texture, shift @ canvas.homography(quad), (x1 - x0, y1 - y0),
-                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        # the belt is warped at half resolution and scaled up: its texture is fine grain that the
+        # lens and the motion blur soften anyway, and this halves the renderer's biggest cost
+        half = np.array([[0.5, 0, -x0 / 2], [0, 0.5, -y0 / 2], [0, 0, 1]], dtype=np.float64)
+        small = cv2.warpPerspective(quad.texture, half @ canvas.homography(quad), ((x1 - x0 + 1) // 2, (y1 - y0 + 1) // 2),
+                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        warped = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
         cv2.copyTo(warped, self.belt_mask[y0:y1, x0:x1], canvas.color[y0:y1, x0:x1])
 
     def _draw_shadow(self, canvas: Canvas, parcel: Parcel, centre: np.ndarray) -> None:

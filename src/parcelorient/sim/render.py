@@ -200,5 +200,6 @@ def stereo_depth(z: np.ndarray, rng: np.random.Generator, bank: NoiseBank, model
         kernel = np.ones((1, band_px), np.uint8)
         nearest_right = cv2.erode(z, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
         cv2.bitwise_or(invalid, cv2.compare(cv2.subtract(z, nearest_right), model.jump_mm, cv2.CMP_GT), dst=invalid)
-    noisy[invalid > 0] = 0
-    return noisy.astype(np.uint16)  # values lie in [0, max_mm + noise]: no overflow; truncation = z16 quantisation
+    out = noisy.astype(np.uint16)  # values lie in [0, max_mm + noise]: no overflow; truncation = z16 quantisation
+    cv2.subtract(out, out, dst=out, mask=invalid)  # no data there
+    return out

@@ -27,6 +27,7 @@ def write_snapshot(scenario: Scenario, out_dir: Path, frame_index: int, annotate
     out_dir.mkdir(parents=True, exist_ok=True)
     sim = ConveyorSim(scenario)
     written = []
+    annotated = []
     truth = {"scenario": scenario.name, "seed": scenario.seed, "frame": frame_index, "views": {}}
     for view in View:
         frame, ft = sim.render(view, frame_index)
@@ -50,8 +51,14 @@ def write_snapshot(scenario: Scenario, out_dir: Path, frame_index: int, annotate
             stage = CameraStage.from_config(annotate_with, annotate_with.cameras[view])
             obs, _ = stage.process(frame)
             p = out_dir / f"{view.value}_annotated.png"
-            cv2.imwrite(str(p), annotate(frame.color, obs))
+            picture = annotate(frame.color, obs)
+            cv2.imwrite(str(p), picture)
             written.append(p)
+            annotated.append(cv2.resize(picture, (picture.shape[1] // 2, picture.shape[0] // 2), interpolation=cv2.INTER_AREA))
+    if len(annotated) == 2:
+        p = out_dir / "overview.jpg"  # both annotated views side by side, half size (README picture)
+        cv2.imwrite(str(p), np.hstack(annotated), [cv2.IMWRITE_JPEG_QUALITY, 90])
+        written.append(p)
     p = out_dir / "truth.json"
     p.write_text(json.dumps(truth, indent=1))
     written.append(p)

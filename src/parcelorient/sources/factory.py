@@ -44,7 +44,7 @@ def open_source(config: Config, view: View, serial: str | None = None) -> Source
         raise SourceError(f"--source video needs a recording for the {view.value} camera: --{view.value} PATH "
                           f"(a video file, an image folder or a RealSense .bag)")
     path = Path(cam.path)
-    if path.suffix.lower() == ".bag":
+    if path.suffix.lower() in (".bag", ".db3"):
         from parcelorient.sources.realsense import RealSenseSource
 
         return RealSenseSource(view, bag_path=path, pose=pose_of(config, view))
