@@ -3,7 +3,7 @@
 import cv2
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from conftest import sim_with
@@ -35,16 +35,27 @@ def test_uncalibrated_image_angles_are_counter_clockwise_with_image_up(du, dv, e
 @given(yaw=st.floats(0, 360), x=st.floats(-300, 300), y=st.floats(-120, 120),
        family=st.sampled_from(["z-horizontal", "vertical", "horizontal"]),
        size=st.sampled_from(["small", "medium", "large"]), colour=st.sampled_from(["kraft", "white", "black", "blue"]))
+@example(yaw=24.0, x=0.0, y=0.0, family="z-horizontal", size="large", colour="kraft")  # top face 9 px from the edges
 def test_angle_matches_truth_over_random_poses(yaw, x, y, family, size, colour):
     """The angle convention, end to end: render a parcel at a random yaw and place, detect, measure."""
     sim = sim_with({"yaw_deg": yaw, "x0_mm": x, "y_mm": y, "family": family, "size_class": size, "colour": colour})
     frame, truth = sim.render(View.TOP, 0)
     (t,) = truth.parcels
+    face = np.array(t.top_face_uv)
+    assume(face.min() >= 8 and face[:, 0].max() <= 1271 and face[:, 1].max() <= 711)  # wholly in the image
     detections = BeltDetector().detect(frame)
     assert len(detections) == 1
     angle = OutlineAngle().measure(frame, detections[0])
     assert angle is not None and 0.0 <= angle < 180.0
     assert angle_error(angle, t.rotate_angle_deg, t.angle_symmetry_deg) < 2.0
+
+
+def test_a_parcel_cut_off_by_the_image_edge_gets_no_angle():
+    sim = sim_with({"yaw_deg": 10.0, "x0_mm": -700.0})
+    frame, truth = sim.render(View.TOP, 0)
+    assert truth.parcels[0].box_xyxy[0] == 0
+    (d,) = BeltDetector().detect(frame)
+    assert d.truncated and OutlineAngle().measure(frame, d) is None
 
 
 def test_angle_does_not_depend_on_where_the_camera_points():

@@ -275,7 +275,7 @@ class BeltDetector:
         ys, xs = np.nonzero(face)
         ys, xs = ys + offset[1], xs + offset[0]
         h, w = self._border.shape
-        if ys.min() <= 2 or xs.min() <= 2 or ys.max() >= h - 3 or xs.max() >= w - 3:
+        if ys.min() <= 1 or xs.min() <= 1 or ys.max() >= h - 2 or xs.max() >= w - 2:
             return True
         return bool(self._border[ys, xs].any())
 
