@@ -106,6 +106,9 @@ class ViewRenderer:
         near = max(dist - 450.0, 300.0)
         dm = self.depth_model
         self._band_px = int(round(k.fx * dm.baseline_mm * (1.0 / near - 1.0 / dist) * 0.5))
+        # the still world's depth never changes: its noisy versions are made once, and each frame
+        # only the region the parcels cover is made anew
+        self._still_depth = [stereo_depth(self.static_depth, self.noise.unit(rng), dm, self._band_px) for _ in range(3)]
 
     def _belt_quad(self, t_s: float) -> Quad:
         shift = (self.scenario.belt.speed_mm_s * t_s) % BELT_PERIOD_MM
@@ -127,7 +130,14 @@ class ViewRenderer:
         rng = np.random.default_rng([self.scenario.seed, 11, 0 if self.view is View.TOP else 1, index])
         motion_blur(color, self._blur_px, self.static_color, codes)
         self.noise.add_colour(color, rng)
-        depth_z16 = stereo_depth(depth, rng, self.noise, self.depth_model, self._band_px)
+        depth_z16 = self._still_depth[int(rng.integers(len(self._still_depth)))].copy()
+        if canvas.drawn is not None:
+            x0, y0, x1, y1 = canvas.drawn
+            x1 = min(depth.shape[1], x1 + self._band_px)  # holes fall left of near surfaces: look right of them
+            x0 = max(0, x0 - self._band_px)
+            unit = self.noise.unit(rng)[y0:y1, x0:x1]
+            depth_z16[y0:y1, x0:x1] = stereo_depth(np.ascontiguousarray(depth[y0:y1, x0:x1]), unit, self.depth_model,
+                                                   self._band_px)
         return color, depth_z16, codes
 
     def _draw_belt(self, canvas: Canvas, t_s: float) -> None:

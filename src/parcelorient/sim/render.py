@@ -71,6 +71,7 @@ class Canvas:
     def __init__(self, camera: CameraModel, color: np.ndarray, depth: np.ndarray, codes: np.ndarray) -> None:
         self.camera = camera
         self.color, self.depth, self.codes = color, depth, codes
+        self.drawn: tuple[int, int, int, int] | None = None  # bounding rect of everything drawn so far
         k = camera.intrinsics
         self._xn = ((np.arange(k.width, dtype=np.float32) - k.cx) / k.fx)[None, :]
         self._yn = ((np.arange(k.height, dtype=np.float32) - k.cy) / k.fy)[:, None]
@@ -132,6 +133,8 @@ class Canvas:
         cv2.copyTo(warped, mask, self.color[y0:y1, x0:x1])
         cv2.copyTo(z, mask, zroi)
         self.codes[y0:y1, x0:x1][mask > 0] = code
+        d = self.drawn
+        self.drawn = roi if d is None else (min(d[0], x0), min(d[1], y0), max(d[2], x1), max(d[3], y1))
 
 
 def box_quads(centre: np.ndarray, size: np.ndarray, texture_for) -> list[Quad]:
@@ -188,11 +191,11 @@ def motion_blur(img: np.ndarray, length_px: int, static_img: np.ndarray, codes: 
     img[...] = blurred
 
 
-def stereo_depth(z: np.ndarray, rng: np.random.Generator, bank: NoiseBank, model: DepthModel,
-                 band_px: int) -> np.ndarray:
-    """Turn exact depth (float32 mm) into a RealSense-like z16 image (uint16 mm, 0 = no data)."""
+def stereo_depth(z: np.ndarray, unit_noise: np.ndarray, model: DepthModel, band_px: int) -> np.ndarray:
+    """Turn exact depth (float32 mm) into a RealSense-like z16 image (uint16 mm, 0 = no data);
+    `unit_noise` is standard normal noise of the same shape."""
     sigma = cv2.multiply(z, z, scale=model.sigma_per_mm2())
-    noisy = cv2.add(z, cv2.multiply(sigma, bank.unit(rng)))
+    noisy = cv2.add(z, cv2.multiply(sigma, unit_noise))
     invalid = cv2.bitwise_not(cv2.inRange(z, model.min_mm, model.max_mm))
     if band_px >= 2:
         # the left imager's view is the reference: just left of a nearer surface it sees the far one
