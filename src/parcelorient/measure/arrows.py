@@ -41,8 +41,10 @@ _EXTENT = 3.2  # half-side of the canonical raster in whitened units (a lone arr
 _N_ROT = 72  # rotations tried per template (5 degree steps)
 _UP = np.array([0.0, -1.0])  # the mark's pointing direction in its template frame (v down)
 _MAX_SOLIDITY = 0.95  # blobs more convex than this (bars, tape, labels, dots) are not fitted
-_ARROW_SIMILARITY = 0.9  # a blob this similar to one arrow may pair with a neighbour
-_GROUP_SIMILARITY = 0.75  # fits this similar to the two arrows (with or without bar) are verified
+_ARROW_SIMILARITY = 0.8  # a blob this similar to one arrow may pair with another such blob
+_SURE_ARROW_SIMILARITY = 0.9  # ... and this similar, with any neighbour (e.g. the other arrow merged with the bar)
+_GROUP_SIMILARITY = 0.6  # fits this similar to the two arrows (with or without bar) are verified
+_MAX_CHECKED = 8  # the most similar fits verified per polarity
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,10 +73,26 @@ class _Fit:
 class _Face:
     """The searched part of the detection: grey crop, the pixels to search, crop origin in the frame."""
 
-    color: np.ndarray  # BGR crop
+    gray: np.ndarray  # the crop in grey
     region: np.ndarray  # uint8, 255 where searched, crop-sized
     origin: Vec
-    short_side: int  # the shorter side of the region's bounding box, pixels
+    short_side: int  # the shorter side of the region's smallest enclosing rectangle, pixels
+
+
+@dataclass(frozen=True, slots=True)
+class _Model:
+    """The mark's model drawn in a window (x0, y0, x1, y1) of the crop: its arrows, its bar, and
+    the pixels near either (within a tolerance for blur and threshold)."""
+
+    fit: _Fit
+    window: tuple[int, int, int, int]
+    arrows: np.ndarray
+    bar: np.ndarray
+    near: np.ndarray
+    gap: np.ndarray  # between the shafts, shrunk by the tolerance: must be paper
+    wings: np.ndarray  # where the heads are wider than the shafts: must be ink
+    square: np.ndarray  # the square the mark fills: other ink in it counts against the mark, ink
+    # around it (an icon frame, text) only where it is merged with the mark
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,6 +102,7 @@ class _Found:
     score: float
     direction: Vec
     tip: Vec
+    parts: tuple[float, ...] = ()  # cover, stray, gap, bar (for tuning)
 
 
 def _rotation(theta: float) -> np.ndarray:
@@ -190,22 +209,14 @@ def _face(frame: Frame, detection: Detection, erosion_frac: float) -> _Face | No
     _, _, rw, rh = cv2.boundingRect(region)
     e = max(1, round(erosion_frac * min(rw, rh)))
     region = cv2.erode(region, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * e + 1, 2 * e + 1)))
-    _, _, rw, rh = cv2.boundingRect(region)
-    if min(rw, rh) < 8:
+    contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
         return None
-    return _Face(color, region, (float(x0), float(y0)), min(rw, rh))
-
-
-def _tones(face: _Face) -> list[np.ndarray]:
-    """The grey images to search: luminance, and for a strongly coloured face also its colour's own
-    tone (the projection on the paper's colour), in which dark ink of any colour stands out most."""
-    gray = cv2.cvtColor(face.color, cv2.COLOR_BGR2GRAY)
-    paper = np.array(cv2.mean(face.color, mask=face.region)[:3])
-    norm = float(np.linalg.norm(paper))
-    if norm < 1 or paper.sum() / (math.sqrt(3) * norm) > math.cos(math.radians(25)):
-        return [gray]
-    weights = (paper / paper.sum()).reshape(1, 3)
-    return [gray, cv2.transform(face.color, weights)]
+    short_side = min(cv2.minAreaRect(max(contours, key=cv2.contourArea))[1])
+    if short_side < 8:
+        return None
+    gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+    return _Face(gray, region, (float(x0), float(y0)), int(short_side))
 
 
 def _background(tone: np.ndarray, region: np.ndarray, stroke_px: float) -> np.ndarray:
@@ -219,26 +230,25 @@ def _background(tone: np.ndarray, region: np.ndarray, stroke_px: float) -> np.nd
     f = max(1, round(stroke_px / 6))
     small = cv2.resize(filled, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
     k = max(3, 2 * round(stroke_px / f / 2) + 1)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))  # a disk: bands at any slant are followed
     upper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     lower = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
-    median = cv2.medianBlur(small, max(3, (min(small.shape) // 2) | 1))
+    median = cv2.medianBlur(small, min(2 * k + 1, max(3, (min(small.shape) // 2) | 1)))
     paper = cv2.min(cv2.max(median, lower), upper)
     return cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def _noise_floor(contrast: np.ndarray, region: np.ndarray, k_sigma: float) -> float:
-    """Median plus k_sigma robust standard deviations (1.4826 MAD) of the contrast over the face:
-    the level that plain paper stays under. Ink and narrow clutter are a minority of the pixels."""
-    values = contrast[::2, ::2][region[::2, ::2] > 0]
+def _paper_noise(smooth: np.ndarray, paper: np.ndarray, region: np.ndarray) -> float:
+    """The robust standard deviation (1.4826 MAD) of the image about its paper level over the face.
+    Ink and narrow clutter are a minority of the pixels, so this is the paper's own texture and noise."""
+    d = smooth[::2, ::2].astype(np.int16) - paper[::2, ::2].astype(np.int16)
+    values = d[region[::2, ::2] > 0]
     if values.size == 0:
         return 0.0
-    hist = np.bincount(values, minlength=256)
     half = values.size / 2
-    median = int(np.searchsorted(np.cumsum(hist), half))
-    spread = np.bincount(np.abs(values.astype(np.int16) - median), minlength=256)
-    mad = int(np.searchsorted(np.cumsum(spread), half))
-    return median + k_sigma * 1.4826 * max(mad, 1)
+    median = int(np.searchsorted(np.cumsum(np.bincount(values + 255, minlength=511)), half)) - 255
+    spread = np.bincount(np.abs(values - median), minlength=256)
+    return 1.4826 * max(int(np.searchsorted(np.cumsum(spread), half)), 1)
 
 
 def _ink(tone: np.ndarray, face: _Face, stroke_px: float, k_sigma: float, min_contrast: float,
@@ -249,9 +259,9 @@ def _ink(tone: np.ndarray, face: _Face, stroke_px: float, k_sigma: float, min_co
     paper = _background(tone, face.region, stroke_px)
     smooth = cv2.GaussianBlur(tone, (3, 3), 0)
     window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * (face.short_side // 8) + 1,) * 2)
+    floor = max(k_sigma * _paper_noise(smooth, paper, face.region), min_contrast)
     masks = []
     for c in (cv2.subtract(paper, smooth), cv2.subtract(smooth, paper)):
-        floor = max(_noise_floor(c, face.region, k_sigma), min_contrast)
         strong = cv2.compare(c, cv2.multiply(cv2.dilate(c, window), ratio), cv2.CMP_GT)
         ink = cv2.bitwise_and(strong, cv2.compare(c, floor, cv2.CMP_GT))
         masks.append(cv2.bitwise_and(ink, face.region))
@@ -275,9 +285,10 @@ class _Blob:
 
 def _blobs(ink: np.ndarray, min_area: float, max_area: float, max_side: float) -> list[_Blob]:
     """The blobs of ink of a size that a mark, or a part of a mark, can have."""
-    contours, _ = cv2.findContours(ink, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, hierarchy = cv2.findContours(ink, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     blobs = []
-    for c in contours:
+    outer = [c for c, h in zip(contours, hierarchy[0]) if h[3] < 0] if contours else []  # also blobs inside holes
+    for c in outer:
         x, y, w, h = cv2.boundingRect(c)
         if max(w, h) > max_side or w * h < min_area:
             continue
@@ -310,23 +321,57 @@ def _direction(fit: _Fit) -> np.ndarray:
     return d / max(float(np.linalg.norm(d)), 1e-9)
 
 
-def _pairs(blobs: list[_Blob], arrows: dict[int, np.ndarray]) -> list[tuple[int, int]]:
-    """Pairs (i, j) of blobs that could be two parts of one mark: i fits an arrow, j is close to it
-    and of similar size, and if j fits an arrow too, both point the same way."""
+def _attached(ink: np.ndarray, shape: np.ndarray) -> np.ndarray:
+    """The ink connected to `shape`: what is merged with the mark counts against it wherever it is."""
+    _, labels = cv2.connectedComponents(ink.view(np.uint8), connectivity=8)
+    touching = np.unique(labels[ink & shape])
+    return np.isin(labels, touching[touching > 0])
+
+
+def _paper_gap(gray: np.ndarray, ink: np.ndarray, model: _Model) -> float:
+    """How much the gap between the shafts looks like the paper around the mark rather than like
+    its ink: 1 for paper, 0 for ink (as inside the rim of a dark patch, which the ink mask misses)."""
+    arrows = gray[ink & model.arrows]
+    paper = gray[~ink & ~model.near]
+    gap = gray[model.gap]
+    if min(arrows.size, paper.size, gap.size) < 3:
+        return 1.0
+    a, p = float(np.median(arrows)), float(np.median(paper))
+    return 0.0 if abs(p - a) < 1.0 else (float(np.median(gap)) - a) / (p - a)
+
+
+def _wings(arrow: np.ndarray) -> list[np.ndarray]:
+    """The two triangles by which an arrow's head is wider than its shaft (vertex order as in
+    mark_polygons: tail, tail, neck, wing tip, tip, wing tip, neck)."""
+    tip = arrow[4]
+    wings = []
+    for neck, wing in ((arrow[2], arrow[3]), (arrow[6], arrow[5])):
+        t = (neck[0] - wing[0]) / (tip[0] - wing[0])  # where the head's edge passes the shaft's edge
+        wings.append(np.array([wing, neck, wing + t * (tip - wing)]))
+    return wings
+
+
+def _pairs(blobs: list[_Blob], arrows: dict[int, tuple[np.ndarray, float]]) -> list[tuple[int, int]]:
+    """Pairs (i, j) of blobs that could be two parts of one mark: close together, of similar size,
+    and either both fitting an arrow and pointing the same way, or i fitting an arrow very well."""
     if not arrows:
         return []
     centre = np.array([b.centre for b in blobs])
     area = np.array([b.area for b in blobs])
     extent = np.array([b.extent for b in blobs])
     pairs = []
-    for i, d in arrows.items():
+    for i, (d, similarity) in arrows.items():
         ratio = np.maximum(area, area[i]) / np.minimum(area, area[i])
         dist = np.linalg.norm(centre - centre[i], axis=1)
         for j in np.flatnonzero((ratio <= 3.0) & (dist <= 0.9 * np.maximum(extent, extent[i]))):
             j = int(j)
-            if j == i or (j in arrows and (j < i or float(d @ arrows[j]) < 0.85)):
+            if j == i:
                 continue
-            pairs.append((i, j))
+            if j in arrows:
+                if j > i and float(d @ arrows[j][0]) >= 0.85:
+                    pairs.append((i, j))
+            elif similarity >= _SURE_ARROW_SIMILARITY:
+                pairs.append((i, j))
     return pairs
 
 
@@ -335,7 +380,7 @@ class MarkArrows:
 
     Settings (all optional):
         min_mark_px: the smallest mark side searched for, pixels (default 24; marks of ~35 px are found).
-        max_mark_frac: the largest mark side, as a fraction of the face's shorter side (default 1.0).
+        max_mark_frac: the largest mark side, as a fraction of the face's shorter side (default 0.6).
         accept_score: the verification score in [0, 1] from which a mark is reported (default 0.55).
         k_sigma: ink must differ from the local paper by k_sigma times the face's noise (default 4).
         min_contrast: ... and by at least this many grey levels (default 8).
@@ -343,7 +388,7 @@ class MarkArrows:
             so that its edges and the neighbouring faces are not searched.
     """
 
-    def __init__(self, *, min_mark_px: float = 24.0, max_mark_frac: float = 1.0, accept_score: float = 0.55,
+    def __init__(self, *, min_mark_px: float = 24.0, max_mark_frac: float = 0.6, accept_score: float = 0.55,
                  k_sigma: float = 4.0, min_contrast: float = 8.0, face_erosion_frac: float = 0.03) -> None:
         if min_mark_px < 8:
             raise ValueError(f"min_mark_px {min_mark_px} must be at least 8 pixels")
@@ -361,6 +406,10 @@ class MarkArrows:
         self._erosion = float(face_erosion_frac)
         self._parts = _template_parts()
         self._tip = np.mean([p[4] for p in self._parts[:2]], axis=0)
+        left, right = self._parts[:2]
+        self._gap = np.array([left[1], right[0], right[6], left[2]])  # inner shaft edges, tail to neck
+        self._wings = [w for arrow in (left, right) for w in _wings(arrow)]
+        self._square = 0.46 * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])  # the mark reaches 0.44
         self._arrow = _build_template(self._parts[:1])
         self._groups = (_build_template(self._parts[:2]), _build_template(self._parts))
 
@@ -370,9 +419,13 @@ class MarkArrows:
         if face is None:
             return ArrowDirection.NONE, 0.5, None, None
         stroke_px = 0.3 * self._max_mark_frac * face.short_side
-        found = [self._search(ink, face) for tone in _tones(face)
-                 for ink in _ink(tone, face, stroke_px, self._k_sigma, self._min_contrast, 0.35)]
-        best = max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+        inks = _ink(face.gray, face, stroke_px, self._k_sigma, self._min_contrast, 0.35)
+        best = self._best(inks, face)
+        if best is None or best.score < self._accept:
+            # a mark printed in a frame (an icon panel) touches it: thin lines off, search again
+            thin = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+            opened = [cv2.morphologyEx(ink, cv2.MORPH_OPEN, thin) for ink in inks]
+            best = max((f for f in (best, self._best(opened, face)) if f is not None), key=lambda f: f.score, default=None)
         if best is None or best.score < self._accept:
             score = 0.0 if best is None else best.score
             return ArrowDirection.NONE, 1.0 - 0.5 * score / self._accept, None, None
@@ -381,16 +434,31 @@ class MarkArrows:
         tip = (best.tip[0] + face.origin[0], best.tip[1] + face.origin[1])
         return ArrowDirection.from_image_vector(du, dv), float(confidence), image_direction_deg(du, dv), tip
 
+    def _best(self, inks: tuple[np.ndarray, ...], face: _Face) -> _Found | None:
+        found = (self._search(ink, face) for ink in inks)
+        return max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+
     def _search(self, ink: np.ndarray, face: _Face) -> _Found | None:
         """The best verified mark in one polarity's ink, or None."""
         max_px = self._max_mark_frac * face.short_side
         if max_px < self._min_mark_px:
             return None
         min_area = 0.04 * self._min_mark_px ** 2
-        blobs = _blobs(ink, min_area, 0.3 * max_px ** 2, 1.2 * max_px)
+        blobs = _blobs(ink, min_area, 0.6 * max_px ** 2, 2.5 * max_px)
         fits = sorted(self._hypotheses(ink, blobs), key=lambda f: f.similarity, reverse=True)
-        verified = (self._verify(ink, face.region, f, max_px) for f in fits[:8])
-        return max((v for v in verified if v is not None), key=lambda v: v.score, default=None)
+        found = [self._check(ink, face, f, max_px) for f in fits[:_MAX_CHECKED]]
+        return max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+
+    def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float) -> _Found | None:
+        """The better of the fit and of its refit to all the ink on its model, verified."""
+        model = self._model(fit, ink.shape, max_px)
+        if model is None:
+            return None
+        first = self._verify(ink, face, model)
+        refit = self._refit(ink, model)
+        second = self._model(refit, ink.shape, max_px) if refit is not None else None
+        found = [f for f in (first, self._verify(ink, face, second) if second else None) if f is not None]
+        return max(found, key=lambda f: f.score, default=None)
 
     def _hypotheses(self, ink: np.ndarray, blobs: list[_Blob]) -> list[_Fit]:
         """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs.
@@ -399,14 +467,14 @@ class MarkArrows:
         formed from a blob that fits one arrow well and a nearby blob of similar size.
         """
         fits: list[_Fit] = []
-        arrows: dict[int, np.ndarray] = {}
+        arrows: dict[int, tuple[np.ndarray, float]] = {}
         for i, blob in enumerate(blobs):
             canon = _canonical(*_shape(ink, [blob])) if blob.solidity <= _MAX_SOLIDITY else None
             if canon is None:
                 continue
             arrow = _fit(*canon, self._arrow)
             if arrow.similarity >= _ARROW_SIMILARITY:
-                arrows[i] = _direction(arrow)
+                arrows[i] = (_direction(arrow), arrow.similarity)
             fits.extend(self._group_fits(canon))
         for i, j in _pairs(blobs, arrows):
             canon = _canonical(*_shape(ink, [blobs[i], blobs[j]]))
@@ -418,35 +486,64 @@ class MarkArrows:
         fits = (_fit(*canon, t) for t in self._groups)
         return [f for f in fits if f.similarity >= _GROUP_SIMILARITY]
 
-    def _verify(self, ink: np.ndarray, region: np.ndarray, fit: _Fit, max_px: float) -> _Found | None:
-        """Score the mark model mapped through `fit` against the ink around it; None if implausible."""
+    def _model(self, fit: _Fit, shape: tuple[int, int], max_px: float) -> _Model | None:
+        """The mark's model mapped through `fit` into the crop; None if its size or shape is implausible."""
         sv = np.linalg.svd(fit.a, compute_uv=False)
         size = math.sqrt(float(sv[0] * sv[1]))
-        if not (self._min_mark_px <= size <= max_px) or sv[1] < 0.3 * sv[0]:
+        if size < self._min_mark_px or sv[1] > max_px or sv[1] < 0.3 * sv[0]:
             return None
         polys = [p @ fit.a.T + fit.b for p in self._parts]
         pts = np.vstack(polys)
         margin = 0.15 * size + 2
         x0, y0 = np.maximum(np.floor(pts.min(axis=0) - margin).astype(int), 0)
-        x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + margin).astype(int), ink.shape[::-1])
+        x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + margin).astype(int), shape[::-1])
         if x1 - x0 < 4 or y1 - y0 < 4:
             return None
-        win = ink[y0:y1, x0:x1] > 0
-        arrows = np.zeros(win.shape, np.uint8)
-        bar = np.zeros(win.shape, np.uint8)
+        arrows = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        bar = np.zeros_like(arrows)
         shift = np.array([x0, y0])
         cv2.fillPoly(arrows, [np.round((p - shift) * 16).astype(np.int32) for p in polys[:2]], 1, shift=4)
         cv2.fillPoly(bar, [np.round((polys[2] - shift) * 16).astype(np.int32)], 1, shift=4)
-        model = (arrows | bar) > 0
-        if np.count_nonzero((region[y0:y1, x0:x1] > 0) & model) < 0.9 * np.count_nonzero(model):
-            return None
+        wings = np.zeros_like(arrows)
+        cv2.fillPoly(wings, [np.round((w @ fit.a.T + fit.b - shift) * 16).astype(np.int32) for w in self._wings], 1, shift=4)
+        square = np.zeros_like(arrows)
+        cv2.fillPoly(square, [np.round((self._square @ fit.a.T + fit.b - shift) * 16).astype(np.int32)], 1, shift=4)
+        gap = np.zeros_like(arrows)
+        cv2.fillPoly(gap, [np.round((self._gap @ fit.a.T + fit.b - shift) * 16).astype(np.int32)], 1, shift=4)
         t = round(0.05 * size) + 1
-        near = cv2.dilate(model.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1)))
-        a = arrows > 0
-        hit = np.count_nonzero(win & a)
-        stray = np.count_nonzero(win & (near == 0))
-        arrow_score = hit / (np.count_nonzero(a) + stray)
-        bar_fill = np.count_nonzero(win & (bar > 0)) / max(1, np.count_nonzero(bar))
-        d = _direction(fit)
-        tip = fit.a @ self._tip + fit.b
-        return _Found(arrow_score * (0.75 + 0.25 * bar_fill), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])))
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1))
+        gap = cv2.erode(gap, disk)
+        near = cv2.dilate(arrows | bar, disk) & (1 - gap)
+        return _Model(fit, (int(x0), int(y0), int(x1), int(y1)), arrows > 0, bar > 0, near > 0, gap > 0, wings > 0,
+                      square > 0)
+
+    def _refit(self, ink: np.ndarray, model: _Model) -> _Fit | None:
+        """A new fit of the whole mark to the ink that lies on the model (all its parts, whatever blobs
+        they came from): it corrects a fit made from some of the parts."""
+        x0, y0, x1, y1 = model.window
+        on_model = (ink[y0:y1, x0:x1] > 0) & model.near
+        if np.count_nonzero(on_model) < 0.04 * self._min_mark_px ** 2:
+            return None
+        canon = _canonical(on_model.view(np.uint8), (float(x0), float(y0)))
+        return None if canon is None else _fit(*canon, self._groups[1])
+
+    def _verify(self, ink: np.ndarray, face: _Face, model: _Model) -> _Found | None:
+        """Score the model against the ink around it: the arrows must be covered, little ink may lie
+        off the model, and the bar adds to the score. None if the model leaves the face."""
+        x0, y0, x1, y1 = model.window
+        win = ink[y0:y1, x0:x1] > 0
+        shape = model.arrows | model.bar
+        if np.count_nonzero((face.region[y0:y1, x0:x1] > 0) & shape) < 0.9 * np.count_nonzero(shape):
+            return None
+        n_arrows = np.count_nonzero(model.arrows)
+        cover = np.count_nonzero(win & model.arrows) / n_arrows
+        stray = np.count_nonzero(win & (model.square | _attached(win, shape)) & ~model.near) / n_arrows
+        gap = np.count_nonzero(win & model.gap) / max(1, np.count_nonzero(model.gap))
+        bar = np.count_nonzero(win & model.bar) / max(1, np.count_nonzero(model.bar))
+        wings = np.count_nonzero(win & model.wings) / max(1, np.count_nonzero(model.wings))
+        paper_gap = _paper_gap(face.gray[y0:y1, x0:x1], win, model)
+        d = _direction(model.fit)
+        tip = model.fit.a @ self._tip + model.fit.b
+        score = (cover / (1 + 4 * stray) * (1 - gap) * min(1.0, wings / 0.6) * float(np.clip(paper_gap / 0.8, 0, 1))
+                 * (0.75 + 0.25 * bar))
+        return _Found(float(score), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])), (cover, stray, gap, bar, wings, paper_gap))
