@@ -18,7 +18,7 @@ bench: setup
 	$(BIN)/parcelorient bench --json docs/bench.json
 
 snapshot: setup
-	$(BIN)/parcelorient sim snapshot --scenario default --frame 45 --out docs/snapshot
+	$(BIN)/parcelorient sim snapshot --scenario default --frame 335 --out docs/snapshot
 
 setup: $(VENV)/.installed
 

@@ -422,11 +422,6 @@ class MarkArrows:
         inks = _ink(face.gray, face, stroke_px, self._k_sigma, self._min_contrast, 0.35)
         best = self._best(inks, face)
         if best is None or best.score < self._accept:
-            # a mark printed in a frame (an icon panel) touches it: thin lines off, search again
-            thin = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-            opened = [cv2.morphologyEx(ink, cv2.MORPH_OPEN, thin) for ink in inks]
-            best = max((f for f in (best, self._best(opened, face)) if f is not None), key=lambda f: f.score, default=None)
-        if best is None or best.score < self._accept:
             score = 0.0 if best is None else best.score
             return ArrowDirection.NONE, 1.0 - 0.5 * score / self._accept, None, None
         du, dv = best.direction
