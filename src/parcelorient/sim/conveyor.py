@@ -209,9 +209,11 @@ def _static_world(scenario: Scenario, rng: np.random.Generator, gain: float) -> 
         centre = np.array([rng.uniform(-1200, 1200), y, FLOOR_Z_MM + size[2] / 2 + rng.uniform(0, 500)])
         colour = str(rng.choice(["kraft", "white", "blue", "printed"]))
         look_rng = np.random.default_rng(int(rng.integers(1 << 31)))
-        quads.extend(box_quads(centre, size, lambda w, h: np.clip(
-            textures.cardboard(look_rng, max(8, int(h / 3)), max(8, int(w / 3)), colour).astype(np.float32) * gain * 0.8,
-            0, 255).astype(np.uint8)))
+        def face_texture(w: float, h: float, look_rng=look_rng, colour=colour) -> np.ndarray:
+            t = textures.cardboard(look_rng, max(8, int(h / 3)), max(8, int(w / 3)), colour)
+            return np.clip(t.astype(np.float32) * gain * 0.8, 0, 255).astype(np.uint8)
+
+        quads.extend(box_quads(centre, size, face_texture))
     return quads
 
 

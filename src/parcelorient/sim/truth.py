@@ -154,7 +154,7 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
                     if parcel.face_in_belt(face)[0] @ (camera.centre_mm - parcel.face_centre(face, centre)) > 0
                     and cv2.countNonZero(cv2.compare(roi, first + f, cv2.CMP_EQ)) > 0)
     projected = 0.0
-    for f, face in enumerate(FACE_NAMES):
+    for face in FACE_NAMES:
         n, right, up, hw, hh = parcel.face_in_belt(face)
         fc = parcel.face_centre(face, centre)
         if n @ (camera.centre_mm - fc) <= 0:
