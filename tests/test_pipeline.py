@@ -122,3 +122,38 @@ def test_rows_append_across_runs(tmp_path):
                      "--quiet"]) == 0
     text = history.read_text().splitlines()
     assert text.count(",".join(COLUMNS)) == 1 and len(text) > 20
+
+
+@pytest.mark.parametrize("calibrated", [True, False])
+def test_recordings_run_through_the_same_command(tmp_path, calibrated):
+    """Image folders per camera (colour + 16-bit depth) written from the simulator play through `run`."""
+    import cv2
+
+    from conftest import sim_with
+
+    sim = sim_with({"family": "vertical", "yaw_deg": 90.0, "x0_mm": -200.0})
+    lines = []
+    for view in View:
+        folder = tmp_path / view.value
+        (folder / "depth").mkdir(parents=True)
+        for i in range(0, 12):
+            frame, _ = sim.render(view, i)
+            cv2.imwrite(str(folder / f"{i:04d}.png"), frame.color)
+            cv2.imwrite(str(folder / "depth" / f"{i:04d}.png"), frame.depth_mm)
+        cam = sim.cameras[view]
+        k = cam.intrinsics
+        target = cam.centre_mm + cam.forward * 1000.0
+        lines += [f"[cameras.{view.value}]", f"eye_mm = {cam.centre_mm.tolist()}", f"target_mm = {target.tolist()}",
+                  f"intrinsics = {[k.width, k.height, k.fx, k.fy, k.cx, k.cy]}"]
+    config = tmp_path / "c.toml"
+    config.write_text("\n".join(lines) if calibrated else "")
+    history = tmp_path / "h.csv"
+    assert main(["run", "--config", str(config), "--top", str(tmp_path / "top"), "--side", str(tmp_path / "side"),
+                 "--history", str(history), "--quiet"]) == 0
+    rows = read_rows(history)
+    assert rows and all(r[0] == "1" and r[7] == "1" for r in rows)
+    if calibrated:  # the depth path, as on the simulator: every frame, the right angle and orientation
+        assert len(rows) == 12
+        assert all(abs(float(r[1]) - 90.0) < 2.0 and r[4] == "Vertical-Right" for r in rows)
+    else:  # without calibration the belt colour model stands in: it finds the parcel, not in every frame
+        assert len(rows) >= 3

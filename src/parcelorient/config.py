@@ -38,6 +38,7 @@ measure_angle = true      # this camera measures the rotation angle (thesis: the
 arrow_position = "Top"    # what an arrow seen by this camera means: Top | Side
 eye_mm = []               # camera pose in the belt frame for real cameras: centre [x, y, z] ...
 target_mm = []            # ... and a point it looks at; [] = uncalibrated
+intrinsics = []           # recordings only: [width, height, fx, fy, cx, cy] px (RealSense reports its own)
 
 [cameras.side]
 serial = ""
@@ -49,6 +50,7 @@ measure_angle = false
 arrow_position = "Side"
 eye_mm = []
 target_mm = []
+intrinsics = []
 
 [detect]                  # the model-free belt detector
 scale = 4                 # segmentation grid subsampling
@@ -93,6 +95,7 @@ class CameraConfig:
     arrow_position: ArrowPosition = ArrowPosition.TOP
     eye_mm: tuple[float, ...] = ()
     target_mm: tuple[float, ...] = ()
+    intrinsics: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         key = f"cameras.{self.view.value}"
@@ -104,6 +107,8 @@ class CameraConfig:
             raise ConfigError(f"{key}.arrow_position must be Top or Side")
         if (len(self.eye_mm), len(self.target_mm)) not in ((0, 0), (3, 3)):
             raise ConfigError(f"{key}.eye_mm and target_mm must both be [] or both [x, y, z]")
+        if len(self.intrinsics) not in (0, 6) or (self.intrinsics and min(self.intrinsics[:4]) <= 0):
+            raise ConfigError(f"{key}.intrinsics must be [] or [width, height, fx, fy, cx, cy] with positive sizes")
 
 
 def _default_camera(view: View) -> CameraConfig:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from parcelorient.camera import CameraModel
+from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.sim.scenario import ScenarioError, load_scenario
 from parcelorient.sources.base import Source, SourceError
@@ -14,14 +14,22 @@ from parcelorient.types import View
 
 
 def pose_of(config: Config, view: View) -> tuple[np.ndarray, np.ndarray] | None:
-    """(rotation, centre) of a real camera from its configured eye and target, or None."""
+    """(rotation, centre) of a camera from its configured eye and target, or None."""
     cam = config.cameras[view]
     if not cam.eye_mm:
         return None
-    from parcelorient.camera import Intrinsics
-
     model = CameraModel.look_at(Intrinsics(1280, 720, 900.0, 900.0, 640.0, 360.0), cam.eye_mm, cam.target_mm)
     return model.rotation, model.centre_mm
+
+
+def recorded_camera(config: Config, view: View) -> CameraModel | None:
+    """The calibrated model of a recorded camera: its configured intrinsics and pose, or None."""
+    cam = config.cameras[view]
+    pose = pose_of(config, view)
+    if pose is None or not cam.intrinsics:
+        return None
+    w, h, fx, fy, cx, cy = cam.intrinsics
+    return CameraModel(Intrinsics(int(w), int(h), fx, fy, cx, cy), pose[0], pose[1])
 
 
 def open_source(config: Config, view: View, serial: str | None = None) -> Source:
@@ -50,4 +58,4 @@ def open_source(config: Config, view: View, serial: str | None = None) -> Source
         return RealSenseSource(view, bag_path=path, pose=pose_of(config, view))
     from parcelorient.sources.video import VideoSource
 
-    return VideoSource(view, path)
+    return VideoSource(view, path, camera=recorded_camera(config, view))
