@@ -8,8 +8,10 @@ Both are pure: they read the frame and the detection and return new values.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol
 
+import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
@@ -52,3 +54,34 @@ def belt_angle_deg(p0_uv, p1_uv, camera: CameraModel | None, plane_z_mm: float, 
 def image_direction_deg(du: float, dv: float) -> float:
     """The image vector (du right, dv down) as an angle counter-clockwise from +u with image-up positive, in [0, 360)."""
     return math.degrees(math.atan2(-dv, du)) % 360.0
+
+
+class Downscaled:
+    """An ArrowFinder that looks at big faces at a lower resolution.
+
+    A mark fills a fair share of its face (ISO 780 marks are typically 10 to 40% of the face's short
+    side), so a face larger than `max_side_px` across carries more pixels than finding the mark
+    needs; the crop around the detection is scaled down first and the tip scaled back.
+    """
+
+    def __init__(self, finder: ArrowFinder, max_side_px: int = 320) -> None:
+        self.finder = finder
+        self.max_side_px = max_side_px
+
+    def find(self, frame: Frame, detection: Detection):
+        x0, y0, x1, y1 = detection.box_xyxy
+        outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
+        span = outline.max(axis=0) - outline.min(axis=0) if len(outline) else np.array([x1 - x0, y1 - y0])
+        scale = self.max_side_px / max(float(span.min()), 1.0)
+        if scale >= 1.0:
+            return self.finder.find(frame, detection)
+        w, h = max(1, round((x1 - x0) * scale)), max(1, round((y1 - y0) * scale))
+        small = cv2.resize(frame.color[y0:y1, x0:x1], (w, h), interpolation=cv2.INTER_AREA)
+        sx, sy = w / max(x1 - x0, 1), h / max(y1 - y0, 1)
+        moved = replace(detection, box_xyxy=(0, 0, w, h), mask=None,
+                        outline_uv=np.column_stack([(outline[:, 0] - x0) * sx, (outline[:, 1] - y0) * sy]))
+        direction, confidence, direction_deg, tip = self.finder.find(replace(frame, color=small, depth_mm=None, camera=None),
+                                                                     moved)
+        if tip is not None:
+            tip = (tip[0] / sx + x0, tip[1] / sy + y0)
+        return direction, confidence, direction_deg, tip
