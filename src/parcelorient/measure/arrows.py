@@ -1,29 +1,37 @@
 """The default arrow finder: the ISO 780 "this way up" mark, recognised by its structure.
 
-How it works, on the detected face only (the box, the parcel's mask, the face polygon eroded a little):
-  1. Ink is what differs from the paper around it: the face minus a large median of itself, darker
-     or lighter (both polarities), over a threshold set by the face's own noise. So kraft, white,
-     blue and black faces, and dim or bright light, all look alike.
-  2. Each blob of ink, and each pair of nearby blobs of similar size, is brought to a canonical
-     shape by whitening its second moments, which undoes any affine distortion (a face seen
-     obliquely looks square-on), and compared at all rotations with the mark's shape, whitened
-     the same way: one arrow, the two arrows, the two arrows with their bar. Blobs merged by blur
-     or small size (heads touching, bar touching the tails) are the same ink, so they still fit.
-  3. The best fits are verified in the image: the mark's model (two arrows and the bar), mapped
-     through the fitted affine map, must cover the ink there and leave little ink around it; the
-     bar adds to the score but may be missing. Two separate arrows must also each look like an
-     arrow pointing the same way as the other. Tape, labels, text, barcodes, stickers, stains and
-     box edges fail one of these tests.
+Everything happens on the detection's crop, inside the parcel's mask and the face polygon (eroded a
+little, so that box edges and the neighbouring faces are not searched):
+  1. Ink. The paper's level under each pixel is a median of the face held between its morphological
+     closing and opening, so it follows tape, labels and shading wider than a mark's strokes. Ink is
+     what differs from it, darker or lighter (both polarities: dark print on kraft, white or blue
+     faces, white print on black ones), by more than 4 robust standard deviations of the face's own
+     texture and noise, and by at least 35% of the strongest ink nearby (a local half-maximum, which
+     keeps blurred strokes in shape). So the face's colour and the light level drop out.
+  2. Hypotheses. Each blob of ink that is not convex, and each pair of nearby blobs of similar size
+     of which one fits an arrow, is brought to a canonical shape by whitening its second moments.
+     That undoes any affine distortion (a face seen obliquely looks square-on), leaving a rotation,
+     found by correlating with the mark's own parts whitened the same way at 72 rotations: the two
+     arrows, and the two arrows with their bar. Parts merged by blur or small size (heads touching,
+     the bar touching the tails) are still the same ink, so they fit as well as separate parts.
+  3. Verification. Each good fit gives an affine map from the mark's geometry (sim.marks) into the
+     image; the mark's model drawn there must have ink on its arrows (cover) and on the wings by
+     which the heads are wider than the shafts, paper between the shafts (no ink, and grey like the
+     paper around, not like the ink), and little other ink in the mark's square or merged with it
+     (stray). The bar adds to the score and may be missing. score = cover / (1 + 4 stray)
+     * (1 - gap ink) * wings * paper-like gap * (0.6 + 0.4 bar), each factor in [0, 1]. Tape, labels,
+     text, barcodes, a lone arrow, stains and box edges fail one of these.
 
-Convention: image vectors are (du right, dv down) in full-frame pixels; the returned direction_deg
-follows parcelorient.types.ArrowReading (counter-clockwise from +u, image-up positive).
+Convention: image vectors are (du right, dv down) in full-frame pixels; direction_deg follows
+parcelorient.types.ArrowReading (counter-clockwise from +u, image-up positive, in [0, 360)); the
+tip is the midpoint of the two arrows' tips.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -44,7 +52,9 @@ _MAX_SOLIDITY = 0.95  # blobs more convex than this (bars, tape, labels, dots) a
 _ARROW_SIMILARITY = 0.8  # a blob this similar to one arrow may pair with another such blob
 _SURE_ARROW_SIMILARITY = 0.9  # ... and this similar, with any neighbour (e.g. the other arrow merged with the bar)
 _GROUP_SIMILARITY = 0.6  # fits this similar to the two arrows (with or without bar) are verified
-_MAX_CHECKED = 8  # the most similar fits verified per polarity
+_MAX_CHECKED = 5  # the most similar fits verified per polarity
+_MIN_ASPECT = 0.42  # a fit may squash the mark this much (a face seen 65 degrees off, or sheared)
+_LOCAL_RATIO = 0.35  # ink must reach this fraction of the strongest ink near it
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +87,7 @@ class _Face:
     region: np.ndarray  # uint8, 255 where searched, crop-sized
     origin: Vec
     short_side: int  # the shorter side of the region's smallest enclosing rectangle, pixels
+    channel: np.ndarray | None = None  # for a strongly coloured face, its brightest colour channel
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,7 +113,7 @@ class _Found:
     score: float
     direction: Vec
     tip: Vec
-    parts: tuple[float, ...] = ()  # cover, stray, gap, bar (for tuning)
+    evidence: tuple[float, ...] = ()  # cover, stray, gap ink, bar, wings, paper-like gap: see the module doc
 
 
 def _rotation(theta: float) -> np.ndarray:
@@ -110,16 +121,23 @@ def _rotation(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def _whitening(m: dict[str, float]) -> tuple[np.ndarray, np.ndarray] | None:
-    """(W, centroid) of a shape's moments, W = cov^(-1/2); None for a degenerate (line-thin) shape."""
+def _whitening(m: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """(W, W^-1, centroid, largest standard deviation) of a shape's moments, W = cov^(-1/2), in
+    closed form for the 2x2 case; None for a degenerate (line-thin) shape."""
     if m["m00"] <= 0:
         return None
-    cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
-    evals, evecs = np.linalg.eigh(cov)
-    if evals[0] < 0.2:
+    a, b, d = m["mu20"] / m["m00"], m["mu11"] / m["m00"], m["mu02"] / m["m00"]
+    mean, half = (a + d) / 2, math.hypot((a - d) / 2, b)
+    lo, hi = mean - half, mean + half
+    if lo < 0.2:
         return None
-    w = evecs @ np.diag(evals ** -0.5) @ evecs.T
-    return w, np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+    theta = 0.5 * math.atan2(2 * b, a - d)  # the direction of the largest spread
+    c, s = math.cos(theta), math.sin(theta)
+    evecs = np.array([[c, -s], [s, c]])
+    evals = np.array([hi, lo])
+    w = (evecs * evals ** -0.5) @ evecs.T
+    w_inv = (evecs * evals ** 0.5) @ evecs.T
+    return w, w_inv, np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]]), math.sqrt(hi)
 
 
 def _template_parts() -> list[np.ndarray]:
@@ -133,7 +151,7 @@ def _build_template(parts: list[np.ndarray], n_rot: int = _N_ROT) -> _Template:
     canvas = np.zeros((big, big), np.uint8)
     fill = [np.round((p * 0.7 * big + big / 2) * 16).astype(np.int32) for p in parts]
     cv2.fillPoly(canvas, fill, 1, shift=4)
-    w, c = _whitening(cv2.moments(canvas, binaryImage=True))
+    w, _, c, _ = _whitening(cv2.moments(canvas, binaryImage=True))
     w_t, c_t = w * (0.7 * big), (c - big / 2) / (0.7 * big)  # back to template units
     sup, k = 8, _RASTER / (2 * _EXTENT)
     rasters = np.empty((n_rot, _RASTER * _RASTER), np.float32)
@@ -148,14 +166,14 @@ def _build_template(parts: list[np.ndarray], n_rot: int = _N_ROT) -> _Template:
 
 
 def _canonical(mask: np.ndarray, origin: Vec) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(raster (R*R,), W_c, centroid in crop pixels) of a binary shape whose top-left is at `origin`."""
+    """(raster (R*R,), W_c^-1, centroid in crop pixels) of a binary shape whose top-left is at `origin`."""
     wc = _whitening(cv2.moments(mask, binaryImage=True))
     if wc is None:
         return None
-    w, c = wc
+    w, w_inv, c, spread = wc
     k = _RASTER / (2 * _EXTENT)
     m = k * w
-    shrink = min(1.0, 2.0 * float(np.linalg.svd(m, compute_uv=False)[-1]))
+    shrink = min(1.0, 2.0 * k / spread)  # keep the raster no finer than half a pixel of the mask
     src = mask.astype(np.float32)
     if shrink < 1.0:
         size = (max(1, round(mask.shape[1] * shrink)), max(1, round(mask.shape[0] * shrink)))
@@ -168,7 +186,13 @@ def _canonical(mask: np.ndarray, origin: Vec) -> tuple[np.ndarray, np.ndarray, n
         c_small = c
     t = (_RASTER - 1) / 2 - m @ c_small
     raster = cv2.warpAffine(src, np.hstack([m, t[:, None]]), (_RASTER, _RASTER), flags=cv2.INTER_LINEAR)
-    return raster.ravel(), w, c + np.asarray(origin, dtype=np.float64)
+    return raster.ravel(), w_inv, c + np.asarray(origin, dtype=np.float64)
+
+
+def _singular_values(a: np.ndarray) -> tuple[float, float]:
+    """The singular values (largest first) of a 2x2 matrix, in closed form."""
+    p, q = math.hypot(a[0, 0] + a[1, 1], a[1, 0] - a[0, 1]), math.hypot(a[0, 0] - a[1, 1], a[1, 0] + a[0, 1])
+    return (p + q) / 2, abs(p - q) / 2
 
 
 def _parabolic(y0: float, y1: float, y2: float) -> float:
@@ -177,14 +201,32 @@ def _parabolic(y0: float, y1: float, y2: float) -> float:
     return 0.0 if den >= 0 else float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
 
 
-def _fit(raster: np.ndarray, w_c: np.ndarray, c_c: np.ndarray, tpl: _Template) -> _Fit:
-    """The best rotation of `tpl` against a canonical raster, as an affine map template -> crop."""
-    spread = float(np.linalg.norm(raster - raster.mean()))
-    cos = (tpl.rasters @ raster) / (tpl.norms * max(spread, 1e-6))
+@dataclass(frozen=True, slots=True)
+class _Bank:
+    """Templates stacked for one matrix product against a canonical raster: row t * n_rot + i is
+    template t at rotation i."""
+
+    templates: tuple[_Template, ...]
+    rasters: np.ndarray
+    norms: np.ndarray
+
+    @classmethod
+    def of(cls, templates: tuple[_Template, ...]) -> _Bank:
+        return cls(templates, np.vstack([t.rasters for t in templates]), np.concatenate([t.norms for t in templates]))
+
+    def similarities(self, raster: np.ndarray) -> np.ndarray:
+        """(n_templates, n_rot) correlations of the raster with every template at every rotation."""
+        spread = max(float(np.linalg.norm(raster - raster.mean())), 1e-6)
+        return ((self.rasters @ raster) / (self.norms * spread)).reshape(len(self.templates), -1)
+
+
+def _fit(cos: np.ndarray, canon: tuple[np.ndarray, np.ndarray, np.ndarray], tpl: _Template) -> _Fit:
+    """The best rotation of `tpl` (correlations `cos` over rotations) as an affine map template -> crop."""
+    _, w_inv, c_c = canon
     i = int(np.argmax(cos))
     n = len(cos)
     step = _parabolic(float(cos[i - 1]), float(cos[i]), float(cos[(i + 1) % n]))
-    a = np.linalg.inv(w_c) @ _rotation(2 * math.pi * (i + step) / n) @ tpl.whiten
+    a = w_inv @ _rotation(2 * math.pi * (i + step) / n) @ tpl.whiten
     return _Fit(a, c_c - a @ tpl.centre, float(cos[i]))
 
 
@@ -216,7 +258,17 @@ def _face(frame: Frame, detection: Detection, erosion_frac: float) -> _Face | No
     if short_side < 8:
         return None
     gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
-    return _Face(gray, region, (float(x0), float(y0)), int(short_side))
+    return _Face(gray, region, (float(x0), float(y0)), int(short_side), _colour_channel(color, region))
+
+
+def _colour_channel(color: np.ndarray, region: np.ndarray) -> np.ndarray | None:
+    """The brightest channel of a strongly coloured face (more than 25 degrees from grey), in which
+    dark ink stands out more than in grey (black ink on blue: 145 grey levels in blue, 56 in grey)."""
+    paper = np.array(cv2.mean(color, mask=region)[:3])
+    norm = float(np.linalg.norm(paper))
+    if norm < 1 or paper.sum() / (math.sqrt(3) * norm) > math.cos(math.radians(25)):
+        return None
+    return np.ascontiguousarray(color[:, :, int(np.argmax(paper))])
 
 
 def _background(tone: np.ndarray, region: np.ndarray, stroke_px: float) -> np.ndarray:
@@ -251,13 +303,13 @@ def _paper_noise(smooth: np.ndarray, paper: np.ndarray, region: np.ndarray) -> f
     return 1.4826 * max(int(np.searchsorted(np.cumsum(spread), half)), 1)
 
 
-def _ink(tone: np.ndarray, face: _Face, stroke_px: float, k_sigma: float, min_contrast: float,
+def _ink(face: _Face, stroke_px: float, k_sigma: float, min_contrast: float,
          ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """(dark, light) uint8 masks of ink: pixels that differ from the paper around them by more than
     the paper's noise and by at least `ratio` times the strongest ink near them (a local half-maximum,
     which keeps the shapes of blurred marks and of marks beside darker clutter)."""
-    paper = _background(tone, face.region, stroke_px)
-    smooth = cv2.GaussianBlur(tone, (3, 3), 0)
+    paper = _background(face.gray, face.region, stroke_px)
+    smooth = cv2.GaussianBlur(face.gray, (3, 3), 0)
     window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * (face.short_side // 8) + 1,) * 2)
     floor = max(k_sigma * _paper_noise(smooth, paper, face.region), min_contrast)
     masks = []
@@ -319,6 +371,20 @@ def _shape(ink: np.ndarray, blobs: list[_Blob]) -> tuple[np.ndarray, Vec]:
 def _direction(fit: _Fit) -> np.ndarray:
     d = fit.a @ _UP
     return d / max(float(np.linalg.norm(d)), 1e-9)
+
+
+def _better(a: _Found | None, b: _Found | None) -> _Found | None:
+    """The one with the higher score; None only if both are None."""
+    if a is None or (b is not None and b.score > a.score):
+        return b
+    return a
+
+
+def _filled(polygons: list[np.ndarray], shift: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A bool image of `shape` with the polygons (crop pixels, less `shift`) filled."""
+    canvas = np.zeros(shape, np.uint8)
+    cv2.fillPoly(canvas, [np.round((p - shift) * 16).astype(np.int32) for p in polygons], 1, shift=4)
+    return canvas > 0
 
 
 def _attached(ink: np.ndarray, shape: np.ndarray) -> np.ndarray:
@@ -408,30 +474,34 @@ class MarkArrows:
         self._tip = np.mean([p[4] for p in self._parts[:2]], axis=0)
         left, right = self._parts[:2]
         self._gap = np.array([left[1], right[0], right[6], left[2]])  # inner shaft edges, tail to neck
+        self._gap_line = np.array([(left[1] + right[0]) / 2, (left[2] + right[6]) / 2])
         self._wings = [w for arrow in (left, right) for w in _wings(arrow)]
         self._square = 0.46 * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])  # the mark reaches 0.44
-        self._arrow = _build_template(self._parts[:1])
-        self._groups = (_build_template(self._parts[:2]), _build_template(self._parts))
+        # one arrow; the two arrows; the whole mark
+        self._bank = _Bank.of(tuple(_build_template(self._parts[:n]) for n in (1, 2, 3)))
 
     def find(self, frame: Frame, detection: Detection) -> tuple[ArrowDirection, float, float | None, Vec | None]:
         """(direction, confidence, direction_deg, tip_uv) of the mark; see ArrowFinder."""
         face = _face(frame, detection, self._erosion)
         if face is None:
             return ArrowDirection.NONE, 0.5, None, None
-        stroke_px = 0.3 * self._max_mark_frac * face.short_side
-        inks = _ink(face.gray, face, stroke_px, self._k_sigma, self._min_contrast, 0.35)
-        best = self._best(inks, face)
+        best = self._best(face)
+        if (best is None or best.score < self._accept) and face.channel is not None:
+            best = _better(best, self._best(replace(face, gray=face.channel)))
         if best is None or best.score < self._accept:
             score = 0.0 if best is None else best.score
             return ArrowDirection.NONE, 1.0 - 0.5 * score / self._accept, None, None
         du, dv = best.direction
+        logger.debug("mark at %s, score %.2f, evidence %s", best.tip, best.score, [round(e, 2) for e in best.evidence])
         confidence = 0.5 + 0.5 * (best.score - self._accept) / (1.0 - self._accept)
         tip = (best.tip[0] + face.origin[0], best.tip[1] + face.origin[1])
         return ArrowDirection.from_image_vector(du, dv), float(confidence), image_direction_deg(du, dv), tip
 
-    def _best(self, inks: tuple[np.ndarray, ...], face: _Face) -> _Found | None:
-        found = (self._search(ink, face) for ink in inks)
-        return max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+    def _best(self, face: _Face) -> _Found | None:
+        """The best verified mark in the face's grey image, dark or light ink, or None."""
+        stroke_px = 0.3 * self._max_mark_frac * face.short_side  # the widest stroke of the largest mark
+        dark, light = _ink(face, stroke_px, self._k_sigma, self._min_contrast, _LOCAL_RATIO)
+        return _better(self._search(dark, face), self._search(light, face))
 
     def _search(self, ink: np.ndarray, face: _Face) -> _Found | None:
         """The best verified mark in one polarity's ink, or None."""
@@ -441,19 +511,22 @@ class MarkArrows:
         min_area = 0.04 * self._min_mark_px ** 2
         blobs = _blobs(ink, min_area, 0.6 * max_px ** 2, 2.5 * max_px)
         fits = sorted(self._hypotheses(ink, blobs), key=lambda f: f.similarity, reverse=True)
-        found = [self._check(ink, face, f, max_px) for f in fits[:_MAX_CHECKED]]
-        return max((f for f in found if f is not None), key=lambda f: f.score, default=None)
+        best = None
+        for fit in fits[:_MAX_CHECKED]:
+            best = _better(best, self._check(ink, face, fit, max_px))
+        return best
 
     def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float) -> _Found | None:
         """The better of the fit and of its refit to all the ink on its model, verified."""
-        model = self._model(fit, ink.shape, max_px)
+        model = self._model(fit, ink, max_px)
         if model is None:
             return None
         first = self._verify(ink, face, model)
+        if first is not None and first.score >= 0.9:
+            return first
         refit = self._refit(ink, model)
-        second = self._model(refit, ink.shape, max_px) if refit is not None else None
-        found = [f for f in (first, self._verify(ink, face, second) if second else None) if f is not None]
-        return max(found, key=lambda f: f.score, default=None)
+        second = self._model(refit, ink, max_px) if refit is not None else None
+        return _better(first, self._verify(ink, face, second) if second is not None else None)
 
     def _hypotheses(self, ink: np.ndarray, blobs: list[_Blob]) -> list[_Fit]:
         """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs.
@@ -467,50 +540,49 @@ class MarkArrows:
             canon = _canonical(*_shape(ink, [blob])) if blob.solidity <= _MAX_SOLIDITY else None
             if canon is None:
                 continue
-            arrow = _fit(*canon, self._arrow)
-            if arrow.similarity >= _ARROW_SIMILARITY:
-                arrows[i] = (_direction(arrow), arrow.similarity)
-            fits.extend(self._group_fits(canon))
+            cos = self._bank.similarities(canon[0])
+            if cos[0].max() >= _ARROW_SIMILARITY:
+                arrows[i] = (_direction(_fit(cos[0], canon, self._bank.templates[0])), float(cos[0].max()))
+            fits.extend(self._group_fits(cos, canon))
         for i, j in _pairs(blobs, arrows):
             canon = _canonical(*_shape(ink, [blobs[i], blobs[j]]))
             if canon is not None:
-                fits.extend(self._group_fits(canon))
+                fits.extend(self._group_fits(self._bank.similarities(canon[0]), canon))
         return fits
 
-    def _group_fits(self, canon: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[_Fit]:
-        fits = (_fit(*canon, t) for t in self._groups)
-        return [f for f in fits if f.similarity >= _GROUP_SIMILARITY]
+    def _group_fits(self, cos: np.ndarray, canon: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[_Fit]:
+        """Fits of the two arrows and of the whole mark, where similar enough to be verified."""
+        return [_fit(cos[t], canon, self._bank.templates[t]) for t in (1, 2) if cos[t].max() >= _GROUP_SIMILARITY]
 
-    def _model(self, fit: _Fit, shape: tuple[int, int], max_px: float) -> _Model | None:
-        """The mark's model mapped through `fit` into the crop; None if its size or shape is implausible."""
-        sv = np.linalg.svd(fit.a, compute_uv=False)
-        size = math.sqrt(float(sv[0] * sv[1]))
-        if size < self._min_mark_px or sv[1] > max_px or sv[1] < 0.3 * sv[0]:
+    def _model(self, fit: _Fit, ink: np.ndarray, max_px: float) -> _Model | None:
+        """The mark's model mapped through `fit` into the crop; None if its size or shape is
+        implausible, or if it leaves so much of its arrows without ink that it cannot be accepted."""
+        sv = _singular_values(fit.a)
+        size = math.sqrt(sv[0] * sv[1])
+        if size < self._min_mark_px or sv[1] > max_px or sv[1] < _MIN_ASPECT * sv[0]:
             return None
         polys = [p @ fit.a.T + fit.b for p in self._parts]
         pts = np.vstack(polys)
         margin = 0.15 * size + 2
         x0, y0 = np.maximum(np.floor(pts.min(axis=0) - margin).astype(int), 0)
-        x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + margin).astype(int), shape[::-1])
+        x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + margin).astype(int), ink.shape[::-1])
         if x1 - x0 < 4 or y1 - y0 < 4:
             return None
-        arrows = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        bar = np.zeros_like(arrows)
-        shift = np.array([x0, y0])
-        cv2.fillPoly(arrows, [np.round((p - shift) * 16).astype(np.int32) for p in polys[:2]], 1, shift=4)
-        cv2.fillPoly(bar, [np.round((polys[2] - shift) * 16).astype(np.int32)], 1, shift=4)
-        wings = np.zeros_like(arrows)
-        cv2.fillPoly(wings, [np.round((w @ fit.a.T + fit.b - shift) * 16).astype(np.int32) for w in self._wings], 1, shift=4)
-        square = np.zeros_like(arrows)
-        cv2.fillPoly(square, [np.round((self._square @ fit.a.T + fit.b - shift) * 16).astype(np.int32)], 1, shift=4)
-        gap = np.zeros_like(arrows)
-        cv2.fillPoly(gap, [np.round((self._gap @ fit.a.T + fit.b - shift) * 16).astype(np.int32)], 1, shift=4)
+        shape, shift = (int(y1 - y0), int(x1 - x0)), np.array([x0, y0])
+        arrows = _filled(polys[:2], shift, shape)
+        if np.count_nonzero(arrows & (ink[y0:y1, x0:x1] > 0)) < self._accept * np.count_nonzero(arrows):
+            return None
+        bar = _filled(polys[2:], shift, shape)
+        placed = [q @ fit.a.T + fit.b for q in (self._square, self._gap, self._gap_line)]
         t = round(0.05 * size) + 1
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1))
-        gap = cv2.erode(gap, disk)
-        near = cv2.dilate(arrows | bar, disk) & (1 - gap)
-        return _Model(fit, (int(x0), int(y0), int(x1), int(y1)), arrows > 0, bar > 0, near > 0, gap > 0, wings > 0,
-                      square > 0)
+        gap = cv2.erode(_filled(placed[1:2], shift, shape).view(np.uint8), disk)
+        mid = np.round((placed[2] - shift) * 16).astype(np.int32)
+        cv2.line(gap, tuple(mid[0]), tuple(mid[1]), 1, 1, shift=4)  # even where the tolerance closes the gap
+        near = (cv2.dilate((arrows | bar).view(np.uint8), disk) > 0) & (gap == 0)
+        wings = _filled([w @ fit.a.T + fit.b for w in self._wings], shift, shape)
+        return _Model(fit, (int(x0), int(y0), int(x1), int(y1)), arrows, bar, near, gap > 0, wings,
+                      _filled(placed[:1], shift, shape))
 
     def _refit(self, ink: np.ndarray, model: _Model) -> _Fit | None:
         """A new fit of the whole mark to the ink that lies on the model (all its parts, whatever blobs
@@ -520,7 +592,7 @@ class MarkArrows:
         if np.count_nonzero(on_model) < 0.04 * self._min_mark_px ** 2:
             return None
         canon = _canonical(on_model.view(np.uint8), (float(x0), float(y0)))
-        return None if canon is None else _fit(*canon, self._groups[1])
+        return None if canon is None else _fit(self._bank.similarities(canon[0])[2], canon, self._bank.templates[2])
 
     def _verify(self, ink: np.ndarray, face: _Face, model: _Model) -> _Found | None:
         """Score the model against the ink around it: the arrows must be covered, little ink may lie
@@ -539,6 +611,7 @@ class MarkArrows:
         paper_gap = _paper_gap(face.gray[y0:y1, x0:x1], win, model)
         d = _direction(model.fit)
         tip = model.fit.a @ self._tip + model.fit.b
-        score = (cover / (1 + 4 * stray) * (1 - gap) * min(1.0, wings / 0.6) * float(np.clip(paper_gap / 0.8, 0, 1))
-                 * (0.75 + 0.25 * bar))
-        return _Found(float(score), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])), (cover, stray, gap, bar, wings, paper_gap))
+        score = (cover / (1 + 4 * stray) * (1 - gap) * min(1.0, wings / 0.75) * float(np.clip(paper_gap / 0.8, 0, 1))
+                 * (0.6 + 0.4 * bar))
+        evidence = (cover, stray, gap, bar, wings, paper_gap)
+        return _Found(float(score), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])), evidence)
