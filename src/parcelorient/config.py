@@ -6,6 +6,7 @@ DEFAULT_TOML below (also `parcelorient config` prints it) and in the README.
 
 from __future__ import annotations
 
+import enum
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -171,7 +172,13 @@ class Config:
 
 
 def _typed(key: str, value: Any, default: Any) -> Any:
-    """Check a TOML value against the type of its default and convert lists to tuples."""
+    """Check a TOML value against the type of its default: lists become tuples, names become enums."""
+    if isinstance(default, enum.Enum):
+        by_name = {m.value.lower(): m for m in type(default)}
+        if isinstance(value, str) and value.lower() in by_name:
+            return by_name[value.lower()]
+        allowed = " or ".join(m.value for m in type(default) if m.value != "None")
+        raise ConfigError(f"{key} = {value!r} must be {allowed}")
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{key} = {value!r} must be true or false")
@@ -213,14 +220,6 @@ def _build(cls, key: str, values: Any, base: Any, **fixed: Any):
 
 
 def _camera(view: View, values: Any) -> CameraConfig:
-    values = dict(values) if isinstance(values, dict) else values
-    if isinstance(values, dict) and "arrow_position" in values:
-        raw = values.pop("arrow_position")
-        try:
-            values_pos = ArrowPosition(str(raw).capitalize())
-        except ValueError:
-            raise ConfigError(f"cameras.{view.value}.arrow_position = {raw!r} must be Top or Side") from None
-        return _build(CameraConfig, f"cameras.{view.value}", values, replace(_default_camera(view), arrow_position=values_pos))
     return _build(CameraConfig, f"cameras.{view.value}", values, _default_camera(view))
 
 
