@@ -43,5 +43,10 @@ def annotate(color: np.ndarray, obs: FrameObservations, roi_uv: np.ndarray | Non
 
 
 def _text(img: np.ndarray, text: str, org: tuple[int, int]) -> None:
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 4, cv2.LINE_AA)
+    """White text on a dark band (an outline drawn with a thicker stroke would not line up: OpenCV 5
+    lays text out differently at different thicknesses)."""
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.6, 1)
+    x, y = org
+    band = img[max(0, y - h - 4):y + base + 2, max(0, x - 3):x + w + 3]
+    band[:] = (band * 0.35).astype(np.uint8)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
