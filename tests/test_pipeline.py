@@ -152,8 +152,8 @@ def test_recordings_run_through_the_same_command(tmp_path, calibrated):
                  "--history", str(history), "--quiet"]) == 0
     rows = read_rows(history)
     assert rows and all(r[0] == "1" and r[7] == "1" for r in rows)
-    if calibrated:  # the depth path, as on the simulator: every frame, the right angle and orientation
-        assert len(rows) == 12
-        assert all(abs(float(r[1]) - 90.0) < 2.0 and r[4] == "Vertical-Right" for r in rows)
-    else:  # without calibration the belt colour model stands in: it finds the parcel, not in every frame
-        assert len(rows) >= 3
+    # calibrated: the depth path, as on the simulator, every frame. Uncalibrated: the belt colour
+    # model stands in, and the angle is taken against the image's u axis (belt_axis_deg = 0), which
+    # is the belt's running direction in the simulator's top camera: the same answer, nearly always
+    assert len(rows) >= (12 if calibrated else 10)
+    assert all(abs(float(r[1]) - 90.0) < (2.0 if calibrated else 3.0) and r[4] == "Vertical-Right" for r in rows)

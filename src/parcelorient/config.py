@@ -60,7 +60,7 @@ max_height_mm = 1000.0
 belt_width_mm = 700.0
 jump_mm = 30.0            # depth step that separates two touching surfaces
 min_area_px = 1500        # smallest parcel, full-resolution pixels
-colour_threshold = 6.0    # without depth: distance from the belt colour
+colour_threshold = 4.0    # without depth: distance from the belt colour
 
 [angle_types]             # thesis Table 4.4: [[low, high], ...] degrees, low included
 acute = [[50.0, 85.0]]

@@ -1,11 +1,12 @@
 """The resolution cap in front of the mark finder keeps directions and maps the tip back."""
 
+import numpy as np
 import pytest
 
 from conftest import sim_with
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import Downscaled
+from parcelorient.measure.base import Downscaled, shrink
 from parcelorient.types import ArrowDirection, View
 
 
@@ -25,3 +26,15 @@ def test_a_small_face_is_passed_through_untouched():
     frame, _ = sim.render(View.TOP, 0)
     (d,) = BeltDetector().detect(frame)
     assert Downscaled(MarkArrows(), max_side_px=2000).find(frame, d) == MarkArrows().find(frame, d)
+
+
+@pytest.mark.parametrize("size", [(300, 200), (97, 61), (640, 360)])
+def test_shrink_gives_the_size_asked_for_and_averages_fine_detail(size):
+    """A one-pixel checkerboard has no detail left at a lower resolution: it must come out grey
+    (a plain subsampling would keep black or white), and a ramp keeps its mean."""
+    board = (np.indices((720, 1280)).sum(axis=0) % 2 * 255).astype(np.uint8)
+    small = shrink(board, size)
+    assert small.shape == (size[1], size[0])
+    assert abs(float(small.mean()) - 127.5) < 3 and small.min() > 90 and small.max() < 165
+    ramp = np.tile(np.linspace(0, 255, 1280), (720, 1)).astype(np.uint8)
+    assert abs(float(shrink(ramp, size).mean()) - float(ramp.mean())) < 2

@@ -49,7 +49,7 @@ class BeltDetectorSettings:
     jump_mm: float = 30.0
     min_area_px: int = 1500
     face: str = "horizontal"
-    colour_threshold: float = 6.0
+    colour_threshold: float = 4.0
 
     def __post_init__(self) -> None:
         if self.scale < 1 or self.scale > 8:
@@ -178,7 +178,11 @@ class BeltDetector:
             return labels
         cell_mm = float(np.median(depth[depth > 0])) * s.scale / self._focal_px
         steps = int(np.ceil(s.min_height_mm / max(cell_mm, 1.0))) + 1
-        grown = labels.astype(np.float32)
+        # only the window around the parcels can change: `steps` cells of growth at most
+        x, y, w, h = cv2.boundingRect((labels > 0).astype(np.uint8))
+        win = (slice(max(0, y - steps), y + h + steps), slice(max(0, x - steps), x + w + steps))
+        grown = labels[win].astype(np.uint16)
+        low = low[win]
         kernel = np.ones((3, 3), np.uint8)
         for _ in range(steps):
             wider = cv2.dilate(grown, kernel)
@@ -186,7 +190,9 @@ class BeltDetector:
             if not add.any():
                 break
             grown[add] = wider[add]
-        return grown.astype(np.int32)
+        out = labels.copy()
+        out[win] = grown
+        return out
 
     def _depth_edges(self, depth: np.ndarray) -> np.ndarray:
         """Grid pixels next to a depth step larger than jump_mm (or next to missing depth)."""
@@ -292,32 +298,39 @@ class BeltDetector:
             q = cv2.blur(np.ascontiguousarray(p), (3, 3))
             du = q[2:-2, 4:] - q[2:-2, :-4]
             dv = q[4:, 2:-2] - q[:-4, 2:-2]
-            n = np.cross(du, dv)
-            n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-9
-            normals[2:-2, 2:-2] = n
-        to_cam = camera.centre_mm.astype(np.float32) - p
-        flip = np.sum(normals * to_cam, axis=-1) < 0
-        normals[flip] *= -1
-        vertical = c & (np.abs(normals[..., 2]) < 0.45)
-        best, is_h = self._best_vertical(vertical, normals, to_cam)
-        if self.settings.face == "any" and horizontal.sum() * _facing(normals, to_cam, horizontal) > \
-                best.sum() * _facing(normals, to_cam, best):
-            best, is_h = horizontal, True
-        return _largest_piece(best), is_h
+            normals[2:-2, 2:-2] = np.cross(du, dv)
+        # from here on only the parcel's own pixels: normals and directions to the camera, (N, 3)
+        n = normals[c]
+        n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-9
+        to_cam = camera.centre_mm.astype(np.float32) - p[c]
+        n[np.einsum("ij,ij->i", n, to_cam) < 0] *= -1
+        vertical = np.abs(n[:, 2]) < 0.45
+        best, is_h = self._best_vertical(vertical, n, to_cam), False
+        if self.settings.face == "any":
+            top_sel = horizontal[c]
+            if top_sel.sum() * _facing(n, to_cam, top_sel) > best.sum() * _facing(n, to_cam, best):
+                best, is_h = top_sel, True
+        mask = np.zeros(c.shape, bool)
+        mask[c] = best
+        return _largest_piece(mask), is_h
 
-    def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera most."""
-        if vertical.sum() == 0:
-            return vertical, False
-        az = np.degrees(np.arctan2(normals[..., 1], normals[..., 0]))
-        hist, edges = np.histogram(az[vertical], bins=36, range=(-180, 180))
+    def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> np.ndarray:
+        """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera
+        most, as a selection of the rows of `normals` (N, 3) and `to_cam` (N, 3)."""
+        if not vertical.any():
+            return vertical
+        idx = np.flatnonzero(vertical)
+        az = np.degrees(np.arctan2(normals[idx, 1], normals[idx, 0]))
+        hist, edges = np.histogram(az, bins=36, range=(-180, 180))
         peak = (edges[np.argmax(hist)] + 5.0)
-        diff = np.abs((az - peak + 180.0) % 360.0 - 180.0)
-        a = vertical & (diff <= 45.0)
-        b = vertical & (diff > 45.0)
+        near_peak = np.abs((az - peak + 180.0) % 360.0 - 180.0) <= 45.0
+        a = np.zeros(vertical.shape, bool)
+        b = np.zeros(vertical.shape, bool)
+        a[idx[near_peak]] = True
+        b[idx[~near_peak]] = True
         score_a = a.sum() * _facing(normals, to_cam, a)
         score_b = b.sum() * _facing(normals, to_cam, b)
-        return (a if score_a >= score_b else b), False
+        return a if score_a >= score_b else b
 
     def _outline(self, face: np.ndarray, offset: tuple[int, int]) -> tuple[np.ndarray, float] | None:
         """Convex outline of the face in full-resolution pixels (N x 2), and the face's area there."""

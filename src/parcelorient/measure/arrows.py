@@ -55,6 +55,7 @@ _GROUP_SIMILARITY = 0.6  # fits this similar to the two arrows (with or without 
 _MAX_CHECKED = 5  # the most similar fits verified per polarity
 _MIN_ASPECT = 0.42  # a fit may squash the mark this much (a face seen 65 degrees off, or sheared)
 _LOCAL_RATIO = 0.35  # ink must reach this fraction of the strongest ink near it
+_SURE_SCORE = 0.9  # a verified mark this good ends the search (no refit, no further fits, no light ink)
 
 
 @dataclass(frozen=True, slots=True)
@@ -501,7 +502,10 @@ class MarkArrows:
         """The best verified mark in the face's grey image, dark or light ink, or None."""
         stroke_px = 0.3 * self._max_mark_frac * face.short_side  # the widest stroke of the largest mark
         dark, light = _ink(face, stroke_px, self._k_sigma, self._min_contrast, _LOCAL_RATIO)
-        return _better(self._search(dark, face), self._search(light, face))
+        found = self._search(dark, face)
+        if found is not None and found.score >= _SURE_SCORE:
+            return found  # dark ink is the common case: a sure mark there needs no look at light ink
+        return _better(found, self._search(light, face))
 
     def _search(self, ink: np.ndarray, face: _Face) -> _Found | None:
         """The best verified mark in one polarity's ink, or None."""
@@ -514,6 +518,8 @@ class MarkArrows:
         best = None
         for fit in fits[:_MAX_CHECKED]:
             best = _better(best, self._check(ink, face, fit, max_px))
+            if best is not None and best.score >= _SURE_SCORE:
+                break  # fits come most similar first: the rest would not do better than sure
         return best
 
     def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float) -> _Found | None:
@@ -522,7 +528,7 @@ class MarkArrows:
         if model is None:
             return None
         first = self._verify(ink, face, model)
-        if first is not None and first.score >= 0.9:
+        if first is not None and first.score >= _SURE_SCORE:
             return first
         refit = self._refit(ink, model)
         second = self._model(refit, ink, max_px) if refit is not None else None

@@ -56,6 +56,19 @@ def image_direction_deg(du: float, dv: float) -> float:
     return math.degrees(math.atan2(-dv, du)) % 360.0
 
 
+def shrink(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """`image` resized down to `size` (w, h), area-averaged: halvings by OpenCV's exact 2x2 area
+    path (ten times faster than its general area resampling), then one bilinear step of less than
+    2x, which averages enough at that ratio not to alias."""
+    w, h = size
+    while image.shape[1] >= 2 * w and image.shape[0] >= 2 * h:
+        hh, ww = image.shape[0] // 2, image.shape[1] // 2
+        image = cv2.resize(image[:2 * hh, :2 * ww], (ww, hh), interpolation=cv2.INTER_AREA)
+    if (image.shape[1], image.shape[0]) == (w, h):
+        return image
+    return cv2.resize(image, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
 class Downscaled:
     """An ArrowFinder that looks at big faces at a lower resolution.
 
@@ -64,7 +77,7 @@ class Downscaled:
     needs; the crop around the detection is scaled down first and the tip scaled back.
     """
 
-    def __init__(self, finder: ArrowFinder, max_side_px: int = 320) -> None:
+    def __init__(self, finder: ArrowFinder, max_side_px: int = 224) -> None:
         self.finder = finder
         self.max_side_px = max_side_px
 
@@ -76,7 +89,7 @@ class Downscaled:
         if scale >= 1.0:
             return self.finder.find(frame, detection)
         w, h = max(1, round((x1 - x0) * scale)), max(1, round((y1 - y0) * scale))
-        small = cv2.resize(frame.color[y0:y1, x0:x1], (w, h), interpolation=cv2.INTER_AREA)
+        small = shrink(frame.color[y0:y1, x0:x1], (w, h))
         sx, sy = w / max(x1 - x0, 1), h / max(y1 - y0, 1)
         moved = replace(detection, box_xyxy=(0, 0, w, h), mask=None,
                         outline_uv=np.column_stack([(outline[:, 0] - x0) * sx, (outline[:, 1] - y0) * sy]))

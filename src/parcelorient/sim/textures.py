@@ -169,10 +169,12 @@ def add_label(img: np.ndarray, rng: np.random.Generator, px_per_mm: float) -> No
 def add_mark(img: np.ndarray, px_per_mm: float, colour: str, rng: np.random.Generator) -> tuple[float, float, float]:
     """Print the ISO 780 mark near the face's upper left corner, arrows towards the texture's top.
 
+    Its side is 20 to 42% of the face's shorter side, at most 130 mm (ISO 780 symbols are printed
+    100 to 200 mm tall on large boxes, a third of a small box's side on small ones).
     Returns the mark's centre (column, row) and its side, in texture pixels.
     """
     h, w = img.shape[:2]
-    side = min(0.42 * h, 0.38 * w, 130 * px_per_mm)
+    side = min(rng.uniform(0.2, 0.42) * min(h, w), 0.38 * w, 130 * px_per_mm)
     cu = side * 0.5 + max(0.06 * w, 12 * px_per_mm)
     cv = side * 0.5 + max(0.08 * h, 12 * px_per_mm)
     cu += rng.uniform(0, max(0.0, 0.5 * w - cu - side / 2))
