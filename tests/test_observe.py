@@ -66,3 +66,18 @@ def test_the_thesis_method_runs_through_the_same_stage():
     obs, truth = observe(Config(method=Method.THESIS), sim, View.TOP)
     (p,) = obs.parcels
     assert p.angle_deg is not None  # kraft parcel: the thesis's colour threshold finds it
+
+
+@pytest.mark.parametrize("yaw_deg", [55.0, 125.0])
+def test_a_mark_on_the_side_face_turned_away_is_found_too(yaw_deg):
+    """Turned on the belt, a parcel shows the side camera two side faces; the marked one here is the
+    one turned further away, which is not the outlined face, and the default method still reads it."""
+    sim = sim_with({"family": "z-horizontal", "yaw_deg": yaw_deg, "size_class": "large"})
+    frame, truth = sim.render(View.SIDE, 0)
+    assert truth.parcels[0].arrow_direction is ArrowDirection.UP
+    stage = CameraStage.from_config(Config(), Config().cameras[View.SIDE])
+    (d,) = stage.detector.detect(frame)
+    assert len(d.other_faces_uv) == 1
+    assert stage.arrows.finder.find(frame, d)[0] is ArrowDirection.NONE  # not on the outlined face
+    (p,) = stage.process(frame)[0].parcels
+    assert p.arrow.direction is ArrowDirection.UP and p.arrow.position is ArrowPosition.SIDE

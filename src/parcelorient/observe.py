@@ -18,7 +18,7 @@ from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.angle import OutlineAngle
 from parcelorient.measure.angle_type import AngleTypes
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import AngleMeasure, ArrowFinder, Downscaled
+from parcelorient.measure.base import AngleMeasure, ArrowFinder, Downscaled, EveryFace
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
 from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowReading, Detection, Frame, FrameObservations, Method,
                                 ParcelObservation)
@@ -43,7 +43,7 @@ class CameraStage:
                                               belt_axis_deg=camera.belt_axis_deg)
             arrows: ArrowFinder = ThesisArrows()
         else:
-            angle, arrows = OutlineAngle(belt_axis_deg=camera.belt_axis_deg), Downscaled(MarkArrows())
+            angle, arrows = OutlineAngle(belt_axis_deg=camera.belt_axis_deg), EveryFace(Downscaled(MarkArrows()))
         return cls(detector, angle if camera.measure_angle else None, arrows, camera, config.angle_types)
 
     def process(self, frame: Frame) -> tuple[FrameObservations, list[Detection]]:

@@ -135,7 +135,9 @@ class Detection:
     `face_height_mm` is the height above the belt of the outlined face when it is horizontal (the top
     face), and `centre_mm` the centre of the parcel's seen surface in the belt frame, where depth
     and calibration give them. `truncated` says the parcel runs out of the image or the region of
-    interest, so its outline is not the whole face.
+    interest, so its outline is not the whole face. `other_faces_uv` are the outlines of the other
+    faces of the same kind that the camera sees (the second side face a turned parcel shows the side
+    camera), where a mark may be printed too.
     """
 
     box_xyxy: tuple[int, int, int, int]
@@ -145,6 +147,7 @@ class Detection:
     face_height_mm: float | None = None
     centre_mm: tuple[float, float, float] | None = None
     truncated: bool = False
+    other_faces_uv: tuple[np.ndarray, ...] = ()
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)

@@ -269,6 +269,13 @@ def test_motion_blur_along_u_and_small_marks(finder, blur_px, size_px):
         assert_reads(finder, make_case(seed, up_deg=up, size_px=size_px, blur_px=blur_px))
 
 
+@pytest.mark.parametrize("size_px", [21.0, 25.0])
+def test_small_sharp_marks(finder, size_px):
+    """A small box's mark seen by the side camera from 1.3 m is 20 to 35 px across."""
+    for seed, up in enumerate((90.0, 0.0, 270.0, 180.0)):
+        assert_reads(finder, make_case(seed, up_deg=up, size_px=size_px))
+
+
 @pytest.mark.parametrize("tilt_deg", [30.0, 45.0, 60.0])
 def test_oblique_views(finder, tilt_deg):
     for seed, up in enumerate((80.0, 10.0, 190.0, 280.0, 120.0)):

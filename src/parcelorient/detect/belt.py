@@ -250,11 +250,11 @@ class BeltDetector:
         area = int(np.count_nonzero(comp))
         if area * s.scale * s.scale < s.min_area_px:
             return None
-        face, face_height, centre = comp, None, None
+        face, face_height, centre, other = comp, None, None, None
         if points is not None:
             pts = points[comp]
             centre = tuple(float(c) for c in np.median(pts[:: max(1, len(pts) // 400)], axis=0))
-            face, horizontal = self._face(comp, points, frame.camera)
+            face, horizontal, other = self._face(comp, points, frame.camera)
             if face is None:
                 return None
             if horizontal:
@@ -270,11 +270,16 @@ class BeltDetector:
         if found is None:
             return None
         outline, face_area_px = found
+        others = ()
+        if other is not None and other.sum() >= 0.15 * face.sum():
+            second = self._outline(other, offset)
+            others = () if second is None else (second[0],)
         rect_area = cv2.contourArea(cv2.boxPoints(cv2.minAreaRect(outline.astype(np.float32))))
         rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
         confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
         return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4),
-                         face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset))
+                         face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset),
+                         other_faces_uv=others)
 
     def _truncated(self, face: np.ndarray, offset: tuple[int, int]) -> bool:
         """Does the face reach the edge of the image or of the region of interest?"""
@@ -285,14 +290,16 @@ class BeltDetector:
             return True
         return bool(self._border[ys, xs].any())
 
-    def _face(self, c: np.ndarray, p: np.ndarray, camera: CameraModel) -> tuple[np.ndarray | None, bool]:
-        """The pixels of the outlined face within the parcel's window, and whether it is horizontal."""
+    def _face(self, c: np.ndarray, p: np.ndarray,
+              camera: CameraModel) -> tuple[np.ndarray | None, bool, np.ndarray | None]:
+        """The pixels of the outlined face within the parcel's window, whether it is horizontal, and
+        the pixels of the other visible vertical face (None if there is none, or for the top face)."""
         z = p[..., 2]
         top = float(np.percentile(z[c], 95))
         # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
         horizontal = c & (z > top - 18.0)
         if self.settings.face == "horizontal":
-            return _largest_piece(horizontal), True
+            return _largest_piece(horizontal), True, None
         normals = np.zeros(p.shape, np.float32)
         if p.shape[0] >= 5 and p.shape[1] >= 5:
             q = cv2.blur(np.ascontiguousarray(p), (3, 3))
@@ -305,20 +312,27 @@ class BeltDetector:
         to_cam = camera.centre_mm.astype(np.float32) - p[c]
         n[np.einsum("ij,ij->i", n, to_cam) < 0] *= -1
         vertical = np.abs(n[:, 2]) < 0.45
-        best, is_h = self._best_vertical(vertical, n, to_cam), False
+        (best, second), is_h = self._best_vertical(vertical, n, to_cam), False
         if self.settings.face == "any":
             top_sel = horizontal[c]
             if top_sel.sum() * _facing(n, to_cam, top_sel) > best.sum() * _facing(n, to_cam, best):
-                best, is_h = top_sel, True
-        mask = np.zeros(c.shape, bool)
-        mask[c] = best
-        return _largest_piece(mask), is_h
+                best, second, is_h = top_sel, None, True
 
-    def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> np.ndarray:
+        def image_of(sel: np.ndarray | None) -> np.ndarray | None:
+            if sel is None or not sel.any():
+                return None
+            mask = np.zeros(c.shape, bool)
+            mask[c] = sel
+            return _largest_piece(mask)
+
+        return image_of(best), is_h, image_of(second)
+
+    def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray,
+                       to_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera
-        most, as a selection of the rows of `normals` (N, 3) and `to_cam` (N, 3)."""
+        most and the other, as selections of the rows of `normals` (N, 3) and `to_cam` (N, 3)."""
         if not vertical.any():
-            return vertical
+            return vertical, vertical
         idx = np.flatnonzero(vertical)
         az = np.degrees(np.arctan2(normals[idx, 1], normals[idx, 0]))
         hist, edges = np.histogram(az, bins=36, range=(-180, 180))
@@ -330,7 +344,7 @@ class BeltDetector:
         b[idx[~near_peak]] = True
         score_a = a.sum() * _facing(normals, to_cam, a)
         score_b = b.sum() * _facing(normals, to_cam, b)
-        return a if score_a >= score_b else b
+        return (a, b) if score_a >= score_b else (b, a)
 
     def _outline(self, face: np.ndarray, offset: tuple[int, int]) -> tuple[np.ndarray, float] | None:
         """Convex outline of the face in full-resolution pixels (N x 2), and the face's area there."""

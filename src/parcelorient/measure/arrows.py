@@ -446,7 +446,7 @@ class MarkArrows:
     """The default ArrowFinder: finds the ISO 780 mark on the detected face by its structure.
 
     Settings (all optional):
-        min_mark_px: the smallest mark side searched for, pixels (default 24; marks of ~35 px are found).
+        min_mark_px: the smallest mark side searched for, pixels (default 18; marks of 21 px are found).
         max_mark_frac: the largest mark side, as a fraction of the face's shorter side (default 0.6).
         accept_score: the verification score in [0, 1] from which a mark is reported (default 0.55).
         k_sigma: ink must differ from the local paper by k_sigma times the face's noise (default 4).
@@ -455,7 +455,7 @@ class MarkArrows:
             so that its edges and the neighbouring faces are not searched.
     """
 
-    def __init__(self, *, min_mark_px: float = 24.0, max_mark_frac: float = 0.6, accept_score: float = 0.55,
+    def __init__(self, *, min_mark_px: float = 18.0, max_mark_frac: float = 0.6, accept_score: float = 0.55,
                  k_sigma: float = 4.0, min_contrast: float = 8.0, face_erosion_frac: float = 0.03) -> None:
         if min_mark_px < 8:
             raise ValueError(f"min_mark_px {min_mark_px} must be at least 8 pixels")

@@ -98,3 +98,24 @@ class Downscaled:
         if tip is not None:
             tip = (tip[0] / sx + x0, tip[1] / sy + y0)
         return direction, confidence, direction_deg, tip
+
+
+class EveryFace:
+    """An ArrowFinder that reads every face of the parcel the camera sees, not only the outlined one.
+
+    A parcel turned on the belt shows the side camera two side faces; its mark may be on either.
+    The outlined face is read first, then `Detection.other_faces_uv`; the first mark found is the
+    answer. With none found, the answer is "none" with the least of the faces' confidences.
+    """
+
+    def __init__(self, finder: ArrowFinder) -> None:
+        self.finder = finder
+
+    def find(self, frame: Frame, detection: Detection):
+        answer = self.finder.find(frame, detection)
+        for outline in detection.other_faces_uv:
+            if answer[0] is not ArrowDirection.NONE:
+                break
+            other = self.finder.find(frame, replace(detection, outline_uv=outline, other_faces_uv=()))
+            answer = other if other[0] is not ArrowDirection.NONE else min(answer, other, key=lambda a: a[1])
+        return answer
