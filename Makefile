@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: run test bench snapshot setup setup-dev system-deps clean
+.PHONY: run test bench evaluate snapshot setup setup-dev system-deps clean
 
 run: setup
 	$(BIN)/parcelorient run $(ARGS)
@@ -16,6 +16,9 @@ test: setup-dev
 
 bench: setup
 	$(BIN)/parcelorient bench --json docs/bench.json
+
+evaluate: setup-dev
+	$(BIN)/parcelorient evaluate --suite all --report docs/evaluation --json docs/evaluation/evaluation.json
 
 snapshot: setup
 	$(BIN)/parcelorient sim snapshot --scenario default --frame 335 --out docs/snapshot
@@ -33,7 +36,7 @@ $(VENV)/.installed: pyproject.toml
 # pyrealsense2 needs Debian's libusb-1.0-0; without it the RealSense tests skip (they say why).
 $(VENV)/.installed-dev: $(VENV)/.installed
 	$(MAKE) --no-print-directory system-deps
-	$(BIN)/python -m pip install --quiet -e '.[dev,realsense]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval]'
 	touch $@
 
 system-deps:

@@ -10,13 +10,14 @@ from pathlib import Path
 
 from parcelorient import __version__
 from parcelorient.config import DEFAULT_TOML, Config, ConfigError, load_config, parse_method
+from parcelorient.evaluate import EvaluationError
 from parcelorient.sim.scenario import ScenarioError, load_scenario
 from parcelorient.sinks.csv import HistoryError
 from parcelorient.sources.base import SourceError
 from parcelorient.types import View
 
 log = logging.getLogger("parcelorient")
-USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError)
+USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError)
 
 
 def add_run_parser(sub) -> None:
@@ -57,6 +58,22 @@ def add_bench_parser(sub) -> None:
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
 
 
+def add_evaluate_parser(sub) -> None:
+    p = sub.add_parser("evaluate", help="the thesis's lab and field tests on the simulator, and labelled real images")
+    p.add_argument("--suite", choices=("lab", "field", "all"),
+                   help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field) or both "
+                        "(default: all, unless --scenario or --dataset is given)")
+    p.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files (or built-in names) to evaluate")
+    p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
+    p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
+    p.add_argument("--seed", type=int, help="override every scenario's seed")
+    p.add_argument("--frames", type=int, default=None, help="frames per scenario (default 200, one every 250 mm of belt)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per CPU)")
+    p.add_argument("--config", help="TOML config file")
+    p.add_argument("--report", metavar="DIR", help="write DIR/report.md with its plots")
+    p.add_argument("--json", metavar="FILE", help="write every figure as JSON (schema in docs/EVALUATION.md)")
+
+
 def add_config_parser(sub) -> None:
     p = sub.add_parser("config", help="print a config file with every key and its default, or check one")
     p.add_argument("--check", metavar="FILE", help="validate FILE and say what is wrong")
@@ -67,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"parcelorient {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_config_parser):
+    for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_evaluate_parser,
+                add_config_parser):
         add(sub)
     return parser
 
@@ -169,6 +187,12 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from parcelorient.evaluate.command import evaluate
+
+    return evaluate(args, load_config(args.config))
+
+
 def cmd_config(args) -> int:
     if args.check:
         load_config(args.check)
@@ -178,7 +202,8 @@ def cmd_config(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "config": cmd_config}
+COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "evaluate": cmd_evaluate,
+            "config": cmd_config}
 
 
 def main(argv: list[str] | None = None) -> int:

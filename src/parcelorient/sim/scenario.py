@@ -142,11 +142,13 @@ class SceneSpec:
 
 @dataclass(frozen=True, slots=True)
 class Scenario:
-    """One simulated run. duration_s: default length of a run on it (0 = endless)."""
+    """One simulated run. duration_s: default length of a run on it (0 = endless). bucket: the
+    parameter and value this scenario stands for in an evaluation ("parcels=2"); its name if empty."""
 
     name: str = "default"
     seed: int = 1
     duration_s: float = 0.0
+    bucket: str = ""
     belt: BeltSpec = field(default_factory=BeltSpec)
     cameras: RigSpec = field(default_factory=RigSpec)
     parcels: ParcelSpec = field(default_factory=ParcelSpec)
@@ -212,9 +214,12 @@ def scenario_from_dict(data: dict, default_name: str = "scenario") -> Scenario:
     """Build a Scenario from parsed TOML, checking every key and value."""
     data = dict(data)
     top = {}
-    for key in ("name", "seed", "duration_s"):
+    for key in ("name", "seed", "duration_s", "bucket"):
         if key in data:
             top[key] = data.pop(key)
+    for key in ("name", "bucket"):
+        if key in top and not isinstance(top[key], str):
+            raise ScenarioError(f"{key} = {top[key]!r} must be a string")
     if "seed" in top and not isinstance(top["seed"], int):
         raise ScenarioError(f"seed = {top['seed']!r} must be an integer")
     if "duration_s" in top and (not isinstance(top["duration_s"], (int, float)) or top["duration_s"] < 0):
@@ -222,10 +227,11 @@ def scenario_from_dict(data: dict, default_name: str = "scenario") -> Scenario:
     sections = {}
     for key, value in data.items():
         if key not in _SECTIONS:
-            raise ScenarioError(f"unknown section [{key}]; known: name, seed, duration_s, {', '.join(_SECTIONS)}")
+            raise ScenarioError(f"unknown section [{key}]; known: name, seed, duration_s, bucket, "
+                                f"{', '.join(_SECTIONS)}")
         sections[key] = _section(key, _SECTIONS[key], value)
     return Scenario(name=top.get("name", default_name), seed=top.get("seed", 1),
-                    duration_s=float(top.get("duration_s", 0.0)), **sections)
+                    duration_s=float(top.get("duration_s", 0.0)), bucket=top.get("bucket", ""), **sections)
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:

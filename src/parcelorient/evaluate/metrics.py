@@ -1,0 +1,135 @@
+"""The metrics of thesis chapter 6, made precise.
+
+Convention: boxes are (x0, y0, x1, y1) in pixels, x1/y1 exclusive; angles follow
+parcelorient.types.ParcelObservation (degrees in [0, 180), counter-clockwise from the belt's
+running direction); an angle error is taken modulo the face's symmetry (180 degrees for an oblong
+top face, 90 for a square one), so 179 against 1 is 2 degrees off, and 89 against 1 on a square
+face is 2 degrees off too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Hashable, Sequence
+
+Box = tuple[float, float, float, float]
+
+WITHIN_DEG = 5.0  # the thesis's threshold between a right and a wrong angle (Table 6.1)
+
+
+def iou(a: Box, b: Box) -> float:
+    """Intersection over union of two boxes; 0 for boxes that do not overlap (or are empty)."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    inter = w * h
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def covered(inner: Box, outer: Box) -> float:
+    """The share of box `inner` that lies inside box `outer` (0 for an empty `inner`)."""
+    w = min(inner[2], outer[2]) - max(inner[0], outer[0])
+    h = min(inner[3], outer[3]) - max(inner[1], outer[1])
+    area = (inner[2] - inner[0]) * (inner[3] - inner[1])
+    return 0.0 if w <= 0 or h <= 0 or area <= 0 else w * h / area
+
+
+@dataclass(frozen=True, slots=True)
+class Matching:
+    """One-to-one pairs (truth index, detection index), and what stayed unpaired."""
+
+    pairs: tuple[tuple[int, int], ...]
+    missed: tuple[int, ...]  # truth indices with no detection
+    extra: tuple[int, ...]  # detection indices with no truth (false positives, duplicates among them)
+
+
+def match(truth: Sequence[Box], detected: Sequence[Box], min_iou: float = 0.5) -> Matching:
+    """Greedy one-to-one matching by IoU, highest first (as in the PASCAL VOC and COCO protocols):
+    a second detection of the same parcel is an extra, not a second hit."""
+    candidates = sorted(((iou(t, d), ti, di) for ti, t in enumerate(truth) for di, d in enumerate(detected)),
+                        reverse=True)
+    used_t: set[int] = set()
+    used_d: set[int] = set()
+    pairs = []
+    for overlap, ti, di in candidates:
+        if overlap < min_iou:
+            break
+        if ti in used_t or di in used_d:
+            continue
+        used_t.add(ti)
+        used_d.add(di)
+        pairs.append((ti, di))
+    return Matching(tuple(sorted(pairs)), tuple(i for i in range(len(truth)) if i not in used_t),
+                    tuple(i for i in range(len(detected)) if i not in used_d))
+
+
+def angle_error_deg(detected_deg: float, actual_deg: float, symmetry_deg: float = 180.0) -> float:
+    """Signed error detected - actual in [-symmetry/2, symmetry/2), modulo the face's symmetry."""
+    if symmetry_deg <= 0:
+        raise ValueError(f"symmetry_deg must be positive, got {symmetry_deg}")
+    half = symmetry_deg / 2.0
+    return (detected_deg - actual_deg + half) % symmetry_deg - half
+
+
+@dataclass(slots=True)
+class Confusion:
+    """A confusion matrix over a closed set of labels: counts[truth][predicted]."""
+
+    labels: tuple[Hashable, ...]
+    counts: dict[Hashable, dict[Hashable, int]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for t in self.labels:
+            self.counts.setdefault(t, {})
+            for p in self.labels:
+                self.counts[t].setdefault(p, 0)
+
+    def add(self, truth: Hashable, predicted: Hashable, n: int = 1) -> None:
+        if truth not in self.counts or predicted not in self.counts:
+            raise ValueError(f"label {truth!r} or {predicted!r} is not one of {self.labels}")
+        self.counts[truth][predicted] += n
+
+    def merge(self, other: Confusion) -> None:
+        for t in other.labels:
+            for p in other.labels:
+                self.add(t, p, other.counts[t][p])
+
+    @property
+    def total(self) -> int:
+        return sum(sum(row.values()) for row in self.counts.values())
+
+    def accuracy(self) -> float | None:
+        n = self.total
+        return None if n == 0 else sum(self.counts[x][x] for x in self.labels) / n
+
+    def precision(self, label: Hashable) -> float | None:
+        """Of the samples predicted `label`, the share that truly are; None when none was predicted."""
+        predicted = sum(self.counts[t][label] for t in self.labels)
+        return None if predicted == 0 else self.counts[label][label] / predicted
+
+    def recall(self, label: Hashable) -> float | None:
+        """Of the samples that truly are `label`, the share predicted so; None when there are none."""
+        actual = sum(self.counts[label].values())
+        return None if actual == 0 else self.counts[label][label] / actual
+
+
+class Grade(Enum):
+    """Thesis Table 6.1, with its two open cases closed: an angle within 5 degrees with a wrong arrow
+    is Bad, and so is a parcel the method did not detect."""
+
+    GOOD = "good"
+    MEDIUM = "medium"
+    BAD = "bad"
+
+
+def grade(detected: bool, angle_error: float | None, position_ok: bool, direction_ok: bool) -> Grade:
+    """Good: arrow position and direction right and the angle within 5 degrees. Medium: the arrow
+    right, the angle off by more (or not measured). Bad: everything else."""
+    if not detected or not (position_ok and direction_ok):
+        return Grade.BAD
+    if angle_error is not None and abs(angle_error) <= WITHIN_DEG:
+        return Grade.GOOD
+    return Grade.MEDIUM
