@@ -156,3 +156,14 @@ def test_a_broken_arrows_csv_is_refused(tmp_path, capsys):
     (tmp_path / "arrows.csv").write_text("file,arrow_direction\nx.png,sideways\n")
     assert main(["evaluate", "--dataset", str(tmp_path)]) == 2
     assert "arrows.csv:2" in capsys.readouterr().err
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path, tiny_scenario, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "1", "--json", str(blocker / "e.json")]) == 2
+    assert "--json" in capsys.readouterr().err
+    nested = tmp_path / "new" / "folder" / "e.json"  # a folder that does not exist yet is made
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "1", "--workers", "1",
+                 "--method", "default", "--json", str(nested)]) == 0
+    assert json.loads(nested.read_text())["per_method"]["default"]["detection"]["tp"] >= 0

@@ -30,6 +30,8 @@ def evaluate(args, config: Config) -> int:
         raise EvaluationError(f"--frames {frames} must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise EvaluationError(f"--workers {args.workers} must be at least 1")
+    json_path = _writable(Path(args.json), "--json") if args.json else None
+    report_dir = _writable(Path(args.report) / "report.md", "--report").parent if args.report else None
     suite = args.suite or (None if args.scenario or args.dataset else "all")
     paths = ([str(p) for p in suite_scenarios(suite)] if suite else []) + list(args.scenario)
     scenarios = [load(p, args.seed) for p in paths]  # every file checked before any work starts
@@ -54,14 +56,24 @@ def evaluate(args, config: Config) -> int:
     result.setdefault("run", {})["elapsed_s"] = round(time.perf_counter() - started, 1)
     result["thesis"] = PUBLISHED
     print_summary(result, console=Console())
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
-    if args.report:
+    if json_path:
+        json_path.write_text(json.dumps(result, indent=1) + "\n")
+    if report_dir:
         from parcelorient.evaluate.report import write_report
 
-        write_report(result, Path(args.report))
-        console.print(f"report written to {Path(args.report) / 'report.md'}")
+        console.print(f"report written to {write_report(result, report_dir)}")
     return 0
+
+
+def _writable(path: Path, option: str) -> Path:
+    """`path`, its folder created, checked before any work is done so that no result is lost."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("a"):
+            pass
+    except OSError as e:
+        raise EvaluationError(f"{option} {path}: cannot write there ({e.strerror}); give a writable path") from None
+    return path
 
 
 def _pct(x: float | None) -> str:
@@ -72,17 +84,18 @@ def print_summary(result: dict, console: Console) -> None:
     """The stage accuracies of each method beside the thesis's Table 7.1, then the worst buckets."""
     per_method = result.get("per_method", {})
     if per_method:
-        table = Table(title=f"simulated conveyor: {len(result['run']['scenarios'])} scenarios, "
+        table = Table(caption="thesis: its algorithms on these frames; Table 7.1: as published",
+                      title=f"simulated conveyor: {len(result['run']['scenarios'])} scenarios, "
                             f"{result['run']['frames_per_scenario']} frames each")
         table.add_column("")
         for m in per_method:
             table.add_column(m, justify="right")
-        table.add_column("thesis, published (Table 7.1)", justify="right")
+        table.add_column("thesis, Table 7.1", justify="right")
         rows = [("parcel detection", lambda f: f["stages"]["detection"], "detection"),
                 ("angle within 5 deg", lambda f: f["stages"]["angle"], "angle"),
-                ("arrow position and direction", lambda f: f["stages"]["arrow"], "arrow"),
+                ("arrow position + direction", lambda f: f["stages"]["arrow"], "arrow"),
                 ("overall (mean of the three)", lambda f: f["overall"], "overall"),
-                ("good (strict end to end)", lambda f: f["good"], None),
+                ("good (end to end)", lambda f: f["good"], None),
                 ("medium", lambda f: f["medium"], None), ("bad", lambda f: f["bad"], None)]
         for label, get, key in rows:
             table.add_row(label, *[_pct(get(f)) for f in per_method.values()],
