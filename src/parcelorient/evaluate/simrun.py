@@ -3,9 +3,9 @@
 Frames are sampled every `step_mm` of belt travel (250 mm: every 8th frame at 1 m/s, every 25th
 at 0.3 m/s, every 4th at 2 m/s), so every scenario sees about the same length of belt, and so
 about as many parcels, whatever its speed; a parcel is then judged in 3 to 6 frames, in different
-places under the cameras, rather than in 30 nearly identical ones. Each scenario's frames are cut into chunks that worker
-processes render and measure independently (the simulator renders any frame of its stream on
-its own), and the samples come back to the parent.
+places under the cameras, rather than in 30 nearly identical ones. Each scenario's frames are cut
+into chunks that worker processes render and measure independently (the simulator renders any
+frame of its stream on its own), and the samples come back to the parent.
 
 Who is judged on what:
   detection   every parcel with at least MIN_VISIBLE of its visible faces in a camera's image
@@ -28,6 +28,7 @@ from typing import Callable
 
 import cv2
 
+from parcelorient.camera import Intrinsics
 from parcelorient.config import Config
 from parcelorient.decide import decide_frame, orientation_type
 from parcelorient.evaluate import EvaluationError
@@ -112,7 +113,7 @@ def _top_face_in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
 
 
 def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObservations], truths: dict[View, FrameTruth],
-                config: Config, top_intrinsics) -> list[Sample]:
+                config: Config, top_intrinsics: Intrinsics) -> list[Sample]:
     """The samples of one pair of frames (see the module docstring for who is judged on what)."""
     out: list[Sample] = []
     top_match: dict[int, int] = {}  # parcel id -> index of its top-camera observation
