@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -163,13 +164,18 @@ def run_scenarios(scenarios: list[Scenario], frames: int, methods: tuple[Method,
     if progress:
         progress(0, total)
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers) as pool:
+    with ctx.Pool(workers, initializer=_worker_init) as pool:  # leaving the block terminates the workers
         for n, samples in pool.imap_unordered(_run, [(j, config) for j in jobs]):
             out.extend(samples)
             done += n
             if progress:
                 progress(done, total)
     return out
+
+
+def _worker_init() -> None:
+    """Ctrl-C is the parent's to handle (it stops the pool); a worker just keeps quiet."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run(args: tuple[Job, Config]) -> tuple[int, list[Sample]]:

@@ -91,7 +91,7 @@ class Downscaled:
         w, h = max(1, round((x1 - x0) * scale)), max(1, round((y1 - y0) * scale))
         small = shrink(frame.color[y0:y1, x0:x1], (w, h))
         sx, sy = w / max(x1 - x0, 1), h / max(y1 - y0, 1)
-        moved = replace(detection, box_xyxy=(0, 0, w, h), mask=None,
+        moved = replace(detection, box_xyxy=(0, 0, w, h), mask=None, other_faces_uv=(),
                         outline_uv=np.column_stack([(outline[:, 0] - x0) * sx, (outline[:, 1] - y0) * sy]))
         direction, confidence, direction_deg, tip = self.finder.find(replace(frame, color=small, depth_mm=None, camera=None),
                                                                      moved)
