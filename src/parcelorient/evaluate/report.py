@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from parcelorient.evaluate import EvaluationError
-from parcelorient.evaluate.thesis import TABLE_7_1
+from parcelorient.evaluate.thesis import ARROW_DIRECTION, ARROW_POSITION, TABLE_7_1
 
 TARGETS = {"detection precision": 0.99, "detection recall": 0.99, "angle within 5 deg": 0.98,
            "arrow position": 0.97, "arrow direction": 0.97, "good": 0.95}
@@ -153,6 +153,7 @@ def _suite_section(plt, suite: str, per_method: dict, out: Path) -> list[str]:
                          f"{_pct(r['direction_accuracy'])} | {_pct(f['good'])} / {_pct(f['medium'])} / {_pct(f['bad'])} "
                          f"| {miss} |")
     lines.append("")
+    lines += _arrow_classes_table(suite, per_method)
     stem = suite.replace("/", "_")
     plots = [(_grades_plot, "grades", "Good / Medium / Bad per parameter (thesis Figs 6.2, 6.10)"),
              (_angle_plot, "angle", "Angle: spread of detected and actual angles, and MAPE (Figs 6.4, 6.11)"),
@@ -164,6 +165,26 @@ def _suite_section(plt, suite: str, per_method: dict, out: Path) -> list[str]:
         draw(plt, per_method, buckets, out / file)
         lines += [f"![{caption}]({file})", "", f"*{caption}.*", ""]
     return lines
+
+
+def _arrow_classes_table(suite: str, per_method: dict) -> list[str]:
+    """Precision / recall per arrow class, each method beside the thesis's published values."""
+    published = {"position": ARROW_POSITION.get(suite), "direction": ARROW_DIRECTION.get(suite)}
+    cols = [_label(m) for m in per_method] + (["thesis, published"] if published["position"] else [])
+    lines = ["Arrow classes, precision / recall (thesis Figs 6.6, 6.13):", "",
+             "| class | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for which in ("position", "direction"):
+        labels = next(iter(per_method.values()))["arrow"][f"{which}_confusion"]["labels"]
+        for label in labels:
+            cells = []
+            for f in per_method.values():
+                c = f["arrow"][f"{which}_confusion"]
+                cells.append(f"{_pct(c['precision'][label])} / {_pct(c['recall'][label])}")
+            if published[which]:
+                key = label.lower()
+                cells.append(f"{_pct(published[which]['precision'].get(key))} / {_pct(published[which]['recall'].get(key))}")
+            lines.append(f"| {which} {label} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def _bucket_axis(ax, buckets: list[str]) -> None:
