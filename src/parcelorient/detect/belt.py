@@ -295,7 +295,8 @@ class BeltDetector:
         """The pixels of the outlined face within the parcel's window, whether it is horizontal, and
         the pixels of the other visible vertical face (None if there is none, or for the top face)."""
         z = p[..., 2]
-        top = float(np.percentile(z[c], 95))
+        zc = z[c]
+        top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
         # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
         horizontal = c & (z > top - 18.0)
         if self.settings.face == "horizontal":
@@ -335,16 +336,15 @@ class BeltDetector:
             return vertical, vertical
         idx = np.flatnonzero(vertical)
         az = np.degrees(np.arctan2(normals[idx, 1], normals[idx, 0]))
-        hist, edges = np.histogram(az, bins=36, range=(-180, 180))
-        peak = (edges[np.argmax(hist)] + 5.0)
+        hist = np.bincount(np.clip(((az + 180.0) // 10.0).astype(np.intp), 0, 35), minlength=36)  # 10-degree bins
+        peak = -180.0 + 10.0 * int(np.argmax(hist)) + 5.0
         near_peak = np.abs((az - peak + 180.0) % 360.0 - 180.0) <= 45.0
         a = np.zeros(vertical.shape, bool)
         b = np.zeros(vertical.shape, bool)
         a[idx[near_peak]] = True
         b[idx[~near_peak]] = True
-        score_a = a.sum() * _facing(normals, to_cam, a)
-        score_b = b.sum() * _facing(normals, to_cam, b)
-        return (a, b) if score_a >= score_b else (b, a)
+        (fa, fb) = _facings(normals, to_cam, np.stack([a, b]))
+        return (a, b) if a.sum() * fa >= b.sum() * fb else (b, a)
 
     def _outline(self, face: np.ndarray, offset: tuple[int, int]) -> tuple[np.ndarray, float] | None:
         """Convex outline of the face in full-resolution pixels (N x 2), and the face's area there."""
@@ -362,6 +362,15 @@ class BeltDetector:
         norm = np.linalg.norm(vec, axis=1, keepdims=True) + 1e-9
         area = float(np.count_nonzero(face)) * s * s
         return uv + vec / norm * (s / 2.0), area
+
+
+def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) -> np.ndarray:
+    """_facing for each row of `selections` (k, N) at once: sums by one matrix product (the mean's
+    direction is the sum's)."""
+    w = selections.astype(np.float32)
+    n, t = w @ normals, w @ to_cam
+    cos = np.einsum("ij,ij->i", n, t) / (np.linalg.norm(n, axis=1) * np.linalg.norm(t, axis=1) + 1e-9)
+    return np.where(selections.any(axis=1), np.maximum(cos, 0.0), 0.0)
 
 
 def _facing(normals: np.ndarray, to_cam: np.ndarray, sel: np.ndarray) -> float:
