@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 NO_CAMERA = "no RealSense camera connected; plug in two cameras or use --source sim / --top PATH --side PATH"
 FRAME_TIMEOUT_S = 5.0  # a live camera that sends nothing for this long is treated as lost
 _POLL_MS = 100  # how long one wait for a frameset lasts before the end of a recording is checked
+_END_GRACE_S = 1.0  # after a recording is read to its end, how long its last frames may take to come out
 
 _COLOR_TO_BGR = {"bgr8": None, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
 
@@ -310,6 +311,7 @@ class RealSenseSource(SourceBase):
     def _next_frameset(self) -> Any:
         """The next frameset with both streams, aligned; None at the end of a recording."""
         deadline = time.monotonic() + self.frame_timeout_s
+        ended_at: float | None = None
         while True:
             try:
                 ok, frameset = self._frames.try_wait_for_frames(_POLL_MS)
@@ -320,7 +322,12 @@ class RealSenseSource(SourceBase):
             if ok:
                 log.debug("%s: skipped a frameset without both colour and depth", self.description)
             elif self._ended():
-                return None
+                # the file is read to its end, but its last frames may still be on their way through
+                # the SDK's syncer (late on a busy machine): the recording ends when none came for a while
+                if ended_at is None:
+                    ended_at = time.monotonic()
+                elif time.monotonic() - ended_at > _END_GRACE_S:
+                    return None
             if time.monotonic() > deadline:
                 raise SourceError(
                     f"no frames from {self.description} for {self.frame_timeout_s:g} s; is it still connected "
