@@ -167,3 +167,29 @@ def test_output_paths_are_checked_before_any_work(tmp_path, tiny_scenario, capsy
     assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "1", "--workers", "1",
                  "--method", "default", "--json", str(nested)]) == 0
     assert json.loads(nested.read_text())["per_method"]["default"]["detection"]["tp"] >= 0
+
+
+def test_a_bad_dataset_is_refused_before_the_simulator_runs(tmp_path, tiny_scenario, capsys, monkeypatch):
+    import parcelorient.evaluate.command as command
+
+    monkeypatch.setattr(command, "run_scenarios", lambda *a, **k: pytest.fail("ran before checking --dataset"))
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--dataset", str(tmp_path / "missing")]) == 2
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_report_without_matplotlib_is_refused_before_any_work(tmp_path, tiny_scenario, capsys, monkeypatch):
+    import builtins
+
+    import parcelorient.evaluate.command as command
+
+    real_import = builtins.__import__
+
+    def no_matplotlib(name, *args, **kwargs):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    monkeypatch.setattr(command, "run_scenarios", lambda *a, **k: pytest.fail("ran before checking --report"))
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--report", str(tmp_path / "r")]) == 2
+    assert "parcelorient[eval]" in capsys.readouterr().err

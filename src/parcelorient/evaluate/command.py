@@ -30,8 +30,16 @@ def evaluate(args, config: Config) -> int:
         raise EvaluationError(f"--frames {frames} must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise EvaluationError(f"--workers {args.workers} must be at least 1")
+    # everything that could fail at the end is checked now, so that no result is lost to it
     json_path = _writable(Path(args.json), "--json") if args.json else None
-    report_dir = _writable(Path(args.report) / "report.md", "--report").parent if args.report else None
+    report_dir = None
+    if args.report:
+        from parcelorient.evaluate.report import require_matplotlib
+
+        require_matplotlib()
+        report_dir = _writable(Path(args.report) / "report.md", "--report").parent
+    if args.dataset and not Path(args.dataset).is_dir():
+        raise EvaluationError(f"--dataset {args.dataset} is not a folder")
     suite = args.suite or (None if args.scenario or args.dataset else "all")
     paths = ([str(p) for p in suite_scenarios(suite)] if suite else []) + list(args.scenario)
     scenarios = [load(p, args.seed) for p in paths]  # every file checked before any work starts

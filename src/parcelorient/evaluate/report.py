@@ -20,11 +20,18 @@ GRADE_COLOURS = {"good": "#2e7d32", "medium": "#f9a825", "bad": "#c62828"}
 METHOD_COLOURS = {"default": "#1565c0", "thesis": "#ef6c00"}
 
 
-def _plt():
+def require_matplotlib() -> None:
+    """Raise EvaluationError, saying what to install, when matplotlib is missing."""
     try:
-        import matplotlib
+        import matplotlib  # noqa: F401
     except ImportError:
         raise EvaluationError("--report needs matplotlib: pip install 'parcelorient[eval]'") from None
+
+
+def _plt():
+    require_matplotlib()
+    import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
