@@ -116,6 +116,7 @@ def _write_dataset(folder, layout: str):
 @pytest.mark.parametrize("layout", ["yolo", "labelme"])
 def test_a_labelled_dataset_is_read_and_judged(tmp_path, layout, capsys):
     truths = _write_dataset(tmp_path / "ds", layout)
+    (tmp_path / "ds" / "results.json").write_text('{"not": "labelme"}')  # other JSON beside it is left alone
     out = tmp_path / "d.json"
     assert main(["evaluate", "--dataset", str(tmp_path / "ds"), "--method", "default", "--json", str(out)]) == 0
     d = json.loads(out.read_text())["dataset"]
@@ -150,6 +151,12 @@ def test_arrow_crops_are_judged_by_direction(tmp_path):
     assert main(["evaluate", "--dataset", str(folder), "--method", "default", "--json", str(out)]) == 0
     r = json.loads(out.read_text())["dataset"]["per_method"]["default"]["arrow"]
     assert r["n"] == 2 and r["accuracy"] == 1.0
+
+
+def test_a_broken_labelme_file_is_refused(tmp_path, capsys):
+    (tmp_path / "a.json").write_text('{"shapes": [], "imagePath": 3}')
+    assert main(["evaluate", "--dataset", str(tmp_path)]) == 2
+    assert "a.json is not a labelme file" in capsys.readouterr().err
 
 
 def test_a_broken_arrows_csv_is_refused(tmp_path, capsys):

@@ -63,10 +63,13 @@ def read_yolo_obb(path: Path, width: int, height: int) -> list[np.ndarray]:
     return polygons
 
 
-def read_labelme(path: Path) -> tuple[Path, list[np.ndarray]]:
-    """(image path, polygons in pixels) of a labelme JSON file."""
+def read_labelme(path: Path) -> tuple[Path, list[np.ndarray]] | None:
+    """(image path, polygons in pixels) of a labelme JSON file; None for JSON that is not labelme's
+    (no "shapes"), such as a results file kept beside the images."""
     try:
         data = json.loads(path.read_text())
+        if not isinstance(data, dict) or "shapes" not in data:
+            return None
         image = (path.parent / data["imagePath"]).resolve()
         polygons = [np.asarray(s["points"], np.float64) for s in data.get("shapes", [])
                     if s.get("shape_type", "polygon") in ("polygon", "rectangle") and len(s["points"]) >= 2]
@@ -86,7 +89,9 @@ def labelled_images(folder: Path) -> list[tuple[Path, list[np.ndarray] | Path]]:
             if label.exists():
                 out.append((img, label))
     for js in sorted(folder.rglob("*.json")):
-        out.append(read_labelme(js))
+        labelled = read_labelme(js)
+        if labelled is not None:
+            out.append(labelled)
     return out
 
 
