@@ -81,3 +81,18 @@ def test_a_mark_on_the_side_face_turned_away_is_found_too(yaw_deg):
     assert stage.arrows.finder.find(frame, d)[0] is ArrowDirection.NONE  # not on the outlined face
     (p,) = stage.process(frame)[0].parcels
     assert p.arrow.direction is ArrowDirection.UP and p.arrow.position is ArrowPosition.SIDE
+
+
+def test_face_any_outlines_the_face_most_turned_to_the_camera():
+    """face = "any": the top camera gets the top face (horizontal, with its height), the side
+    camera the side face of a tall parcel seen square-on (vertical, no height)."""
+    from dataclasses import replace
+
+    from parcelorient.detect.belt import BeltDetector, BeltDetectorSettings
+
+    sim = sim_with({"family": "z-horizontal", "yaw_deg": 0.0, "size_class": "large"})
+    detector = BeltDetector(replace(BeltDetectorSettings(), face="any"))
+    (top,) = detector.detect(sim.render(View.TOP, 0)[0])
+    assert top.face_height_mm == pytest.approx(400.0, abs=15.0)
+    (side,) = BeltDetector(replace(BeltDetectorSettings(), face="any")).detect(sim.render(View.SIDE, 0)[0])
+    assert side.face_height_mm is None

@@ -316,7 +316,8 @@ class BeltDetector:
         (best, second), is_h = self._best_vertical(vertical, n, to_cam), False
         if self.settings.face == "any":
             top_sel = horizontal[c]
-            if top_sel.sum() * _facing(n, to_cam, top_sel) > best.sum() * _facing(n, to_cam, best):
+            f_top, f_best = _facings(n, to_cam, np.stack([top_sel, best]))
+            if top_sel.sum() * f_top > best.sum() * f_best:
                 best, second, is_h = top_sel, None, True
 
         def image_of(sel: np.ndarray | None) -> np.ndarray | None:
@@ -365,20 +366,13 @@ class BeltDetector:
 
 
 def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) -> np.ndarray:
-    """_facing for each row of `selections` (k, N) at once: sums by one matrix product (the mean's
-    direction is the sum's)."""
+    """How squarely each selection of pixels (a row of `selections`, k x N) faces the camera: the
+    cosine, at least 0, between the mean normal and the mean direction to the camera (0 for an
+    empty selection). Sums by one matrix product: a mean's direction is its sum's."""
     w = selections.astype(np.float32)
     n, t = w @ normals, w @ to_cam
     cos = np.einsum("ij,ij->i", n, t) / (np.linalg.norm(n, axis=1) * np.linalg.norm(t, axis=1) + 1e-9)
     return np.where(selections.any(axis=1), np.maximum(cos, 0.0), 0.0)
-
-
-def _facing(normals: np.ndarray, to_cam: np.ndarray, sel: np.ndarray) -> float:
-    if not sel.any():
-        return 0.0
-    n = normals[sel].mean(axis=0)
-    t = to_cam[sel].mean(axis=0)
-    return float(max(0.0, n @ t / (np.linalg.norm(n) * np.linalg.norm(t) + 1e-9)))
 
 
 def _largest_piece(mask: np.ndarray) -> np.ndarray | None:

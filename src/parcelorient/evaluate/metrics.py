@@ -92,11 +92,6 @@ class Confusion:
             raise ValueError(f"label {truth!r} or {predicted!r} is not one of {self.labels}")
         self.counts[truth][predicted] += n
 
-    def merge(self, other: Confusion) -> None:
-        for t in other.labels:
-            for p in other.labels:
-                self.add(t, p, other.counts[t][p])
-
     @property
     def total(self) -> int:
         return sum(sum(row.values()) for row in self.counts.values())

@@ -14,7 +14,7 @@ the folder of a user's own scenario):
 
 from __future__ import annotations
 
-import math
+import statistics
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Iterable
@@ -83,14 +83,12 @@ def _ratio(a: float, b: float) -> float | None:
 
 
 def _mean(values: list[float]) -> float | None:
-    return None if not values else round(sum(values) / len(values), 4)
+    return None if not values else round(statistics.fmean(values), 4)
 
 
 def _std(values: list[float]) -> float | None:
-    if len(values) < 2:
-        return None
-    m = sum(values) / len(values)
-    return round(math.sqrt(sum((v - m) ** 2 for v in values) / (len(values) - 1)), 4)
+    """The sample standard deviation; None for fewer than two values."""
+    return None if len(values) < 2 else round(statistics.stdev(values), 4)
 
 
 def _confusion_dict(c: Confusion) -> dict:
@@ -162,8 +160,7 @@ def figures(samples: Iterable[Sample]) -> dict:
     stages = {"detection": out["detection"]["accuracy"], "angle": out["angle"]["within_5deg"],
               "arrow": out["arrow"]["accuracy"]}
     out["stages"] = stages
-    known = [v for v in stages.values() if v is not None]
-    out["overall"] = round(sum(known) / len(known), 4) if len(known) == 3 else None
+    out["overall"] = None if None in stages.values() else round(statistics.fmean(stages.values()), 4)
     out["end_to_end"] = out["good"]
     return out
 
