@@ -189,22 +189,71 @@ def test_a_silent_camera_is_a_source_error(rs):
         cam.close()
 
 
+def recorded_index(frame) -> int:
+    """Which pushed pair a frame's colour came from (colour_image(i) starts with i)."""
+    return int(frame.color[0, 0, 0])
+
+
 def test_a_recording_plays_to_its_end(rs, tmp_path):
     path = tmp_path / "tiny.db3"  # SDK 2.59 records .db3 only; it still plays .bag files too
     cam = SoftwareCamera(rs, depth_units_m=0.0001, record_to=path)
-    stamps = [1000.0, 1033.3, 1066.6]
+    stamps = [1000.0, 1033.3, 1066.6, 1100.0, 1133.3]
     for i, t_ms in enumerate(stamps):
         cam.push(color_image(i), depth_raw(i), t_ms)
     cam.close()
     with RealSenseSource(View.TOP, bag_path=path) as source:
         assert source.description == f"bag:{path}"
-        frames = [source.read() for _ in stamps]
-        assert source.read() is None
-    assert [f.index for f in frames] == [0, 1, 2]
-    assert [f.timestamp_s for f in frames] == pytest.approx([0.0, 0.0333, 0.0666])
-    for i, frame in enumerate(frames):
+        frames = []
+        while (frame := source.read()) is not None:
+            frames.append(frame)
+    # the SDK's syncer sometimes lets the first colour frame out alone on a busy machine (seen in CI);
+    # the source skips it rather than pair it with other depth, and everything after it comes out
+    played = [recorded_index(f) for f in frames]
+    first = played[0] if played else None
+    assert first in (0, 1) and played == list(range(first, len(stamps)))
+    assert [f.index for f in frames] == list(range(len(frames)))
+    expected_s = [(stamps[i] - stamps[first]) / 1000.0 for i in played]
+    assert [f.timestamp_s for f in frames] == pytest.approx(expected_s)
+    for i, frame in zip(played, frames, strict=True):
         np.testing.assert_array_equal(frame.color, color_image(i))
-        assert_aligned_depth(frame.depth_mm, (depth_raw(i) + 3) // 10)
+        assert_aligned_depth(frame.depth_mm, (depth_raw(i) + 3) // 10)  # the depth of the same moment
+
+
+class _Stamped:
+    def __init__(self, t_ms: float) -> None:
+        self.t_ms = t_ms
+
+    def get_timestamp(self) -> float:
+        return self.t_ms
+
+
+class _Frameset:
+    def __init__(self, color_ms: float, depth_ms: float) -> None:
+        self.color, self.depth = _Stamped(color_ms), _Stamped(depth_ms)
+
+    def get_color_frame(self):
+        return self.color
+
+    def get_depth_frame(self):
+        return self.depth
+
+
+class _Always:
+    """A frame waiter that hands out the same frameset for ever."""
+
+    def __init__(self, frameset) -> None:
+        self.frameset = frameset
+
+    def try_wait_for_frames(self, timeout_ms: int = 0):
+        return True, self.frameset
+
+
+def test_colour_and_depth_a_frame_apart_are_not_a_pair(rs):
+    # what the SDK's pipeline makes when it completes a lone colour frame with the next depth frame
+    with RealSenseSource.from_frames(View.TOP, _Always(_Frameset(1000.0, 1033.3)), frame_timeout_s=0.3) as source:
+        with pytest.raises(SourceError, match="no frames from"):
+            source.read()
+    assert RealSenseSource.from_frames(View.TOP, _Always(None))._is_pair(_Frameset(1000.0, 1004.0))
 
 
 def test_a_looped_recording_keeps_time_running(rs, tmp_path):

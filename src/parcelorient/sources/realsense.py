@@ -315,12 +315,12 @@ class RealSenseSource(SourceBase):
         while True:
             try:
                 ok, frameset = self._frames.try_wait_for_frames(_POLL_MS)
-                if ok and frameset.get_color_frame() and frameset.get_depth_frame():
+                if ok and self._is_pair(frameset):
                     return self._align.process(frameset)
             except RuntimeError as e:
                 raise SourceError(f"{self.description} stopped sending frames: {e}; check its USB cable") from e
             if ok:
-                log.debug("%s: skipped a frameset without both colour and depth", self.description)
+                log.debug("%s: skipped a frameset that is not one colour and depth pair", self.description)
             elif self._ended():
                 # the file is read to its end, but its last frames may still be on their way through
                 # the SDK's syncer (late on a busy machine): the recording ends when none came for a while
@@ -333,6 +333,18 @@ class RealSenseSource(SourceBase):
                     f"no frames from {self.description} for {self.frame_timeout_s:g} s; is it still connected "
                     "(to a USB 3 port)?"
                 )
+
+    def _is_pair(self, frameset: Any) -> bool:
+        """Colour and depth both there and taken together (within half a frame period).
+
+        The SDK's pipeline completes a frameset that its syncer let out with one stream alone with
+        the last frame it saw of the other, so a frameset can hold a colour image and the depth of
+        the next or previous moment; measuring one against the other would place the parcel wrongly.
+        """
+        color, depth = frameset.get_color_frame(), frameset.get_depth_frame()
+        if not color or not depth:
+            return False
+        return abs(color.get_timestamp() - depth.get_timestamp()) < 500.0 / self.fps
 
     def _ended(self) -> bool:
         return self._playback is not None and self._playback.current_status() == self._rs.playback_status.stopped
