@@ -78,7 +78,8 @@ def test_a_mark_on_the_side_face_turned_away_is_found_too(yaw_deg):
     stage = CameraStage.from_config(Config(), Config().cameras[View.SIDE])
     (d,) = stage.detector.detect(frame)
     assert len(d.other_faces_uv) == 1
-    assert stage.arrows.finder.find(frame, d)[0] is ArrowDirection.NONE  # not on the outlined face
+    every_face = stage.arrows.finder  # ArrowMemory -> EveryFace -> the finder of one face
+    assert every_face.finder.find(frame, d)[0] is ArrowDirection.NONE  # not on the outlined face
     (p,) = stage.process(frame)[0].parcels
     assert p.arrow.direction is ArrowDirection.UP and p.arrow.position is ArrowPosition.SIDE
 

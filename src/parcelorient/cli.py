@@ -68,6 +68,8 @@ def add_evaluate_parser(sub) -> None:
     p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
     p.add_argument("--frames", type=int, default=None, help="frames per scenario (default 200, one every 250 mm of belt)")
+    p.add_argument("--step-mm", type=float, default=None, metavar="MM",
+                   help="belt travel between judged frames (default 250; 0: every frame, as a camera sees them)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per CPU)")
     p.add_argument("--config", help="TOML config file")
     p.add_argument("--report", metavar="DIR", help="write DIR/report.md with its plots")

@@ -62,6 +62,10 @@ jump_mm = 30.0            # depth step that separates two touching surfaces
 min_area_px = 1500        # smallest parcel, full-resolution pixels
 colour_threshold = 4.0    # without depth: distance from the belt colour
 
+[measure]                 # the default method's measurement
+reread_every = 4          # read a parcel's mark afresh every this many frames, carry it over between (1: every frame)
+max_belt_speed_m_s = 2.5  # the fastest the belt runs: how far a parcel can move between two frames
+
 [angle_types]             # thesis Table 4.4: [[low, high], ...] degrees, low included
 acute = [[50.0, 85.0]]
 right = [[85.0, 100.0]]
@@ -131,6 +135,18 @@ class QueueConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MeasureConfig:
+    reread_every: int = 4
+    max_belt_speed_m_s: float = 2.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.reread_every, int) or self.reread_every < 1:
+            raise ConfigError(f"measure.reread_every = {self.reread_every!r} must be an integer >= 1")
+        if self.max_belt_speed_m_s <= 0:
+            raise ConfigError(f"measure.max_belt_speed_m_s = {self.max_belt_speed_m_s} must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
 class ThesisConfig:
     hsv_lower: tuple[int, int, int] = (5, 60, 60)
     hsv_upper: tuple[int, int, int] = (30, 255, 255)
@@ -153,6 +169,7 @@ class Config:
     pair_tolerance_s: float = 0.05
     cameras: dict[View, CameraConfig] = field(default_factory=lambda: {v: _default_camera(v) for v in View})
     detect: BeltDetectorSettings = field(default_factory=BeltDetectorSettings)
+    measure: MeasureConfig = field(default_factory=MeasureConfig)
     angle_types: AngleTypes = field(default_factory=AngleTypes)
     thesis: ThesisConfig = field(default_factory=ThesisConfig)
     queue: QueueConfig = field(default_factory=QueueConfig)
@@ -258,6 +275,8 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
                 cameras[view] = _camera(view, cam)
         elif key == "detect":
             kwargs["detect"] = _build(BeltDetectorSettings, "detect", value, base.detect)
+        elif key == "measure":
+            kwargs["measure"] = _build(MeasureConfig, "measure", value, base.measure)
         elif key == "angle_types":
             kwargs["angle_types"] = _angle_types(value)
         elif key == "thesis":

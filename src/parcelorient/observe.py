@@ -18,7 +18,8 @@ from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.angle import OutlineAngle
 from parcelorient.measure.angle_type import AngleTypes
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import AngleMeasure, ArrowFinder, Downscaled, EveryFace
+from parcelorient.measure.base import AngleMeasure, Downscaled, EveryFace
+from parcelorient.measure.memory import Answer, ArrowMemory
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
 from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowReading, Detection, Frame, FrameObservations, Method,
                                 ParcelObservation)
@@ -28,9 +29,10 @@ class CameraStage:
     """Detect, order by position along the belt (downstream first, as the thesis numbers its
     boxes), then measure each parcel."""
 
-    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowFinder, camera: CameraConfig,
+    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowMemory, camera: CameraConfig,
                  angle_types: AngleTypes) -> None:
-        self.detector, self.angle, self.arrows = detector, angle, arrows
+        self.detector, self.angle = detector, angle
+        self.arrows = arrows
         self.camera = camera
         self.angle_types = angle_types
 
@@ -41,21 +43,24 @@ class CameraStage:
         if config.method is Method.THESIS:
             angle: AngleMeasure = ThesisAngle(hsv_lower=config.thesis.hsv_lower, hsv_upper=config.thesis.hsv_upper,
                                               belt_axis_deg=camera.belt_axis_deg)
-            arrows: ArrowFinder = ThesisArrows()
+            arrows = ArrowMemory(ThesisArrows())  # the thesis reads every frame
         else:
-            angle, arrows = OutlineAngle(belt_axis_deg=camera.belt_axis_deg), EveryFace(Downscaled(MarkArrows()))
+            angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
+            arrows = ArrowMemory(EveryFace(Downscaled(MarkArrows())), config.measure.reread_every,
+                                 max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0)
         return cls(detector, angle if camera.measure_angle else None, arrows, camera, config.angle_types)
 
     def process(self, frame: Frame) -> tuple[FrameObservations, list[Detection]]:
         start = time.perf_counter()
         detections = sorted(self.detector.detect(frame), key=_downstream_key, reverse=True)
-        parcels = tuple(self._observe(frame, i + 1, d) for i, d in enumerate(detections))
+        answers = self.arrows.find_all(frame, detections)
+        parcels = tuple(self._observe(frame, i + 1, d, a) for i, (d, a) in enumerate(zip(detections, answers, strict=True)))
         ms = (time.perf_counter() - start) * 1000.0
         return FrameObservations(frame.view, frame.index, frame.timestamp_s, parcels, round(ms, 3)), detections
 
-    def _observe(self, frame: Frame, number: int, detection: Detection) -> ParcelObservation:
+    def _observe(self, frame: Frame, number: int, detection: Detection, answer: Answer) -> ParcelObservation:
         angle = self.angle.measure(frame, detection) if self.angle is not None else None
-        direction, confidence, direction_deg, tip = self.arrows.find(frame, detection)
+        direction, confidence, direction_deg, tip = answer
         if direction is ArrowDirection.NONE:
             arrow = NO_ARROW if confidence == 0 else ArrowReading(confidence=float(confidence))
         else:

@@ -63,6 +63,8 @@ def test_frames_are_sampled_by_belt_travel():
     slow, high = load_scenario("field/speed_slow"), load_scenario("field/speed_high")
     assert frame_indices(slow, 3) == [0, 25, 50]   # 300 mm/s at 30 fps: 10 mm a frame
     assert frame_indices(high, 3) == [0, 4, 8]     # 2000 mm/s: 66.7 mm a frame
+    assert frame_indices(slow, 3, step_mm=0) == [0, 1, 2]  # every frame
+    assert frame_indices(high, 3, step_mm=200) == [0, 3, 6]
 
 
 def test_suites_hold_the_thesis_tables():
@@ -78,6 +80,7 @@ def test_suites_hold_the_thesis_tables():
 
 @pytest.mark.parametrize("args,message", [
     (["--frames", "0"], "--frames"),
+    (["--step-mm", "-5"], "--step-mm"),
     (["--scenario", "no/such/scenario.toml"], "not found"),
     (["--dataset", "/no/such/folder"], "not a folder"),
     (["--workers", "0", "--suite", "lab"], "--workers"),

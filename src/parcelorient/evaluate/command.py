@@ -28,6 +28,9 @@ def evaluate(args, config: Config) -> int:
     frames = DEFAULT_FRAMES if args.frames is None else args.frames
     if frames < 1:
         raise EvaluationError(f"--frames {frames} must be at least 1")
+    step_mm = STEP_MM if args.step_mm is None else args.step_mm
+    if step_mm < 0:
+        raise EvaluationError(f"--step-mm {step_mm:g} must be >= 0 (0: every frame)")
     if args.workers is not None and args.workers < 1:
         raise EvaluationError(f"--workers {args.workers} must be at least 1")
     # everything that could fail at the end is checked now, so that no result is lost to it
@@ -52,11 +55,11 @@ def evaluate(args, config: Config) -> int:
                       TimeRemainingColumn(), console=console, transient=True) as bar:
             task = bar.add_task("frames", total=None)
             samples = run_scenarios(scenarios, frames, methods, config, args.workers,
-                                    progress=lambda done, total: bar.update(task, completed=done, total=total))
+                                    progress=lambda done, total: bar.update(task, completed=done, total=total), step_mm=step_mm)
         result |= summarise(samples)
         result["run"] = {"suite": suite, "scenarios": [s.name for s in scenarios],
                          "buckets": sorted({s.bucket or s.name for s in scenarios}), "frames_per_scenario": frames,
-                         "step_mm": STEP_MM, "seed": args.seed, "methods": [m.value for m in methods]}
+                         "step_mm": step_mm, "seed": args.seed, "methods": [m.value for m in methods]}
     if args.dataset:
         from parcelorient.evaluate.dataset import evaluate_dataset
 

@@ -168,7 +168,7 @@ def _crop_pairs(folder: Path, crops: list[tuple[Path, ArrowDirection]], config: 
         h, w = image.shape[:2]
         face = Detection(box_xyxy=(0, 0, w, h), outline_uv=np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64),
                          confidence=1.0)
-        found, *_ = stage.arrows.find(Frame(View.SIDE, 0, 0.0, image, None, None), face)
+        (found, *_), = stage.arrows.find_all(Frame(View.SIDE, 0, 0.0, image, None, None), [face])
         side = ArrowPosition.SIDE
         pairs.append(((ArrowPosition.NONE if direction is ArrowDirection.NONE else side, direction),
                       (ArrowPosition.NONE if found is ArrowDirection.NONE else side, found)))

@@ -59,7 +59,7 @@ def suite_scenarios(suite: str) -> list[Path]:
 
 
 def frame_indices(scenario: Scenario, frames: int, step_mm: float = STEP_MM) -> list[int]:
-    """`frames` frame indices, one every `step_mm` of belt travel."""
+    """`frames` frame indices, one every `step_mm` of belt travel (0: every frame)."""
     mm_per_frame = scenario.belt.speed_mm_s / scenario.cameras.fps
     stride = max(1, round(step_mm / mm_per_frame))
     return [i * stride for i in range(frames)]
@@ -76,10 +76,11 @@ class Job:
     methods: tuple[Method, ...]
 
 
-def jobs_for(scenario: Scenario, frames: int, methods: tuple[Method, ...], chunk: int = CHUNK_FRAMES) -> list[Job]:
+def jobs_for(scenario: Scenario, frames: int, methods: tuple[Method, ...], chunk: int = CHUNK_FRAMES,
+             step_mm: float = STEP_MM) -> list[Job]:
     bucket = scenario.bucket or scenario.name
     suite = scenario.name.split("/")[0] if "/" in scenario.name else "custom"
-    idx = frame_indices(scenario, frames)
+    idx = frame_indices(scenario, frames, step_mm)
     return [Job(scenario, bucket, suite, tuple(idx[k:k + chunk]), methods) for k in range(0, len(idx), chunk)]
 
 
@@ -153,10 +154,11 @@ def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObser
 
 
 def run_scenarios(scenarios: list[Scenario], frames: int, methods: tuple[Method, ...], config: Config,
-                  workers: int | None = None, progress: Callable[[int, int], None] | None = None) -> list[Sample]:
+                  workers: int | None = None, progress: Callable[[int, int], None] | None = None,
+                  step_mm: float = STEP_MM) -> list[Sample]:
     """All samples of all scenarios, computed by `workers` processes (default: one per CPU).
     `progress(done, total)` is called in this process as frames complete."""
-    jobs = [j for s in scenarios for j in jobs_for(s, frames, methods)]
+    jobs = [j for s in scenarios for j in jobs_for(s, frames, methods, step_mm=step_mm)]
     total = sum(len(j.indices) for j in jobs)
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     out: list[Sample] = []

@@ -1,0 +1,98 @@
+"""ArrowMemory: which readings are carried from frame to frame, on hand-laid parcels moving along the belt."""
+
+import numpy as np
+import pytest
+
+from parcelorient.measure.memory import ArrowMemory
+from parcelorient.types import ArrowDirection, Detection, Frame, View
+
+FPS = 30.0
+MM_PER_PX = 2.0  # the boxes below move one pixel per 2 mm of belt
+
+
+class CountingFinder:
+    """Answers LEFT with its tip at the box's centre, and records which parcels (by box x) it read."""
+
+    def __init__(self) -> None:
+        self.reads: list[tuple[int, int]] = []  # (frame index, box x0)
+
+    def find(self, frame, detection):
+        x0, y0, x1, y1 = detection.box_xyxy
+        self.reads.append((frame.index, x0))
+        return ArrowDirection.LEFT, 0.9, 180.0, ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+
+
+def frame(i: int, t_s: float | None = None) -> Frame:
+    return Frame(View.SIDE, i, i / FPS if t_s is None else t_s, np.zeros((4, 4, 3), np.uint8))
+
+
+def parcel(x_mm: float, y_mm: float = 0.0, length_mm: float = 200.0, calibrated: bool = True) -> Detection:
+    """A parcel whose seen surface is centred at x_mm along the belt; its box follows it in the image."""
+    x0 = int(round(500 + x_mm / MM_PER_PX))
+    box = (x0, 100, x0 + int(length_mm / MM_PER_PX), 200)
+    outline = np.array([[box[0], 100], [box[2], 100], [box[2], 200], [box[0], 200]], float)
+    return Detection(box, outline, 0.9, centre_mm=(x_mm, y_mm, 150.0) if calibrated else None)
+
+
+def run(memory: ArrowMemory, frames: list[tuple[Frame, list[Detection]]]):
+    return [memory.find_all(f, ds) for f, ds in frames]
+
+
+def test_every_frame_is_read_when_every_is_one():
+    finder = CountingFinder()
+    run(ArrowMemory(finder, 1), [(frame(i), [parcel(33.3 * i)]) for i in range(6)])
+    assert [i for i, _ in finder.reads] == [0, 1, 2, 3, 4, 5]
+
+
+def test_a_parcel_is_read_every_n_frames_and_its_tip_moves_with_it():
+    finder = CountingFinder()
+    moving = [(frame(i), [parcel(1000.0 / FPS * i)]) for i in range(9)]  # 1 m/s
+    answers = run(ArrowMemory(finder, 4), moving)
+    assert [i for i, _ in finder.reads] == [0, 4, 8]
+    for (f, (d,)), (answer,) in zip(moving, answers, strict=True):
+        x0, y0, x1, y1 = d.box_xyxy
+        assert answer[0] is ArrowDirection.LEFT
+        assert answer[3] == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))  # carried tips follow the box
+
+
+def test_two_parcels_side_by_side_keep_their_own_readings():
+    finder = CountingFinder()
+    frames = [(frame(i), [parcel(66.7 * i, y_mm=-150.0), parcel(66.7 * i - 20.0, y_mm=150.0)]) for i in range(4)]
+    run(ArrowMemory(finder, 4), frames)  # 2 m/s, one beside the other across the belt
+    assert [i for i, _ in finder.reads] == [0, 0]
+
+
+def test_small_touching_parcels_at_speed_are_read_afresh():
+    # 50 mm parcels touching, 2 m/s: after one frame (67 mm) the rear parcel has come within reach
+    # of where the front one was, so it fits both, and the front one's old reading fits two parcels
+    finder = CountingFinder()
+    frames = [(frame(i), [parcel(66.7 * i, length_mm=50.0), parcel(66.7 * i - 50.0, length_mm=50.0)]) for i in range(3)]
+    run(ArrowMemory(finder, 4), frames)
+    assert [i for i, _ in finder.reads] == [0, 0, 1, 1, 2, 2]
+
+
+def test_a_parcel_entering_behind_one_that_left_is_read():
+    finder = CountingFinder()
+    run(ArrowMemory(finder, 4), [(frame(0), [parcel(400.0)]), (frame(1), [parcel(-200.0)])])  # upstream: a new one
+    assert [i for i, _ in finder.reads] == [0, 1]
+
+
+def test_a_gap_in_time_and_an_uncalibrated_camera_mean_fresh_readings():
+    finder = CountingFinder()
+    run(ArrowMemory(finder, 4), [(frame(0), [parcel(0.0)]), (frame(5, t_s=0.5), [parcel(10.0)])])  # 0.5 s apart
+    assert [i for i, _ in finder.reads] == [0, 5]
+    finder = CountingFinder()
+    run(ArrowMemory(finder, 4), [(frame(i), [parcel(33.3 * i, calibrated=False)]) for i in range(3)])
+    assert [i for i, _ in finder.reads] == [0, 1, 2]
+
+
+def test_a_faster_move_than_the_belt_allows_is_not_a_link():
+    finder = CountingFinder()
+    memory = ArrowMemory(finder, 4, max_speed_mm_s=1000.0)
+    run(memory, [(frame(0), [parcel(0.0)]), (frame(1), [parcel(150.0)])])  # 4.5 m/s
+    assert [i for i, _ in finder.reads] == [0, 1]
+
+
+def test_every_must_be_positive():
+    with pytest.raises(ValueError, match="every"):
+        ArrowMemory(CountingFinder(), 0)
