@@ -10,6 +10,8 @@ from pathlib import Path
 
 from parcelorient import __version__
 from parcelorient.config import DEFAULT_TOML, Config, ConfigError, load_config, parse_method
+from parcelorient.datasets import DatasetError
+from parcelorient.detect.yolo import ModelError
 from parcelorient.evaluate import EvaluationError
 from parcelorient.sim.scenario import ScenarioError, load_scenario
 from parcelorient.sinks.csv import HistoryError
@@ -17,7 +19,14 @@ from parcelorient.sources.base import SourceError
 from parcelorient.types import View
 
 log = logging.getLogger("parcelorient")
-USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError)
+USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError, ModelError, DatasetError)
+
+
+def add_detector_arguments(p) -> None:
+    p.add_argument("--detector", choices=("belt", "model", "onnx", "darknet"),
+                   help="both cameras' detector: belt (model-free, default), model (the shipped one), onnx, darknet")
+    p.add_argument("--model", metavar="FILE", help="--detector onnx: a YOLO .onnx file; darknet: its .cfg")
+    p.add_argument("--weights", metavar="FILE", help="--detector darknet: its .weights file")
 
 
 def add_run_parser(sub) -> None:
@@ -30,6 +39,7 @@ def add_run_parser(sub) -> None:
     p.add_argument("--history", metavar="CSV", help="history CSV to append to (default: history.csv)")
     p.add_argument("--top", metavar="PATH", help="top camera recording (video, image folder or .bag); implies --source video")
     p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
+    add_detector_arguments(p)
     p.add_argument("--no-realtime", action="store_true", help="sim: render as fast as possible instead of at 30 fps")
     p.add_argument("--quiet", action="store_true", help="no live status line")
 
@@ -55,6 +65,7 @@ def add_bench_parser(sub) -> None:
     p.add_argument("--config", help="TOML config file")
     p.add_argument("--scenario", default="bench", help="scenario to render (default: bench)")
     p.add_argument("--frames", type=int, default=150, help="frames per camera (default 150)")
+    add_detector_arguments(p)
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
 
 
@@ -71,9 +82,23 @@ def add_evaluate_parser(sub) -> None:
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
                    help="belt travel between judged frames (default 250; 0: every frame, as a camera sees them)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per CPU)")
+    add_detector_arguments(p)
     p.add_argument("--config", help="TOML config file")
     p.add_argument("--report", metavar="DIR", help="write DIR/report.md with its plots")
     p.add_argument("--json", metavar="FILE", help="write every figure as JSON (schema in docs/EVALUATION.md)")
+
+
+def add_dataset_parser(sub) -> None:
+    p = sub.add_parser("dataset", help="training data: simulator frames with YOLO labels; label conversions")
+    dsub = p.add_subparsers(dest="dataset_command", required=True)
+    e = dsub.add_parser("export", help="simulator frames of both cameras with YOLO or YOLO-OBB labels and a data.yaml")
+    e.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files or built-in names")
+    e.add_argument("--suite", choices=("lab", "field", "all"), help="built-in suite (default: all, unless --scenario)")
+    e.add_argument("--frames", type=int, default=100, help="frames per scenario, one every 250 mm of belt (default 100)")
+    e.add_argument("--out", required=True, help="a new or empty folder")
+    e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")
+    e.add_argument("--val-fraction", type=float, default=0.2, help="last share of each scenario's frames for validation")
+    e.add_argument("--seed", type=int, help="override every scenario's seed")
 
 
 def add_config_parser(sub) -> None:
@@ -87,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_evaluate_parser,
-                add_config_parser):
+                add_dataset_parser, add_config_parser):
         add(sub)
     return parser
 
@@ -104,7 +129,7 @@ def _run_config(args) -> Config:
             if path:
                 cams[view] = replace(cams[view], path=path)
         config = config.with_overrides(cameras=cams)
-    return config.with_overrides(
+    return config.with_detector(args.detector, args.model, args.weights).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
         realtime=False if args.no_realtime else None)
@@ -177,7 +202,8 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"--frames {args.frames} must be at least 2")
     console = Console(stderr=True)
     with console.status("benchmarking") as status:
-        result = run_bench(load_config(args.config), load_scenario(args.scenario), args.frames,
+        config = load_config(args.config).with_detector(args.detector, args.model, args.weights)
+        result = run_bench(config, load_scenario(args.scenario), args.frames,
                            progress=lambda what, i, n: status.update(f"{what} {i}/{n}"))
     print(f"simulator: {result['render_fps']} frames/s per camera (1280x720 colour + depth), "
           f"p50 {result['render_ms']['p50']} ms")
@@ -192,7 +218,7 @@ def cmd_bench(args) -> int:
 def cmd_evaluate(args) -> int:
     from parcelorient.evaluate.command import evaluate
 
-    return evaluate(args, load_config(args.config))
+    return evaluate(args, load_config(args.config).with_detector(args.detector, args.model, args.weights))
 
 
 def cmd_config(args) -> int:
@@ -204,8 +230,14 @@ def cmd_config(args) -> int:
     return 0
 
 
+def cmd_dataset(args) -> int:
+    from parcelorient.datasets.command import dataset
+
+    return dataset(args)
+
+
 COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "evaluate": cmd_evaluate,
-            "config": cmd_config}
+            "dataset": cmd_dataset, "config": cmd_config}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,10 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from parcelorient.detect.belt import BeltDetectorSettings
+from parcelorient.detect.yolo import YoloSettings
 from parcelorient.measure.angle_type import THESIS_RANGES, AngleTypes
 from parcelorient.types import AngleType, ArrowPosition, Method, View
 
 SOURCES = ("sim", "realsense", "video")
+DETECTORS = ("belt", "model", "onnx", "darknet")
 QUEUE_POLICIES = ("drop-oldest", "block")
 
 DEFAULT_TOML = """\
@@ -40,6 +42,9 @@ arrow_position = "Top"    # what an arrow seen by this camera means: Top | Side
 eye_mm = []               # camera pose in the belt frame for real cameras: centre [x, y, z] ...
 target_mm = []            # ... and a point it looks at; [] = uncalibrated
 intrinsics = []           # recordings only: [width, height, fx, fy, cx, cy] px (RealSense reports its own)
+detector = "belt"         # belt (model-free, depth) | model (the shipped ONNX model) | onnx | darknet
+model = ""                # onnx: a YOLO .onnx file; darknet: a .cfg file
+weights = ""              # darknet: its .weights file
 
 [cameras.side]
 serial = ""
@@ -52,6 +57,9 @@ arrow_position = "Side"
 eye_mm = []
 target_mm = []
 intrinsics = []
+detector = "belt"
+model = ""
+weights = ""
 
 [detect]                  # the model-free belt detector
 scale = 4                 # segmentation grid subsampling
@@ -61,6 +69,15 @@ belt_width_mm = 700.0
 jump_mm = 30.0            # depth step that separates two touching surfaces
 min_area_px = 1500        # smallest parcel, full-resolution pixels
 colour_threshold = 4.0    # without depth: distance from the belt colour
+
+[model]                   # how a learned detector (detector = model | onnx | darknet) runs
+provider = "cpu"          # ONNX Runtime execution provider: cpu | cuda | tensorrt | openvino
+threads = 1               # its threads per camera (0: ONNX Runtime's choice)
+imgsz = 0                 # input size for models with a dynamic input (0: the model's own)
+score_threshold = 0.25    # lowest class score kept
+iou_threshold = 0.45      # NMS overlap (rotated IoU for oriented boxes)
+layout = "auto"           # output layout: auto | v5 | v8 | obb
+classes = []              # class names kept, e.g. ["box"]; [] = all
 
 [measure]                 # the default method's measurement
 reread_every = 4          # read a parcel's mark afresh every this many frames, carry it over between (1: every frame)
@@ -101,9 +118,19 @@ class CameraConfig:
     eye_mm: tuple[float, ...] = ()
     target_mm: tuple[float, ...] = ()
     intrinsics: tuple[float, ...] = ()
+    detector: str = "belt"
+    model: str = ""
+    weights: str = ""
 
     def __post_init__(self) -> None:
         key = f"cameras.{self.view.value}"
+        if self.detector not in DETECTORS:
+            raise ConfigError(f"{key}.detector = {self.detector!r} must be one of {', '.join(DETECTORS)}")
+        if self.detector in ("onnx", "darknet") and not self.model:
+            what = "a YOLO .onnx file" if self.detector == "onnx" else "a darknet .cfg file"
+            raise ConfigError(f"{key}.detector = {self.detector!r} needs {key}.model = {what}")
+        if self.detector == "darknet" and not self.weights:
+            raise ConfigError(f"{key}.detector = \"darknet\" needs {key}.weights = its .weights file")
         if self.roi and (len(self.roi) < 3 or any(len(p) != 2 for p in self.roi)):
             raise ConfigError(f"{key}.roi must be [] or at least 3 points [[u, v], ...]")
         if self.face not in ("horizontal", "vertical", "any"):
@@ -170,6 +197,7 @@ class Config:
     cameras: dict[View, CameraConfig] = field(default_factory=lambda: {v: _default_camera(v) for v in View})
     detect: BeltDetectorSettings = field(default_factory=BeltDetectorSettings)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
+    model: YoloSettings = field(default_factory=YoloSettings)
     angle_types: AngleTypes = field(default_factory=AngleTypes)
     thesis: ThesisConfig = field(default_factory=ThesisConfig)
     queue: QueueConfig = field(default_factory=QueueConfig)
@@ -186,6 +214,13 @@ class Config:
     def with_overrides(self, **changes: Any) -> Config:
         """A copy with the given top-level keys changed (None values are ignored)."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def with_detector(self, detector: str | None, model: str | None = None, weights: str | None = None) -> Config:
+        """A copy with both cameras on the given detector (and model files); None leaves them as they are."""
+        if detector is None and model is None and weights is None:
+            return self
+        changes = {k: v for k, v in (("detector", detector), ("model", model), ("weights", weights)) if v is not None}
+        return replace(self, cameras={v: replace(c, **changes) for v, c in self.cameras.items()})
 
 
 def _typed(key: str, value: Any, default: Any) -> Any:
@@ -275,6 +310,8 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
                 cameras[view] = _camera(view, cam)
         elif key == "detect":
             kwargs["detect"] = _build(BeltDetectorSettings, "detect", value, base.detect)
+        elif key == "model":
+            kwargs["model"] = _build(YoloSettings, "model", value, base.model)
         elif key == "measure":
             kwargs["measure"] = _build(MeasureConfig, "measure", value, base.measure)
         elif key == "angle_types":

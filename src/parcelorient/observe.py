@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -38,8 +39,7 @@ class CameraStage:
 
     @classmethod
     def from_config(cls, config: Config, camera: CameraConfig) -> CameraStage:
-        roi = np.array(camera.roi, dtype=np.float64) if camera.roi else None
-        detector = BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)
+        detector = detector_for(config, camera)
         if config.method is Method.THESIS:
             angle: AngleMeasure = ThesisAngle(hsv_lower=config.thesis.hsv_lower, hsv_upper=config.thesis.hsv_upper,
                                               belt_axis_deg=camera.belt_axis_deg)
@@ -72,6 +72,26 @@ class CameraStage:
             angle_deg=None if angle is None else round(float(angle), 2) % 180.0,
             angle_type=self.angle_types.classify(angle), arrow=arrow, outline_uv=outline,
         )
+
+
+def detector_for(config: Config, camera: CameraConfig) -> Detector:
+    """The camera's detector as its config names it (a learned one raises ModelError for a bad file)."""
+    roi = np.array(camera.roi, dtype=np.float64) if camera.roi else None
+    if camera.detector == "belt":
+        return BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)
+    from parcelorient.detect.yolo import SHIPPED_MODEL, ModelError, YoloDetector
+
+    horizontal = camera.face == "horizontal"
+    if camera.detector == "darknet":
+        from parcelorient.detect.darknet import darknet_session
+
+        session = darknet_session(Path(camera.model), Path(camera.weights), config.model)
+        return YoloDetector(camera.model, config.model, horizontal_face=horizontal, roi_uv=roi, session=session)
+    path = SHIPPED_MODEL if camera.detector == "model" else Path(camera.model)
+    if camera.detector == "model" and not path.is_file():
+        raise ModelError(f"the shipped model {path} is missing from this install; reinstall parcelorient, or "
+                         "train one (docs/MODEL.md) and use detector = \"onnx\" with its file")
+    return YoloDetector(path, config.model, horizontal_face=horizontal, roi_uv=roi)
 
 
 def _downstream_key(d: Detection) -> float:

@@ -228,7 +228,11 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
 
 
 def preflight(config: Config) -> dict[View, str | None]:
-    """Check the sources can be had before any process starts; the serials to use for RealSense."""
+    """Check the sources and detectors can be had before any process starts; the serials to use for RealSense."""
+    from parcelorient.observe import detector_for
+
+    for view in View:
+        detector_for(config, config.cameras[view])  # a missing or broken model file fails here
     serials: dict[View, str | None] = {View.TOP: None, View.SIDE: None}
     if config.source == "realsense":
         from parcelorient.sources.realsense import select_serials

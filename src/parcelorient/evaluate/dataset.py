@@ -1,7 +1,8 @@
 """Labelled real images: detection and angle on whole images, arrows on face crops.
 
 A dataset folder holds any of:
-  images/NAME.jpg + labels/NAME.txt   YOLO-OBB labels (Ultralytics layout): one parcel per line,
+  images/NAME.jpg + labels/NAME.txt   YOLO-OBB labels (Ultralytics layout, also in split folders
+                                      such as images/val/NAME.jpg + labels/val/NAME.txt): one parcel per line,
                                       `class x1 y1 x2 y2 x3 y3 x4 y4`, corners normalised to [0, 1];
   *.json anywhere below it            labelme files: every polygon is a parcel (its `imagePath`,
                                       relative to the JSON file, names the image);
@@ -84,8 +85,8 @@ def labelled_images(folder: Path) -> list[tuple[Path, list[np.ndarray] | Path]]:
     out: list[tuple[Path, list[np.ndarray] | Path]] = []
     images, labels = folder / "images", folder / "labels"
     if images.is_dir() and labels.is_dir():
-        for img in sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
-            label = labels / f"{img.stem}.txt"
+        for img in sorted(p for p in images.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES):
+            label = (labels / img.relative_to(images)).with_suffix(".txt")
             if label.exists():
                 out.append((img, label))
     for js in sorted(folder.rglob("*.json")):
