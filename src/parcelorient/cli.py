@@ -11,6 +11,7 @@ from pathlib import Path
 from parcelorient import __version__
 from parcelorient.config import DEFAULT_TOML, Config, ConfigError, load_config, parse_method
 from parcelorient.datasets import DatasetError
+from parcelorient.train import TrainingError
 from parcelorient.detect.yolo import ModelError
 from parcelorient.evaluate import EvaluationError
 from parcelorient.sim.scenario import ScenarioError, load_scenario
@@ -19,7 +20,8 @@ from parcelorient.sources.base import SourceError
 from parcelorient.types import View
 
 log = logging.getLogger("parcelorient")
-USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError, ModelError, DatasetError)
+USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError, ModelError, DatasetError,
+               TrainingError)
 
 
 def add_detector_arguments(p) -> None:
@@ -101,6 +103,27 @@ def add_dataset_parser(sub) -> None:
     e.add_argument("--seed", type=int, help="override every scenario's seed")
 
 
+def add_train_parser(sub) -> None:
+    p = sub.add_parser("train", help="train a YOLO model offline on a dataset and export it to ONNX (train extra)")
+    p.add_argument("--data", required=True, help="a dataset folder with data.yaml (parcelorient dataset export)")
+    p.add_argument("--out", default="runs/train", help="where the run, its weights and the ONNX file go")
+    p.add_argument("--model", default="yolo11n-obb", help="architecture trained from scratch, or a local .pt checkpoint")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--imgsz", type=int, default=320, help="input size (a multiple of 32; default 320)")
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=0, help="a smoke run: about this many batches per epoch")
+
+
+def add_model_parser(sub) -> None:
+    p = sub.add_parser("model", help="model files: convert the thesis's darknet YOLOv3 to ONNX")
+    msub = p.add_subparsers(dest="model_command", required=True)
+    c = msub.add_parser("convert-darknet", help="a darknet .cfg + .weights as one ONNX file (YOLOv5 output layout)")
+    c.add_argument("cfg")
+    c.add_argument("weights")
+    c.add_argument("out", help="the .onnx file to write")
+
+
 def add_config_parser(sub) -> None:
     p = sub.add_parser("config", help="print a config file with every key and its default, or check one")
     p.add_argument("--check", metavar="FILE", help="validate FILE and say what is wrong")
@@ -112,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_evaluate_parser,
-                add_dataset_parser, add_config_parser):
+                add_dataset_parser, add_train_parser, add_model_parser, add_config_parser):
         add(sub)
     return parser
 
@@ -236,8 +259,36 @@ def cmd_dataset(args) -> int:
     return dataset(args)
 
 
+def cmd_train(args) -> int:
+    from parcelorient.train import train
+
+    result = train(Path(args.data), Path(args.out), args.model, args.epochs, args.imgsz, args.batch,
+                   seed=args.seed, max_steps=args.max_steps)
+    shown = {k: round(v, 4) for k, v in result.metrics.items() if k.startswith("metrics/")}
+    print(f"trained {result.epochs} epochs in {result.seconds:.0f} s: {shown}")
+    print(f"weights {result.weights}")
+    print(f"onnx {result.onnx}")
+    return 0
+
+
+def cmd_model(args) -> int:
+    import onnx
+
+    from parcelorient.detect.darknet import convert
+
+    model = convert(Path(args.cfg), Path(args.weights))
+    out = Path(args.out)
+    try:
+        onnx.save(model, str(out))
+    except OSError as e:
+        raise ModelError(f"cannot write {out}: {e.strerror}") from None
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "evaluate": cmd_evaluate,
-            "dataset": cmd_dataset, "config": cmd_config}
+            "dataset": cmd_dataset, "train": cmd_train, "model": cmd_model,
+            "config": cmd_config}
 
 
 def main(argv: list[str] | None = None) -> int:

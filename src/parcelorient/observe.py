@@ -83,10 +83,11 @@ def detector_for(config: Config, camera: CameraConfig) -> Detector:
 
     horizontal = camera.face == "horizontal"
     if camera.detector == "darknet":
-        from parcelorient.detect.darknet import darknet_session
+        from parcelorient.detect import darknet
 
-        session = darknet_session(Path(camera.model), Path(camera.weights), config.model)
-        return YoloDetector(camera.model, config.model, horizontal_face=horizontal, roi_uv=roi, session=session)
+        session = darknet.darknet_session(Path(camera.model), Path(camera.weights), config.model)
+        return YoloDetector(camera.model, config.model, horizontal_face=horizontal, roi_uv=roi, session=session,
+                            pad_grey=darknet.PAD_GREY)
     path = SHIPPED_MODEL if camera.detector == "model" else Path(camera.model)
     if camera.detector == "model" and not path.is_file():
         raise ModelError(f"the shipped model {path} is missing from this install; reinstall parcelorient, or "

@@ -66,10 +66,10 @@ class Letterbox:
         rw, rh = min(iw, max(1, round(w * r))), min(ih, max(1, round(h * r)))
         return cls(image_wh, input_wh, (rw, rh), (iw - rw) // 2, (ih - rh) // 2)
 
-    def apply(self, image: np.ndarray) -> np.ndarray:
-        """The image resized and padded to the input size."""
+    def apply(self, image: np.ndarray, grey: int = PAD_GREY) -> np.ndarray:
+        """The image resized and padded (with `grey`) to the input size."""
         iw, ih = self.input_wh
-        canvas = np.full((ih, iw, 3), PAD_GREY, np.uint8)
+        canvas = np.full((ih, iw, 3), grey, np.uint8)
         rw, rh = self.resized_wh
         interp = cv2.INTER_AREA if rw < self.image_wh[0] else cv2.INTER_LINEAR
         canvas[self.top:self.top + rh, self.left:self.left + rw] = cv2.resize(image, (rw, rh), interpolation=interp)
@@ -212,11 +212,12 @@ class YoloSettings:
             raise ValueError(f"layout {self.layout!r} must be auto, v5, v8 or obb")
 
 
-def open_session(path: Path, settings: YoloSettings):
-    """An ONNX Runtime session on the model file, on the chosen execution provider (CPU as fallback)."""
+def open_session(path: Path, settings: YoloSettings, model_bytes: bytes | None = None):
+    """An ONNX Runtime session on the model file (or on `model_bytes`, made from `path`), on the
+    chosen execution provider (CPU as fallback)."""
     import onnxruntime as ort
 
-    if not path.is_file():
+    if model_bytes is None and not path.is_file():
         raise ModelError(f"model file {path} does not exist; check cameras.<view>.model or --model")
     provider = PROVIDERS[settings.provider]
     if provider not in ort.get_available_providers():
@@ -228,7 +229,7 @@ def open_session(path: Path, settings: YoloSettings):
     options.log_severity_level = 3
     providers = [provider] + (["CPUExecutionProvider"] if provider != "CPUExecutionProvider" else [])
     try:
-        return ort.InferenceSession(str(path), options, providers=providers)
+        return ort.InferenceSession(model_bytes if model_bytes is not None else str(path), options, providers=providers)
     except Exception as e:  # onnxruntime raises its own exception types for a broken or foreign file
         raise ModelError(f"cannot load model {path}: {str(e).splitlines()[0]}; is it an ONNX file?") from None
 
@@ -241,8 +242,9 @@ class YoloDetector:
     """
 
     def __init__(self, path: str | Path, settings: YoloSettings | None = None, *, horizontal_face: bool = True,
-                 roi_uv: np.ndarray | None = None, session=None) -> None:
+                 roi_uv: np.ndarray | None = None, session=None, pad_grey: int = PAD_GREY) -> None:
         self.path = Path(path)
+        self.pad_grey = pad_grey
         self.settings = settings or YoloSettings()
         self.session = session if session is not None else open_session(self.path, self.settings)
         self.horizontal_face = horizontal_face
@@ -278,7 +280,7 @@ class YoloDetector:
         """The model's candidates on a BGR image (before NMS), in input pixels, and the letterbox used."""
         h, w = image.shape[:2]
         box = Letterbox.fit((w, h), self.input_wh)
-        blob = cv2.cvtColor(box.apply(image), cv2.COLOR_BGR2RGB).transpose(2, 0, 1)[None]
+        blob = cv2.cvtColor(box.apply(image, self.pad_grey), cv2.COLOR_BGR2RGB).transpose(2, 0, 1)[None]
         blob = blob.astype(np.float16 if self.half else np.float32) / 255.0
         output = self.session.run([self.output_name], {self.input_name: blob})[0]
         if self.layout is None:

@@ -1,0 +1,367 @@
+"""The thesis's detector: a darknet YOLOv3 (or -tiny) `.cfg` + `.weights`, converted to ONNX here.
+
+OpenCV 5 dropped its darknet importer (../shared/NOTES-deps.md), and pinning OpenCV 4 for one
+detector would hold the whole project back; so the network is rebuilt as an ONNX graph and run
+by the same ONNX Runtime path as every other model (docs/MODEL.md). Supported layers, with
+darknet's semantics: convolutional (batch norm folded in: darknet divides by sqrt(var) + 1e-6;
+activations leaky 0.1, linear, relu, logistic, mish), maxpool (darknet pads size - 1 in all,
+(size - 1) // 2 before), upsample (nearest), route (concatenation of one or more layers), shortcut
+(addition) and yolo. Each yolo layer is decoded inside the graph the way darknet decodes it:
+x = (sigmoid(tx) + column) / grid width * input width, w = exp(tw) * anchor, objectness and
+class scores through the logistic; all yolo layers together give one (1, N, 5 + classes)
+output in input pixels, the YOLOv5 layout that detect.yolo reads.
+
+The weights file is checked against the cfg before anything is built: OpenCV 4 reads a truncated
+or overlong file silently and leaves garbage in the last layers; here it is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from parcelorient.detect.yolo import ModelError, YoloSettings
+
+_ACTIVATIONS = ("leaky", "linear", "relu", "logistic", "mish")
+
+
+@dataclass(slots=True)
+class Section:
+    kind: str
+    options: dict[str, str] = field(default_factory=dict)
+    line: int = 0
+
+    def integer(self, key: str, default: int | None = None) -> int:
+        return int(self._get(key, default))
+
+    def number(self, key: str, default: float | None = None) -> float:
+        return float(self._get(key, default))
+
+    def integers(self, key: str) -> list[int]:
+        return [int(v) for v in self._get(key, None).split(",") if v.strip()]
+
+    def text(self, key: str, default: str) -> str:
+        return str(self.options.get(key, default)).strip()
+
+    def _get(self, key: str, default):
+        if key in self.options:
+            return self.options[key]
+        if default is None:
+            raise ModelError(f"darknet cfg line {self.line}: [{self.kind}] lacks '{key}'")
+        return default
+
+
+def parse_cfg(text: str) -> list[Section]:
+    """The sections of a darknet cfg, in order ([net] first)."""
+    sections: list[Section] = []
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].split(";", 1)[0].strip()
+        if not line:
+            continue
+        if line.startswith("["):
+            if not line.endswith("]"):
+                raise ModelError(f"darknet cfg line {n}: '{line}' is not a [section]")
+            sections.append(Section(line[1:-1].strip().lower(), {}, n))
+        elif "=" in line and sections:
+            key, value = line.split("=", 1)
+            sections[-1].options[key.strip()] = value.strip()
+        else:
+            raise ModelError(f"darknet cfg line {n}: '{line}' is neither a [section] nor key=value")
+    if not sections or sections[0].kind not in ("net", "network"):
+        raise ModelError("a darknet cfg starts with [net]")
+    return sections
+
+
+@dataclass(frozen=True, slots=True)
+class YoloHead:
+    anchors: np.ndarray  # (na, 2) in input pixels
+    classes: int
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """What the cfg describes, with the channels flowing through each layer."""
+
+    width: int
+    height: int
+    channels: int
+    layers: list[Section]
+    out_channels: list[int]
+    weight_counts: list[int]  # floats each layer reads from the weights file
+
+    @property
+    def n_floats(self) -> int:
+        return sum(self.weight_counts)
+
+
+def plan(sections: list[Section]) -> Plan:
+    net, layers = sections[0], sections[1:]
+    width, height, channels = net.integer("width"), net.integer("height"), net.integer("channels", 3)
+    out: list[int] = []
+    counts: list[int] = []
+    c = channels
+    for i, s in enumerate(layers):
+        n_in = c
+        if s.kind == "convolutional":
+            filters, size, groups = s.integer("filters"), s.integer("size"), s.integer("groups", 1)
+            if s.text("activation", "logistic") not in _ACTIVATIONS:
+                raise ModelError(f"darknet cfg line {s.line}: activation {s.text('activation', '')} is not supported "
+                                 f"({', '.join(_ACTIVATIONS)})")
+            bn = s.integer("batch_normalize", 0)
+            counts.append(filters * (4 if bn else 1) + filters * (n_in // groups) * size * size)
+            c = filters
+        elif s.kind == "route":
+            refs = [_ref(i, r, s) for r in s.integers("layers")]
+            if s.integer("groups", 1) != 1:
+                raise ModelError(f"darknet cfg line {s.line}: route groups (YOLOv4-tiny) are not supported")
+            c = sum(out[r] for r in refs)
+            counts.append(0)
+        elif s.kind == "shortcut":
+            ref = _ref(i, s.integer("from"), s)
+            if out[ref] != n_in:
+                raise ModelError(f"darknet cfg line {s.line}: shortcut adds {out[ref]} to {n_in} channels")
+            counts.append(0)
+        elif s.kind in ("maxpool", "upsample", "yolo"):
+            counts.append(0)
+        else:
+            raise ModelError(f"darknet cfg line {s.line}: layer [{s.kind}] is not supported (YOLOv3 and YOLOv3-tiny "
+                             "use convolutional, maxpool, upsample, route, shortcut and yolo)")
+        out.append(c)
+    if not any(s.kind == "yolo" for s in layers):
+        raise ModelError("the darknet cfg has no [yolo] layer: not a YOLO detector")
+    return Plan(width, height, channels, layers, out, counts)
+
+
+def _ref(i: int, r: int, s: Section) -> int:
+    j = i + r if r < 0 else r
+    if not 0 <= j < i:
+        raise ModelError(f"darknet cfg line {s.line}: layer {r} does not name an earlier layer")
+    return j
+
+
+def read_weights(path: Path, expected_floats: int) -> np.ndarray:
+    """The float32 weights after the header, refused unless there are exactly `expected_floats`."""
+    if not path.is_file():
+        raise ModelError(f"darknet weights {path} do not exist; check cameras.<view>.weights or --weights")
+    data = path.read_bytes()
+    if len(data) < 12:
+        raise ModelError(f"darknet weights {path} are {len(data)} bytes: not a weights file")
+    major, minor, _ = np.frombuffer(data[:12], np.int32)
+    header = 20 if (major * 10 + minor) >= 2 and major < 1000 and minor < 1000 else 16  # 'seen': int64 or int32
+    n = (len(data) - header) / 4
+    if n != expected_floats:
+        what = "short (truncated?)" if n < expected_floats else "long"
+        raise ModelError(f"darknet weights {path} hold {n:g} values but the cfg needs {expected_floats}: the file is "
+                         f"{what} or belongs to another cfg")
+    return np.frombuffer(data[header:], np.float32)
+
+
+def convert(cfg_path: Path, weights_path: Path):
+    """The darknet network as an onnx.ModelProto (see the module docstring)."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    if not cfg_path.is_file():
+        raise ModelError(f"darknet cfg {cfg_path} does not exist; check cameras.<view>.model or --model")
+    p = plan(parse_cfg(cfg_path.read_text(errors="replace")))
+    weights = read_weights(weights_path, p.n_floats)
+    nodes, inits = [], []
+    pos = 0
+
+    def const(name: str, value: np.ndarray) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value), name))
+        return name
+
+    outputs: list[str] = []  # the tensor name of each layer
+    heads: list[str] = []
+    names: list[str] = []
+    x, c, h, w = "images", p.channels, p.height, p.width
+    sizes: list[tuple[int, int]] = []
+    for i, s in enumerate(p.layers):
+        name = f"l{i}"
+        if s.kind == "convolutional":
+            filters, size, stride = s.integer("filters"), s.integer("size"), s.integer("stride", 1)
+            groups, bn = s.integer("groups", 1), s.integer("batch_normalize", 0)
+            pad = size // 2 if s.integer("pad", 0) else s.integer("padding", 0)
+            bias = weights[pos:pos + filters]
+            pos += filters
+            if bn:
+                scale, mean, var = (weights[pos + k * filters:pos + (k + 1) * filters] for k in range(3))
+                pos += 3 * filters
+            n_w = filters * (c // groups) * size * size
+            kernel = weights[pos:pos + n_w].reshape(filters, c // groups, size, size)
+            pos += n_w
+            if bn:  # darknet: (x - mean) / (sqrt(var) + 1e-6) * scale + bias
+                k = scale / (np.sqrt(var) + 1e-6)
+                kernel, bias = kernel * k[:, None, None, None], bias - mean * k
+            nodes.append(helper.make_node("Conv", [x, const(f"{name}.w", kernel.astype(np.float32)),
+                                                   const(f"{name}.b", bias.astype(np.float32))], [f"{name}.conv"],
+                                          kernel_shape=[size, size], strides=[stride, stride], group=groups,
+                                          pads=[pad, pad, pad, pad]))
+            y = _activation(nodes, f"{name}.conv", name, s.text("activation", "logistic"), helper, const)
+            c, h, w = filters, (h + 2 * pad - size) // stride + 1, (w + 2 * pad - size) // stride + 1
+        elif s.kind == "maxpool":
+            size, stride = s.integer("size", s.integer("stride", 1)), s.integer("stride", 1)
+            total = s.integer("padding", size - 1)
+            before = total // 2
+            nodes.append(helper.make_node("MaxPool", [x], [name], kernel_shape=[size, size], strides=[stride, stride],
+                                          pads=[before, before, total - before, total - before]))
+            y = name
+            h, w = (h + total - size) // stride + 1, (w + total - size) // stride + 1
+        elif s.kind == "upsample":
+            k = s.integer("stride", 2)
+            nodes.append(helper.make_node("Resize", [x, "", const(f"{name}.scales", np.array([1, 1, k, k], np.float32))],
+                                          [name], mode="nearest", coordinate_transformation_mode="asymmetric",
+                                          nearest_mode="floor"))
+            y, h, w = name, h * k, w * k
+        elif s.kind == "route":
+            refs = [_ref(i, r, s) for r in s.integers("layers")]
+            if len(refs) == 1:
+                y = outputs[refs[0]]
+            else:
+                nodes.append(helper.make_node("Concat", [outputs[r] for r in refs], [name], axis=1))
+                y = name
+            c, (h, w) = p.out_channels[i], sizes[refs[0]]
+        elif s.kind == "shortcut":
+            nodes.append(helper.make_node("Add", [x, outputs[_ref(i, s.integer("from"), s)]], [f"{name}.sum"]))
+            y = _activation(nodes, f"{name}.sum", name, s.text("activation", "linear"), helper, const)
+        else:  # yolo
+            y = x
+            heads.append(_decode(nodes, const, name, x, s, c, h, w, p, helper))
+            n_classes = s.integer("classes")
+            names = names or (["box"] if n_classes == 1 else [f"class{k}" for k in range(n_classes)])
+        outputs.append(y)
+        sizes.append((h, w))
+        x = y
+    nodes.append(helper.make_node("Concat", heads, ["output0"], axis=1))
+    n_out = 5 + len(names)
+    graph = helper.make_graph(
+        nodes, cfg_path.stem, [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, p.channels, p.height, p.width])],
+        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, None, n_out])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="parcelorient")
+    model.ir_version = 8
+    for key, value in (("names", repr(dict(enumerate(names)))), ("task", "detect"), ("imgsz", repr([p.height, p.width])),
+                       ("source", f"darknet {cfg_path.name} + {weights_path.name}")):
+        model.metadata_props.append(onnx.StringStringEntryProto(key=key, value=value))
+    onnx.checker.check_model(model)
+    return model
+
+
+def _activation(nodes, x: str, name: str, kind: str, helper, const) -> str:
+    if kind == "linear":
+        nodes.append(helper.make_node("Identity", [x], [name]))
+    elif kind == "leaky":
+        nodes.append(helper.make_node("LeakyRelu", [x], [name], alpha=0.1))
+    elif kind == "relu":
+        nodes.append(helper.make_node("Relu", [x], [name]))
+    elif kind == "logistic":
+        nodes.append(helper.make_node("Sigmoid", [x], [name]))
+    else:  # mish: x * tanh(softplus(x))
+        nodes.append(helper.make_node("Softplus", [x], [f"{name}.sp"]))
+        nodes.append(helper.make_node("Tanh", [f"{name}.sp"], [f"{name}.t"]))
+        nodes.append(helper.make_node("Mul", [x, f"{name}.t"], [name]))
+    return name
+
+
+def _decode(nodes, const, name: str, x: str, s: Section, c: int, h: int, w: int, p: Plan, helper) -> str:
+    """A yolo layer's (1, na * (5 + nc), h, w) output as (1, na * h * w, 5 + nc) boxes in input pixels."""
+    nc = s.integer("classes")
+    all_anchors = np.array(s.integers("anchors"), np.float32).reshape(-1, 2)
+    mask = s.integers("mask") if "mask" in s.options else list(range(len(all_anchors)))
+    anchors = all_anchors[mask]
+    na = len(anchors)
+    if c != na * (5 + nc):
+        raise ModelError(f"darknet cfg line {s.line}: the yolo layer gets {c} channels, {na} anchors x (5 + {nc}) "
+                         f"= {na * (5 + nc)} expected (filters of the conv before it)")
+    if not math.isclose(s.number("scale_x_y", 1.0), 1.0):
+        raise ModelError(f"darknet cfg line {s.line}: scale_x_y (YOLOv4) is not supported")
+    gy, gx = np.mgrid[0:h, 0:w]
+    grid = np.broadcast_to(np.stack([gx, gy], -1)[None], (na, h, w, 2)).reshape(1, -1, 2).astype(np.float32)
+    anchor_grid = np.broadcast_to(anchors[:, None, None, :], (na, h, w, 2)).reshape(1, -1, 2).astype(np.float32)
+    stride = np.array([p.width / w, p.height / h], np.float32)
+    nodes += [
+        helper.make_node("Reshape", [x, const(f"{name}.s1", np.array([1, na, 5 + nc, h, w], np.int64))], [f"{name}.r"]),
+        helper.make_node("Transpose", [f"{name}.r"], [f"{name}.t"], perm=[0, 1, 3, 4, 2]),
+        helper.make_node("Reshape", [f"{name}.t", const(f"{name}.s2", np.array([1, -1, 5 + nc], np.int64))], [f"{name}.p"]),
+        helper.make_node("Split", [f"{name}.p", const(f"{name}.split", np.array([2, 2, 1 + nc], np.int64))],
+                         [f"{name}.xy", f"{name}.wh", f"{name}.rest"], axis=2),
+        helper.make_node("Sigmoid", [f"{name}.xy"], [f"{name}.sxy"]),
+        helper.make_node("Add", [f"{name}.sxy", const(f"{name}.grid", grid)], [f"{name}.gxy"]),
+        helper.make_node("Mul", [f"{name}.gxy", const(f"{name}.stride", stride)], [f"{name}.bxy"]),
+        helper.make_node("Exp", [f"{name}.wh"], [f"{name}.ewh"]),
+        helper.make_node("Mul", [f"{name}.ewh", const(f"{name}.anchors", anchor_grid)], [f"{name}.bwh"]),
+        helper.make_node("Sigmoid", [f"{name}.rest"], [f"{name}.srest"]),
+        helper.make_node("Concat", [f"{name}.bxy", f"{name}.bwh", f"{name}.srest"], [f"{name}.boxes"], axis=2),
+    ]
+    return f"{name}.boxes"
+
+
+def darknet_session(cfg_path: Path, weights_path: Path, settings: YoloSettings):
+    """An ONNX Runtime session on the converted network."""
+    from parcelorient.detect.yolo import open_session
+
+    return open_session(cfg_path, settings, model_bytes=convert(cfg_path, weights_path).SerializeToString())
+
+
+PAD_GREY = 127  # darknet letterboxes with grey 0.5
+
+
+def write_weights(path: Path, cfg_text: str, rng: np.random.Generator, scale: float = 0.05) -> int:
+    """A darknet weights file (header version 0.2, seen 0) of random values for a cfg: the thesis
+    network's cost does not depend on its weights (bench), and tests need weights to compare.
+    Batch-norm variances are made positive. Returns the number of values written."""
+    p = plan(parse_cfg(cfg_text))
+    parts = []
+    for s, n in zip(p.layers, p.weight_counts, strict=True):
+        if n == 0:
+            continue
+        values = rng.normal(0.0, scale, n).astype(np.float32)
+        if s.integer("batch_normalize", 0):
+            f = s.integer("filters")
+            values[f:2 * f] = 1.0 + values[f:2 * f]  # scales near 1
+            values[3 * f:4 * f] = np.abs(values[3 * f:4 * f]) + 0.5  # variances
+        parts.append(values)
+    data = np.concatenate(parts) if parts else np.zeros(0, np.float32)
+    path.write_bytes(np.array([0, 2, 0], np.int32).tobytes() + np.int64(0).tobytes() + data.tobytes())
+    return int(data.size)
+
+
+YOLOV3_ANCHORS = "10,13, 16,30, 33,23, 30,61, 62,45, 59,119, 116,90, 156,198, 373,326"
+
+
+def yolov3_cfg(classes: int = 1, size: int = 416) -> str:
+    """The cfg of darknet's YOLOv3 (Darknet-53 backbone and three yolo heads, thesis Figure 4.14),
+    layer for layer as darknet's yolov3.cfg, for `classes` classes (the thesis: 1, "Box")."""
+    out = [f"[net]\nwidth={size}\nheight={size}\nchannels=3\n"]
+
+    def conv(filters: int, k: int, stride: int = 1, activation: str = "leaky", bn: bool = True) -> None:
+        out.append(f"[convolutional]\n{'batch_normalize=1' if bn else ''}\nfilters={filters}\nsize={k}\n"
+                   f"stride={stride}\npad=1\nactivation={activation}\n")
+
+    def head(filters: int, mask: str) -> None:
+        for _ in range(3):  # 1x1, 3x3 three times; the route 4 layers back takes the last 1x1
+            conv(filters, 1)
+            conv(2 * filters, 3)
+        conv(3 * (5 + classes), 1, activation="linear", bn=False)
+        out.append(f"[yolo]\nmask={mask}\nanchors={YOLOV3_ANCHORS}\nclasses={classes}\nnum=9\n")
+
+    conv(32, 3)
+    for filters, blocks in ((64, 1), (128, 2), (256, 8), (512, 8), (1024, 4)):
+        conv(filters, 3, 2)
+        for _ in range(blocks):
+            conv(filters // 2, 1)
+            conv(filters, 3)
+            out.append("[shortcut]\nfrom=-3\nactivation=linear\n")
+    head(512, "6,7,8")
+    out.append("[route]\nlayers=-4\n")
+    conv(256, 1)
+    out.append("[upsample]\nstride=2\n[route]\nlayers=-1, 61\n")
+    head(256, "3,4,5")
+    out.append("[route]\nlayers=-4\n")
+    conv(128, 1)
+    out.append("[upsample]\nstride=2\n[route]\nlayers=-1, 36\n")
+    head(128, "0,1,2")
+    return "\n".join(out)
