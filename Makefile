@@ -36,7 +36,7 @@ $(VENV)/.installed: pyproject.toml
 # pyrealsense2 needs Debian's libusb-1.0-0; without it the RealSense tests skip (they say why).
 $(VENV)/.installed-dev: $(VENV)/.installed
 	$(MAKE) --no-print-directory system-deps
-	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval,train]'
 	touch $@
 
 system-deps:

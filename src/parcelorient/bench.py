@@ -5,15 +5,19 @@ Frames are rendered first (that also times the simulator), then each method's ca
 camera worker. Figures go to the console and, with --json, to a file:
     {"methods": {"<name>": {"fps_per_camera": F, "latency_ms": {"p50": F, "p99": F},
                             "per_view": {"top": {...}, "side": {...}}}},
-     "render_fps": F, "render_ms": {"p50": F, "p99": F}, "frames": N, "scenario": S, "machine": {...}}
+     "render_fps": F, "render_ms": {"p50": F, "p99": F}, "frames": N, "scenario": S, "machine": {...},
+     "detectors": {"shipped": {...}, "yolov3_416": {...}, "speedup_shipped_over_yolov3": F}}
+The learned detectors are timed alone (detection only) on the first `model_frames` frames of each camera.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -31,7 +35,7 @@ def _pcts(ms: list[float]) -> dict[str, float]:
             "mean": round(float(a.mean()), 3)}
 
 
-def run_bench(config: Config, scenario: Scenario, frames: int, progress=None) -> dict:
+def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, model_frames: int = 20) -> dict:
     cv2.setNumThreads(1)
     sim = ConveyorSim(scenario)
     for view in View:
@@ -68,4 +72,44 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None) ->
             all_ms.extend(ms)
         result["methods"][method.value] = {"fps_per_camera": round(1000.0 / float(np.mean(all_ms)), 1),
                                            "latency_ms": _pcts(all_ms), "per_view": per_view}
+    result["detectors"] = detector_costs(config, rendered, model_frames, progress)
     return result
+
+
+def _time_detector(detector, frames: list, progress, label: str) -> dict:
+    detector.detect(frames[0])  # warm-up: ONNX Runtime plans its kernels on the first run
+    ms = []
+    for k, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        detector.detect(frame)
+        ms.append((time.perf_counter() - t0) * 1000)
+        if progress:
+            progress(label, k + 1, len(frames))
+    return {"fps": round(1000.0 / float(np.mean(ms)), 1), "latency_ms": _pcts(ms), "frames": len(frames)}
+
+
+def detector_costs(config: Config, rendered: dict, frames: int, progress=None) -> dict:
+    """Learned detectors alone on the first `frames` frames of both cameras, one thread (model.threads
+    as configured): the shipped model, and the thesis's YOLOv3-416 (darknet's architecture with
+    random weights: its cost does not depend on them), converted and run the same way."""
+    from parcelorient.detect import darknet
+    from parcelorient.detect.yolo import SHIPPED_MODEL, YoloDetector
+
+    sample = [f for v in View for f in rendered[v][:frames]]
+    out: dict = {}
+    if SHIPPED_MODEL.is_file():
+        shipped = YoloDetector(SHIPPED_MODEL, config.model)
+        out["shipped"] = {"model": SHIPPED_MODEL.name, "input_wh": list(shipped.input_wh),
+                          **_time_detector(shipped, sample, progress, "shipped model")}
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg, weights = Path(tmp) / "yolov3.cfg", Path(tmp) / "yolov3.weights"
+        cfg.write_text(darknet.yolov3_cfg(classes=1, size=416))
+        darknet.write_weights(weights, cfg.read_text(), np.random.default_rng(0))
+        session = darknet.darknet_session(cfg, weights, config.model)
+        thesis = YoloDetector(cfg, config.model, session=session, pad_grey=darknet.PAD_GREY)
+        out["yolov3_416"] = {"model": "darknet YOLOv3-416, 1 class, random weights", "input_wh": [416, 416],
+                             **_time_detector(thesis, sample, progress, "YOLOv3-416")}
+    if "shipped" in out:
+        out["speedup_shipped_over_yolov3"] = round(out["yolov3_416"]["latency_ms"]["mean"]
+                                                   / out["shipped"]["latency_ms"]["mean"], 1)
+    return out

@@ -67,6 +67,8 @@ def add_bench_parser(sub) -> None:
     p.add_argument("--config", help="TOML config file")
     p.add_argument("--scenario", default="bench", help="scenario to render (default: bench)")
     p.add_argument("--frames", type=int, default=150, help="frames per camera (default 150)")
+    p.add_argument("--model-frames", type=int, default=20,
+                   help="frames per camera on which the learned detectors are timed alone (default 20)")
     add_detector_arguments(p)
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
 
@@ -227,12 +229,20 @@ def cmd_bench(args) -> int:
     with console.status("benchmarking") as status:
         config = load_config(args.config).with_detector(args.detector, args.model, args.weights)
         result = run_bench(config, load_scenario(args.scenario), args.frames,
-                           progress=lambda what, i, n: status.update(f"{what} {i}/{n}"))
+                           progress=lambda what, i, n: status.update(f"{what} {i}/{n}"),
+                           model_frames=min(args.model_frames, args.frames))
     print(f"simulator: {result['render_fps']} frames/s per camera (1280x720 colour + depth), "
           f"p50 {result['render_ms']['p50']} ms")
     for name, m in result["methods"].items():
         print(f"{name:8s}: {m['fps_per_camera']} frames/s per camera on one thread, latency p50 {m['latency_ms']['p50']} ms, "
               f"p99 {m['latency_ms']['p99']} ms")
+    detectors = result["detectors"]
+    for key, d in detectors.items():
+        if isinstance(d, dict):
+            print(f"detector {key} ({d['model']}, input {d['input_wh'][0]}x{d['input_wh'][1]}): {d['fps']} frames/s on one "
+                  f"thread, p50 {d['latency_ms']['p50']} ms")
+    if "speedup_shipped_over_yolov3" in detectors:
+        print(f"the shipped model detects {detectors['speedup_shipped_over_yolov3']}x faster than the thesis's YOLOv3-416")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return 0

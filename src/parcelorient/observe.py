@@ -82,17 +82,18 @@ def detector_for(config: Config, camera: CameraConfig) -> Detector:
     from parcelorient.detect.yolo import SHIPPED_MODEL, ModelError, YoloDetector
 
     horizontal = camera.face == "horizontal"
+    refine = BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)  # outlines for upright boxes
     if camera.detector == "darknet":
         from parcelorient.detect import darknet
 
         session = darknet.darknet_session(Path(camera.model), Path(camera.weights), config.model)
         return YoloDetector(camera.model, config.model, horizontal_face=horizontal, roi_uv=roi, session=session,
-                            pad_grey=darknet.PAD_GREY)
+                            pad_grey=darknet.PAD_GREY, refine=refine)
     path = SHIPPED_MODEL if camera.detector == "model" else Path(camera.model)
     if camera.detector == "model" and not path.is_file():
         raise ModelError(f"the shipped model {path} is missing from this install; reinstall parcelorient, or "
                          "train one (docs/MODEL.md) and use detector = \"onnx\" with its file")
-    return YoloDetector(path, config.model, horizontal_face=horizontal, roi_uv=roi)
+    return YoloDetector(path, config.model, horizontal_face=horizontal, roi_uv=roi, refine=refine)
 
 
 def _downstream_key(d: Detection) -> float:

@@ -51,6 +51,9 @@ def test_letterbox_geometry_by_hand():
     tall = Letterbox.fit((600, 800), (416, 416))  # portrait: 312 x 416, 52 px each side
     assert (tall.resized_wh, tall.left, tall.top) == ((312, 416), 52, 0)
     np.testing.assert_allclose(tall.to_image([[52, 0], [364, 416]]), [[0, 0], [600, 800]])
+    odd = Letterbox.fit((1281, 719), (320, 320))  # rounding: each axis mapped by its own exact factor
+    pts = np.array([[0.0, 0.0], [1281.0, 719.0], [333.3, 444.4]])
+    np.testing.assert_allclose(odd.to_image(odd.to_input(pts)), pts, atol=1e-9)
 
 
 def test_v8_layout_boxes_come_back_in_frame_pixels(tmp_path):
@@ -155,12 +158,32 @@ def test_depth_places_a_detection_on_the_belt(tmp_path):
     (t,) = truth.parcels
     box = Letterbox.fit((f.color.shape[1], f.color.shape[0]), (640, 640))
     top = np.array(t.top_face_uv)
-    sx, sy = box.resized_wh[0] / box.image_wh[0], box.resized_wh[1] / box.image_wh[1]
-    lo, hi = top.min(axis=0), top.max(axis=0)
-    cx, cy = (lo + hi) / 2 * (sx, sy) + (box.left, box.top)
-    w, h = (hi - lo) * (sx, sy)
+    (cx, cy), (cx1, cy1) = box.to_input([(top.min(axis=0) + top.max(axis=0)) / 2, top.max(axis=0)])
+    w, h = 2 * (cx1 - cx), 2 * (cy1 - cy)
     det = YoloDetector(fixed_model(tmp_path / "top.onnx", np.array([[[cx], [cy], [w], [h], [0.9]]], np.float32), 640))
     (d,) = det.detect(f)
     assert d.face_height_mm == pytest.approx(2 * t.centre_mm[2], abs=12.0)  # lying on the belt: top at twice its centre
     assert d.centre_mm[0] == pytest.approx(t.centre_mm[0], abs=25.0)
     assert d.centre_mm[1] == pytest.approx(t.centre_mm[1], abs=25.0)
+
+
+def test_an_upright_box_takes_the_outline_of_the_model_free_detection(tmp_path):
+    """A detect (not OBB) model says nothing of the rotation: the face outline comes from the belt
+    detector's matching detection, so the angle is measured as before."""
+    from parcelorient.detect.belt import BeltDetector
+    from parcelorient.evaluate.metrics import angle_error_deg
+    from parcelorient.measure.angle import OutlineAngle
+
+    sim = sim_with({"family": "vertical", "yaw_deg": 35.0})
+    f, truth = sim.render(View.TOP, 0)
+    (t,) = truth.parcels
+    box = Letterbox.fit((f.color.shape[1], f.color.shape[0]), (640, 640))
+    x0, y0, x1, y1 = t.box_xyxy
+    (cx, cy), (cx1, cy1) = box.to_input([[(x0 + x1) / 2, (y0 + y1) / 2], [x1, y1]])
+    rows = np.array([[[cx], [cy], [2 * (cx1 - cx)], [2 * (cy1 - cy)], [0.8]]], np.float32)
+    path = fixed_model(tmp_path / "upright.onnx", rows, 640)
+    (plain,) = YoloDetector(path).detect(f)
+    assert OutlineAngle().measure(f, plain) in (0.0, 90.0)  # the rectangle's own edges
+    (refined,) = YoloDetector(path, refine=BeltDetector()).detect(f)
+    assert refined.confidence == pytest.approx(0.8)
+    assert abs(angle_error_deg(OutlineAngle().measure(f, refined), t.rotate_angle_deg, t.angle_symmetry_deg)) < 3.0

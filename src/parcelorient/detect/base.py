@@ -6,8 +6,21 @@ from typing import Protocol
 
 from parcelorient.types import Detection, Frame
 
+Box = tuple[float, float, float, float]  # (x0, y0, x1, y1) pixels, x1/y1 exclusive
+
 
 class Detector(Protocol):
     def detect(self, frame: Frame) -> list[Detection]:
         """Every parcel found in the frame (inside the detector's region of interest)."""
         ...
+
+
+def iou(a: Box, b: Box) -> float:
+    """Intersection over union of two boxes; 0 for boxes that do not overlap (or are empty)."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    inter = w * h
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0

@@ -22,12 +22,13 @@ import ast
 import enum
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from parcelorient.detect.base import iou
 from parcelorient.types import Detection, Frame
 
 PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider", "tensorrt": "TensorrtExecutionProvider",
@@ -74,6 +75,12 @@ class Letterbox:
         interp = cv2.INTER_AREA if rw < self.image_wh[0] else cv2.INTER_LINEAR
         canvas[self.top:self.top + rh, self.left:self.left + rw] = cv2.resize(image, (rw, rh), interpolation=interp)
         return canvas
+
+    def to_input(self, points) -> np.ndarray:
+        """Frame pixel coordinates (N x 2) in the model input's (where `apply` puts them)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        sx, sy = self.resized_wh[0] / self.image_wh[0], self.resized_wh[1] / self.image_wh[1]
+        return np.column_stack([p[:, 0] * sx + self.left, p[:, 1] * sy + self.top])
 
     def to_image(self, points: np.ndarray) -> np.ndarray:
         """Input pixel coordinates (N x 2) back to the frame's (the exact inverse of `apply`'s geometry)."""
@@ -134,7 +141,8 @@ def decode(output: np.ndarray, layout: Layout, score_threshold: float) -> Candid
         raise ModelError(f"a {layout.value} output of {output.shape} leaves no class scores")
     cls = np.argmax(cls_scores, axis=1)
     score = cls_scores[np.arange(len(rows)), cls]
-    keep = score >= score_threshold
+    finite = np.isfinite(rows[:, :4]).all(axis=1) & np.isfinite(angle) & (rows[:, 2:4] > 0).all(axis=1)
+    keep = (score >= score_threshold) & finite  # an untrained net's exp() overflows: no box
     return Candidates(rows[keep, :4].astype(np.float64), angle[keep].astype(np.float64), score[keep].astype(np.float64),
                       cls[keep].astype(int))
 
@@ -242,9 +250,10 @@ class YoloDetector:
     """
 
     def __init__(self, path: str | Path, settings: YoloSettings | None = None, *, horizontal_face: bool = True,
-                 roi_uv: np.ndarray | None = None, session=None, pad_grey: int = PAD_GREY) -> None:
+                 roi_uv: np.ndarray | None = None, session=None, pad_grey: int = PAD_GREY, refine=None) -> None:
         self.path = Path(path)
         self.pad_grey = pad_grey
+        self.refine = refine
         self.settings = settings or YoloSettings()
         self.session = session if session is not None else open_session(self.path, self.settings)
         self.horizontal_face = horizontal_face
@@ -300,6 +309,27 @@ class YoloDetector:
             d = self._detection(frame, outline, float(candidates.score[i]), w, h)
             if d is not None:
                 out.append(d)
+        if self.refine is not None and self.layout is not Layout.OBB and out:
+            out = self._refined(frame, out)
+        return out
+
+    def _refined(self, frame: Frame, found: list[Detection]) -> list[Detection]:
+        """Upright boxes say nothing of the parcel's rotation: each takes the face outline (and mask,
+        height, centre, other faces, and the box those belong to) of the model-free detection that
+        matches it best (IoU >= 0.5), keeping the model's confidence; an unmatched box keeps its
+        rectangle."""
+        faces = self.refine.detect(frame)
+        taken: set[int] = set()
+        out = []
+        for d in found:
+            scores = [(iou(d.box_xyxy, f.box_xyxy), k) for k, f in enumerate(faces) if k not in taken]
+            best = max(scores, default=(0.0, -1))
+            if best[0] < 0.5:
+                out.append(d)
+                continue
+            taken.add(best[1])
+            f = faces[best[1]]
+            out.append(replace(f, confidence=d.confidence))
         return out
 
     def _detection(self, frame: Frame, outline: np.ndarray, score: float, w: int, h: int) -> Detection | None:

@@ -13,20 +13,9 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Hashable, Sequence
 
-Box = tuple[float, float, float, float]
+from parcelorient.detect.base import Box, iou  # noqa: F401  (iou is one of the metrics)
 
 WITHIN_DEG = 5.0  # the thesis's threshold between a right and a wrong angle (Table 6.1)
-
-
-def iou(a: Box, b: Box) -> float:
-    """Intersection over union of two boxes; 0 for boxes that do not overlap (or are empty)."""
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    if w <= 0 or h <= 0:
-        return 0.0
-    inter = w * h
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def covered(inner: Box, outer: Box) -> float:

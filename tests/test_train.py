@@ -1,0 +1,39 @@
+"""`parcelorient train`: a smoke run of a few steps on a tiny exported dataset, offline, to an ONNX
+file the YOLO detector reads. Runs in its own process: importing Ultralytics changes process-wide
+thread settings."""
+
+import subprocess
+import sys
+
+import pytest
+
+from conftest import quiet_scenario
+from parcelorient.cli import main
+from parcelorient.datasets.export import export
+from parcelorient.detect.yolo import Layout, YoloDetector
+
+pytest.importorskip("ultralytics", reason="needs the train extra (make test installs it)")
+
+
+def test_a_smoke_run_trains_offline_and_exports_onnx(tmp_path):
+    data = tmp_path / "data"
+    export([quiet_scenario()], 4, data, "yolo-obb", val_fraction=0.25)
+    out = tmp_path / "run"
+    env = {"HOME": str(tmp_path), "PATH": "/usr/bin:/bin", "no_proxy": "*",
+           # any network access would fail fast rather than hang: nothing may be fetched
+           "http_proxy": "http://127.0.0.1:9", "https_proxy": "http://127.0.0.1:9"}
+    done = subprocess.run([sys.executable, "-m", "parcelorient", "train", "--data", str(data), "--out", str(out),
+                           "--epochs", "1", "--imgsz", "96", "--batch", "2", "--max-steps", "2"],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    onnx_path = out / "run" / "weights" / "best.onnx"
+    assert onnx_path.is_file() and f"onnx {onnx_path}" in done.stdout
+    detector = YoloDetector(onnx_path)
+    assert detector.layout is Layout.OBB and detector.names == {0: "box"} and detector.input_wh == (96, 96)
+    settings = (out / "settings" / "Ultralytics" / "settings.json").read_text()
+    assert '"sync": false' in settings
+
+
+def test_training_refuses_a_folder_without_data_yaml(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path)]) == 2
+    assert "dataset export" in capsys.readouterr().err
