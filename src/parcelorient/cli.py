@@ -103,6 +103,16 @@ def add_dataset_parser(sub) -> None:
     e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")
     e.add_argument("--val-fraction", type=float, default=0.2, help="last share of each scenario's frames for validation")
     e.add_argument("--seed", type=int, help="override every scenario's seed")
+    o = dsub.add_parser("from-openimages", help="Open Images v6 box annotations (CSV) of one class as a YOLO dataset")
+    o.add_argument("csv", help="an Open Images box annotation CSV (e.g. oidv6-train-annotations-bbox.csv)")
+    o.add_argument("--images", required=True, help="the folder of its images, IMAGEID.jpg")
+    o.add_argument("--out", required=True, help="a new or empty folder")
+    o.add_argument("--label", default="/m/025dyy", help="the class's LabelName (default /m/025dyy, Box)")
+    o.add_argument("--val-every", type=int, default=5, help="every Nth image goes to validation (default 5)")
+    lm = dsub.add_parser("from-labelme", help="labelme polygons as a YOLO-OBB dataset")
+    lm.add_argument("folder", help="a folder with labelme JSON files (searched below)")
+    lm.add_argument("--out", required=True, help="a new or empty folder")
+    lm.add_argument("--val-every", type=int, default=5, help="every Nth image goes to validation (default 5)")
 
 
 def add_train_parser(sub) -> None:

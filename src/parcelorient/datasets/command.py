@@ -13,7 +13,18 @@ from parcelorient.evaluate.simrun import load, suite_scenarios
 def dataset(args) -> int:
     if args.dataset_command == "export":
         return _export(args)
-    raise AssertionError(args.dataset_command)
+    from parcelorient.datasets import convert
+
+    if args.dataset_command == "from-openimages":
+        summary = convert.from_open_images(Path(args.csv), Path(args.images), Path(args.out), args.label, args.val_every)
+    else:
+        summary = convert.from_labelme(Path(args.folder), Path(args.out), args.val_every)
+    for split in ("train", "val"):
+        print(f"{split}: {summary.images[split]} images, {summary.labels[split]} parcels labelled")
+    if summary.skipped:
+        print(f"skipped: {summary.skipped} (images not found, or shapes that are not polygons)")
+    print(f"wrote {summary.out / 'data.yaml'}")
+    return 0
 
 
 def _export(args) -> int:
