@@ -1,7 +1,7 @@
 import pytest
 
 from parcelorient.cli import main
-from parcelorient.config import DEFAULT_TOML, ConfigError, config_from_dict, load_config
+from parcelorient.config import DEFAULT_TOML, Config, ConfigError, config_from_dict, load_config
 from parcelorient.types import ArrowPosition, Method, View
 
 
@@ -63,3 +63,22 @@ def test_the_cli_turns_a_bad_config_into_one_line(tmp_path, capsys, text):
 def test_a_missing_config_file_says_how_to_make_one(capsys):
     assert main(["config", "--check", "/nonexistent/parcelorient.toml"]) == 2
     assert "parcelorient config" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("data,words", [
+    ({"cameras": {"top": {"detector": "yolo9"}}}, "cameras.top.detector"),
+    ({"cameras": {"side": {"detector": "onnx"}}}, "cameras.side.model"),
+    ({"cameras": {"top": {"detector": "darknet", "model": "y.cfg"}}}, "cameras.top.weights"),
+    ({"model": {"provider": "tpu"}}, "provider"),
+    ({"model": {"imgsz": 100}}, "imgsz"),
+    ({"model": {"score_threshold": 1.5}}, "score_threshold"),
+])
+def test_bad_detector_settings_are_refused(data, words):
+    with pytest.raises(ConfigError, match=words):
+        config_from_dict(data)
+
+
+def test_with_detector_sets_both_cameras():
+    c = Config().with_detector("onnx", "m.onnx")
+    assert all(cam.detector == "onnx" and cam.model == "m.onnx" for cam in c.cameras.values())
+    assert Config().with_detector(None) == Config()
