@@ -103,6 +103,8 @@ def add_dataset_parser(sub) -> None:
     e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")
     e.add_argument("--val-fraction", type=float, default=0.2, help="last share of each scenario's frames for validation")
     e.add_argument("--seed", type=int, help="override every scenario's seed")
+    e.add_argument("--all-colours", action="store_true",
+                   help="parcels of every colour (kraft, white, black, blue, printed) in every scenario")
     o = dsub.add_parser("from-openimages", help="Open Images v6 box annotations (CSV) of one class as a YOLO dataset")
     o.add_argument("csv", help="an Open Images box annotation CSV (e.g. oidv6-train-annotations-bbox.csv)")
     o.add_argument("--images", required=True, help="the folder of its images, IMAGEID.jpg")

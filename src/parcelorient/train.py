@@ -91,7 +91,8 @@ def train(data: Path, out: Path, model: str = "yolo11n-obb", epochs: int = 30, i
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     yolo = ultralytics.YOLO(f"{model}.yaml" if model in ARCHITECTURES else str(source))
     started = time.perf_counter()
-    yolo.train(data=str(yaml), epochs=epochs, imgsz=imgsz, batch=batch, device="cpu", workers=0, pretrained=False,
+    yolo.train(data=str(yaml), epochs=epochs, imgsz=imgsz, batch=batch, device="cpu", workers=0,
+               pretrained=model not in ARCHITECTURES,  # a checkpoint's own weights; else from scratch
                amp=False, plots=False, project=str(out), name="run", exist_ok=True, seed=seed, deterministic=True,
                patience=patience or epochs, verbose=True, val=True, cache=False,
                **({"fraction": min(1.0, max_steps * batch / max(1, _count_train(yaml)))} if max_steps else {}))

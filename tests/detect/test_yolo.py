@@ -2,6 +2,7 @@
 
 import math
 
+import cv2
 import numpy as np
 import onnx
 import pytest
@@ -187,3 +188,23 @@ def test_an_upright_box_takes_the_outline_of_the_model_free_detection(tmp_path):
     (refined,) = YoloDetector(path, refine=BeltDetector()).detect(f)
     assert refined.confidence == pytest.approx(0.8)
     assert abs(angle_error_deg(OutlineAngle().measure(f, refined), t.rotate_angle_deg, t.angle_symmetry_deg)) < 3.0
+
+
+def test_an_oriented_box_a_few_degrees_off_takes_the_exact_depth_outline(tmp_path):
+    from parcelorient.detect.belt import BeltDetector
+    from parcelorient.evaluate.metrics import angle_error_deg
+    from parcelorient.measure.angle import OutlineAngle
+
+    sim = sim_with({"family": "vertical", "yaw_deg": 25.0})
+    f, truth = sim.render(View.TOP, 0)
+    (t,) = truth.parcels
+    box = Letterbox.fit((f.color.shape[1], f.color.shape[0]), (640, 640))
+    (cx, cy), (w, h), a = cv2.minAreaRect(box.to_input(t.top_face_uv).astype(np.float32))
+    rows = np.array([[[cx], [cy], [w], [h], [0.7], [math.radians(a + 4.0)]]], np.float32)  # 4 degrees off
+    path = fixed_model(tmp_path / "obb.onnx", rows, 640, meta={"task": "obb", "names": "{0: 'box'}"})
+    (plain,) = YoloDetector(path).detect(f)
+    off = abs(angle_error_deg(OutlineAngle().measure(f, plain), t.rotate_angle_deg, t.angle_symmetry_deg))
+    assert 3.0 < off < 5.0
+    (refined,) = YoloDetector(path, refine=BeltDetector()).detect(f)
+    assert refined.confidence == pytest.approx(0.7)
+    assert abs(angle_error_deg(OutlineAngle().measure(f, refined), t.rotate_angle_deg, t.angle_symmetry_deg)) < 1.5

@@ -32,6 +32,10 @@ def _export(args) -> int:
 
     paths = list(args.scenario) or [str(p) for p in suite_scenarios(args.suite or "all")]
     scenarios = [load(p, args.seed) for p in paths]  # every file checked before anything is written
+    if args.all_colours:
+        from parcelorient.datasets.export import with_all_colours
+
+        scenarios = [with_all_colours(s) for s in scenarios]
     console = Console(stderr=True)
     with Progress(TextColumn("frames"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=console, transient=True) as bar:

@@ -18,7 +18,7 @@ validation split. Images are JPEG, quality 95.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -28,7 +28,7 @@ from parcelorient.camera import CameraModel
 from parcelorient.datasets import DatasetError
 from parcelorient.evaluate.simrun import MIN_VISIBLE, frame_indices
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.scenario import COLOURS, Scenario
 from parcelorient.sim.truth import ParcelViewTruth
 from parcelorient.types import View
 
@@ -105,6 +105,12 @@ def label_lines(truths: tuple[ParcelViewTruth, ...], camera: CameraModel, view: 
         rect = np.clip(rect / (width, height), 0.0, 1.0)
         lines.append("0 " + " ".join(f"{v:.6f}" for v in rect.ravel()))
     return lines
+
+
+def with_all_colours(scenario: Scenario) -> Scenario:
+    """The scenario with parcels of every colour: a detector trained on kraft alone fails on the rest
+    (as the thesis's did, and as the first shipped model did: docs/MODEL.md)."""
+    return replace(scenario, parcels=replace(scenario.parcels, colours=COLOURS))
 
 
 def data_yaml(out: Path) -> str:

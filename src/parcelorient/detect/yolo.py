@@ -309,27 +309,32 @@ class YoloDetector:
             d = self._detection(frame, outline, float(candidates.score[i]), w, h)
             if d is not None:
                 out.append(d)
-        if self.refine is not None and self.layout is not Layout.OBB and out:
+        if self.refine is not None and out:
             out = self._refined(frame, out)
         return out
 
     def _refined(self, frame: Frame, found: list[Detection]) -> list[Detection]:
-        """Upright boxes say nothing of the parcel's rotation: each takes the face outline (and mask,
-        height, centre, other faces, and the box those belong to) of the model-free detection that
-        matches it best (IoU >= 0.5), keeping the model's confidence; an unmatched box keeps its
-        rectangle."""
+        """Each detection takes the geometry (face outline, mask, height, centre, other faces, and
+        the box those belong to) of the model-free detection that matches it best, keeping the
+        model's confidence. An upright box says nothing of the rotation, and an oriented box at the
+        model's input resolution (320 px for 1280) is a few degrees off; the depth outline is
+        exact. Oriented boxes are matched on the face they outline, upright boxes on the parcel's
+        box (IoU >= 0.5); a detection without a match (say two touching parcels that the
+        model-free detector sees as one) keeps its own geometry."""
         faces = self.refine.detect(frame)
+        oriented = self.layout is Layout.OBB
         taken: set[int] = set()
         out = []
         for d in found:
-            scores = [(iou(d.box_xyxy, f.box_xyxy), k) for k, f in enumerate(faces) if k not in taken]
+            mine = _outline_box(d) if oriented else d.box_xyxy
+            scores = [(iou(mine, _outline_box(f) if oriented else f.box_xyxy), k)
+                      for k, f in enumerate(faces) if k not in taken]
             best = max(scores, default=(0.0, -1))
             if best[0] < 0.5:
                 out.append(d)
                 continue
             taken.add(best[1])
-            f = faces[best[1]]
-            out.append(replace(f, confidence=d.confidence))
+            out.append(replace(faces[best[1]], confidence=d.confidence))
         return out
 
     def _detection(self, frame: Frame, outline: np.ndarray, score: float, w: int, h: int) -> Detection | None:
@@ -365,3 +370,9 @@ class YoloDetector:
         points = frame.camera.from_depth(uv[seen], depth[seen])
         centre = tuple(float(c) for c in np.median(points, axis=0))
         return centre, (centre[2] if self.horizontal_face else None)
+
+
+def _outline_box(d: Detection) -> tuple[float, float, float, float]:
+    outline = np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2)
+    (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
+    return float(x0), float(y0), float(x1), float(y1)
