@@ -208,3 +208,21 @@ def test_an_oriented_box_a_few_degrees_off_takes_the_exact_depth_outline(tmp_pat
     (refined,) = YoloDetector(path, refine=BeltDetector()).detect(f)
     assert refined.confidence == pytest.approx(0.7)
     assert abs(angle_error_deg(OutlineAngle().measure(f, refined), t.rotate_angle_deg, t.angle_symmetry_deg)) < 1.5
+
+
+def test_the_shipped_model_finds_a_parcel_where_the_simulator_put_it():
+    from parcelorient.detect.base import iou
+    from parcelorient.detect.yolo import SHIPPED_MODEL
+
+    assert SHIPPED_MODEL.is_file() and SHIPPED_MODEL.stat().st_size < 15e6
+    detector = YoloDetector(SHIPPED_MODEL)
+    assert detector.layout is Layout.OBB and detector.names == {0: "box"} and detector.input_wh == (320, 320)
+    sim = sim_with({"family": "vertical", "yaw_deg": 30.0})
+    f, truth = sim.render(View.TOP, 0)
+    (t,) = truth.parcels
+    found = detector.detect(f)
+    top = np.asarray(t.top_face_uv)
+    face = (*top.min(axis=0), *top.max(axis=0))
+    assert len(found) == 1
+    outline = np.asarray(found[0].outline_uv)
+    assert iou((*outline.min(axis=0), *outline.max(axis=0)), face) > 0.7  # the top face, as it was trained
