@@ -19,12 +19,16 @@ def dataset(args) -> int:
         summary = convert.from_open_images(Path(args.csv), Path(args.images), Path(args.out), args.label, args.val_every)
     else:
         summary = convert.from_labelme(Path(args.folder), Path(args.out), args.val_every)
-    for split in ("train", "val"):
-        print(f"{split}: {summary.images[split]} images, {summary.labels[split]} parcels labelled")
+    _print(summary)
     if summary.skipped:
         print(f"skipped: {summary.skipped} (images not found, or shapes that are not polygons)")
-    print(f"wrote {summary.out / 'data.yaml'}")
     return 0
+
+
+def _print(summary) -> None:
+    for split in ("train", "val"):
+        print(f"{split}: {summary.images[split]} images, {summary.labels[split]} parcels labelled")
+    print(f"wrote {summary.out / 'data.yaml'}")
 
 
 def _export(args) -> int:
@@ -42,7 +46,5 @@ def _export(args) -> int:
         task = bar.add_task("frames", total=None)
         summary = export(scenarios, args.frames, Path(args.out), args.format, args.val_fraction,
                          progress=lambda done, total: bar.update(task, completed=done, total=total))
-    for split in ("train", "val"):
-        print(f"{split}: {summary.images[split]} images, {summary.labels[split]} parcels labelled")
-    print(f"wrote {summary.out / 'data.yaml'}")
+    _print(summary)
     return 0

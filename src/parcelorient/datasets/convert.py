@@ -16,41 +16,24 @@ import csv
 import json
 import shutil
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from parcelorient.datasets import DatasetError
-from parcelorient.datasets.export import data_yaml
+from parcelorient.datasets import DatasetError, DatasetSummary
+from parcelorient.datasets.export import data_yaml, prepare
 
 OPEN_IMAGES_BOX = "/m/025dyy"
 _OPEN_IMAGES_COLUMNS = ("ImageID", "LabelName", "XMin", "XMax", "YMin", "YMax")
 
 
-@dataclass(frozen=True, slots=True)
-class ConvertSummary:
-    images: dict[str, int]
-    labels: dict[str, int]
-    skipped: int  # images (or polygons) that could not be used
-    out: Path
-
-
-def _prepare(out: Path) -> None:
-    if out.exists() and any(out.iterdir()):
-        raise DatasetError(f"{out} is not empty; give a new folder (nothing was written)")
-    for split in ("train", "val"):
-        (out / "images" / split).mkdir(parents=True, exist_ok=True)
-        (out / "labels" / split).mkdir(parents=True, exist_ok=True)
-
-
-def _write(out: Path, items: list[tuple[Path, list[str]]], val_every: int, skipped: int) -> ConvertSummary:
+def _write(out: Path, items: list[tuple[Path, list[str]]], val_every: int, skipped: int) -> DatasetSummary:
     if val_every < 2:
         raise DatasetError(f"--val-every {val_every} must be at least 2")
     if not items:
         raise DatasetError("no labelled image was found: nothing to write")
-    _prepare(out)
+    prepare(out)
     images, labels = {"train": 0, "val": 0}, {"train": 0, "val": 0}
     for k, (image, lines) in enumerate(sorted(items)):
         split = "val" if k % val_every == val_every - 1 else "train"
@@ -59,11 +42,11 @@ def _write(out: Path, items: list[tuple[Path, list[str]]], val_every: int, skipp
         images[split] += 1
         labels[split] += len(lines)
     (out / "data.yaml").write_text(data_yaml(out))
-    return ConvertSummary(images, labels, skipped, out)
+    return DatasetSummary(images, labels, out, skipped)
 
 
 def from_open_images(csv_path: Path, images: Path, out: Path, label: str = OPEN_IMAGES_BOX,
-                     val_every: int = 5) -> ConvertSummary:
+                     val_every: int = 5) -> DatasetSummary:
     """A YOLO dataset of the `label` boxes of an Open Images annotation CSV (see the module docstring)."""
     if not csv_path.is_file():
         raise DatasetError(f"{csv_path} does not exist")
@@ -124,7 +107,7 @@ def labelme_obb_lines(path: Path) -> tuple[Path, list[str], int] | None:
     return image, lines, skipped
 
 
-def from_labelme(folder: Path, out: Path, val_every: int = 5) -> ConvertSummary:
+def from_labelme(folder: Path, out: Path, val_every: int = 5) -> DatasetSummary:
     """A YOLO-OBB dataset of every labelme file below `folder` (see the module docstring)."""
     if not folder.is_dir():
         raise DatasetError(f"{folder} is not a folder")

@@ -18,14 +18,14 @@ validation split. Images are JPEG, quality 95.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
-from parcelorient.datasets import DatasetError
+from parcelorient.datasets import DatasetError, DatasetSummary
 from parcelorient.evaluate.simrun import MIN_VISIBLE, frame_indices
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import COLOURS, Scenario
@@ -34,13 +34,6 @@ from parcelorient.types import View
 
 FORMATS = ("yolo", "yolo-obb")
 CLASS_NAMES = ("box",)
-
-
-@dataclass(frozen=True, slots=True)
-class ExportSummary:
-    images: dict[str, int]  # split -> images
-    labels: dict[str, int]  # split -> parcels labelled
-    out: Path
 
 
 def face_towards(t: ParcelViewTruth, camera: CameraModel) -> np.ndarray:
@@ -113,13 +106,22 @@ def with_all_colours(scenario: Scenario) -> Scenario:
     return replace(scenario, parcels=replace(scenario.parcels, colours=COLOURS))
 
 
+def prepare(out: Path) -> None:
+    """A new or empty folder with the split folders of images and labels (a used one is refused)."""
+    if out.exists() and any(out.iterdir()):
+        raise DatasetError(f"{out} is not empty; give a new folder (nothing was written)")
+    for split in ("train", "val"):
+        (out / "images" / split).mkdir(parents=True, exist_ok=True)
+        (out / "labels" / split).mkdir(parents=True, exist_ok=True)
+
+
 def data_yaml(out: Path) -> str:
     names = "\n".join(f"  {i}: {n}" for i, n in enumerate(CLASS_NAMES))
     return f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n{names}\n"
 
 
 def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_fraction: float = 0.2,
-           progress: Callable[[int, int], None] | None = None) -> ExportSummary:
+           progress: Callable[[int, int], None] | None = None) -> DatasetSummary:
     """Write the dataset (see the module docstring); returns what was written."""
     if fmt not in FORMATS:
         raise DatasetError(f"--format {fmt} must be one of {', '.join(FORMATS)}")
@@ -127,11 +129,7 @@ def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_frac
         raise DatasetError(f"--frames {frames} must be at least 1")
     if not 0.0 <= val_fraction < 1.0:
         raise DatasetError(f"--val-fraction {val_fraction} must be in [0, 1)")
-    if out.exists() and any(out.iterdir()):
-        raise DatasetError(f"{out} is not empty; give a new folder (nothing was written)")
-    for split in ("train", "val"):
-        (out / "images" / split).mkdir(parents=True, exist_ok=True)
-        (out / "labels" / split).mkdir(parents=True, exist_ok=True)
+    prepare(out)
     images, labels = {"train": 0, "val": 0}, {"train": 0, "val": 0}
     total, done = len(scenarios) * frames, 0
     first_val = frames - int(round(frames * val_fraction))
@@ -155,4 +153,4 @@ def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_frac
             if progress:
                 progress(done, total)
     (out / "data.yaml").write_text(data_yaml(out))
-    return ExportSummary(images, labels, out)
+    return DatasetSummary(images, labels, out)
