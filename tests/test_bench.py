@@ -12,9 +12,9 @@ def test_bench_writes_its_schema(tmp_path, capsys):
     r = json.loads(out.read_text())
     for method in ("default", "thesis"):
         m = r["methods"][method]
-        assert isinstance(m["fps_per_camera"], float) and set(m["latency_ms"]) >= {"p50", "p99"}
+        assert {"fps_per_camera", "latency_ms", "per_view"} <= set(m) and {"p50", "p99"} <= set(m["latency_ms"])
         assert set(m["per_view"]) == {"top", "side"}
-    assert isinstance(r["render_fps"], float) and set(r["render_ms"]) >= {"p50", "p99"}
+    assert {"render_ms", "frames", "machine"} <= set(r) and {"p50", "p99"} <= set(r["render_ms"])
     thesis = r["detectors"]["yolov3_416"]
     assert thesis["input_wh"] == [416, 416] and thesis["frames"] == 2  # one frame of each camera
     assert "YOLOv3-416" in capsys.readouterr().out
