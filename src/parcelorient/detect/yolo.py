@@ -310,8 +310,8 @@ class YoloDetector:
             if d is not None:
                 out.append(d)
         if self.refine is not None and out:
-            out = self._refined(frame, out)
-        return out
+            return self._refined(frame, out)
+        return [self._placed(frame, d) for d in out]
 
     def _refined(self, frame: Frame, found: list[Detection]) -> list[Detection]:
         """Each detection takes the geometry (face outline, mask, height, centre, other faces, and
@@ -331,7 +331,7 @@ class YoloDetector:
                       for k, f in enumerate(faces) if k not in taken]
             best = max(scores, default=(0.0, -1))
             if best[0] < 0.5:
-                out.append(d)
+                out.append(self._placed(frame, d))
                 continue
             taken.add(best[1])
             out.append(replace(faces[best[1]], confidence=d.confidence))
@@ -347,16 +347,15 @@ class YoloDetector:
         if box[2] - box[0] < 2 or box[3] - box[1] < 2:
             return None
         truncated = bool(x0 <= 1 or y0 <= 1 or x1 >= w - 2 or y1 >= h - 2)
-        centre, face_height = self._placed(frame, outline, box)
-        return Detection(box, outline, float(np.clip(score, 0.0, 1.0)), face_height_mm=face_height, centre_mm=centre,
-                         truncated=truncated)
+        return Detection(box, outline, float(np.clip(score, 0.0, 1.0)), truncated=truncated)
 
-    def _placed(self, frame: Frame, outline: np.ndarray, box: tuple[int, int, int, int]):
-        """(centre_mm, face_height_mm) from the depth inside the outline; (None, None) without depth
-        or calibration."""
+    def _placed(self, frame: Frame, d: Detection) -> Detection:
+        """The detection with its belt-frame centre (and, for a top face, height) from the depth
+        inside its outline; unchanged without depth or calibration."""
         if frame.depth_mm is None or frame.camera is None:
-            return None, None
-        x0, y0, x1, y1 = box
+            return d
+        outline = np.asarray(d.outline_uv, dtype=np.float64)
+        x0, y0, x1, y1 = d.box_xyxy
         mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.fillPoly(mask, [np.round((outline - (x0, y0)) * 16).astype(np.int32)], 1, shift=4)
         step = max(1, int(math.sqrt((x1 - x0) * (y1 - y0) / 400)))  # about 400 samples
@@ -366,10 +365,10 @@ class YoloDetector:
         uv = np.column_stack([us, vs]).astype(np.float64)
         seen = depth > 0
         if np.count_nonzero(seen) < 10:
-            return None, None
+            return d
         points = frame.camera.from_depth(uv[seen], depth[seen])
         centre = tuple(float(c) for c in np.median(points, axis=0))
-        return centre, (centre[2] if self.horizontal_face else None)
+        return replace(d, centre_mm=centre, face_height_mm=centre[2] if self.horizontal_face else None)
 
 
 def _outline_box(d: Detection) -> tuple[float, float, float, float]:
