@@ -39,6 +39,7 @@ def add_run_parser(sub) -> None:
     p.add_argument("--method", choices=("default", "thesis"), help="measurement method (default: default)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (simulated seconds on the sim)")
     p.add_argument("--history", metavar="CSV", help="history CSV to append to (default: history.csv)")
+    p.add_argument("--parcels", metavar="CSV", help="parcel records CSV to append to (default: parcels.csv)")
     p.add_argument("--top", metavar="PATH", help="top camera recording (video, image folder or .bag); implies --source video")
     p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
     add_detector_arguments(p)
@@ -75,9 +76,9 @@ def add_bench_parser(sub) -> None:
 
 def add_evaluate_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="the thesis's lab and field tests on the simulator, and labelled real images")
-    p.add_argument("--suite", choices=("lab", "field", "all"),
-                   help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field) or both "
-                        "(default: all, unless --scenario or --dataset is given)")
+    p.add_argument("--suite", choices=("lab", "field", "tracking", "all"),
+                   help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field), parcels close together at "
+                        "speed (tracking) or every one (default: all, unless --scenario or --dataset is given)")
     p.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files (or built-in names) to evaluate")
     p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
     p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
@@ -85,6 +86,8 @@ def add_evaluate_parser(sub) -> None:
     p.add_argument("--frames", type=int, default=None, help="frames per scenario (default 200, one every 250 mm of belt)")
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
                    help="belt travel between judged frames (default 250; 0: every frame, as a camera sees them)")
+    p.add_argument("--groups", type=int, default=None, metavar="N",
+                   help="per-parcel run: passages (groups of parcels) per scenario, every frame (default 4; 0: none)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per CPU)")
     add_detector_arguments(p)
     p.add_argument("--config", help="TOML config file")
@@ -97,7 +100,8 @@ def add_dataset_parser(sub) -> None:
     dsub = p.add_subparsers(dest="dataset_command", required=True)
     e = dsub.add_parser("export", help="simulator frames of both cameras with YOLO or YOLO-OBB labels and a data.yaml")
     e.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files or built-in names")
-    e.add_argument("--suite", choices=("lab", "field", "all"), help="built-in suite (default: all, unless --scenario)")
+    e.add_argument("--suite", choices=("lab", "field", "tracking", "all"),
+                   help="built-in suite (default: all, unless --scenario)")
     e.add_argument("--frames", type=int, default=100, help="frames per scenario, one every 250 mm of belt (default 100)")
     e.add_argument("--out", required=True, help="a new or empty folder")
     e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")
@@ -138,6 +142,29 @@ def add_model_parser(sub) -> None:
     c.add_argument("out", help="the .onnx file to write")
 
 
+def add_calibrate_parser(sub) -> None:
+    p = sub.add_parser("calibrate", help="a camera's pose in the belt frame from a printed board on the belt")
+    p.add_argument("--camera", choices=("top", "side"), required=True, help="which camera to calibrate")
+    p.add_argument("--image", metavar="FILE", help="an image of the board from that camera (default: a frame from "
+                   "the configured source; on the simulator, the board rendered into its view)")
+    p.add_argument("--config", help="TOML config file (the source, and where --write puts the pose)")
+    p.add_argument("--source", choices=("sim", "realsense", "video"), help="frame source (default: the config's)")
+    p.add_argument("--scenario", help="sim: the scenario whose rig is calibrated (default: the config's)")
+    p.add_argument("--write", action="store_true", help="write the pose into --config (comments kept)")
+    p.add_argument("--board", choices=("charuco", "checkerboard"), default="charuco", help="default: charuco")
+    p.add_argument("--board-size", default="7x5", metavar="COLSxROWS", help="squares across x down (default 7x5)")
+    p.add_argument("--square-mm", type=float, default=55.0, help="printed square side (default 55)")
+    p.add_argument("--marker-mm", type=float, default=41.0, help="ChArUco marker side (default 41)")
+    p.add_argument("--dictionary", default="DICT_5X5_100", help="ChArUco dictionary (default DICT_5X5_100)")
+    p.add_argument("--board-at", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="the board's centre in the belt frame, mm (default 0 0 0 flat; 0 -250 H/2 standing)")
+    p.add_argument("--board-yaw", type=float, default=0.0, metavar="DEG", help="the print's right from downstream")
+    p.add_argument("--standing", action="store_true", help="the board stands upright facing the side camera")
+    p.add_argument("--intrinsics", type=float, nargs=6, metavar=("W", "H", "FX", "FY", "CX", "CY"),
+                   help="--image: its camera's intrinsics (default: the config's cameras.<view>.intrinsics)")
+    p.add_argument("--print-board", metavar="PNG", help="write the board to print (10 px/mm) and stop")
+
+
 def add_config_parser(sub) -> None:
     p = sub.add_parser("config", help="print a config file with every key and its default, or check one")
     p.add_argument("--check", metavar="FILE", help="validate FILE and say what is wrong")
@@ -149,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (add_run_parser, add_sim_parser, add_cameras_parser, add_bench_parser, add_evaluate_parser,
-                add_dataset_parser, add_train_parser, add_model_parser, add_config_parser):
+                add_dataset_parser, add_train_parser, add_model_parser, add_calibrate_parser, add_config_parser):
         add(sub)
     return parser
 
@@ -169,6 +196,7 @@ def _run_config(args) -> Config:
     return config.with_detector(args.detector, args.model, args.weights).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
+        parcels=Path(args.parcels) if args.parcels else None,
         realtime=False if args.no_realtime else None)
 
 
@@ -190,6 +218,8 @@ def cmd_run(args) -> int:
         with LiveStatus(total) as live:
             summary = run(config, live.update)
     s = summary.status
+    speed = "" if s.belt_speed_mm_s is None else f"; belt speed {s.belt_speed_mm_s / 1000.0:.2f} m/s"
+    print(f"{s.parcels} parcel records written to {config.parcels}{speed}", file=sys.stderr)
     print(f"{s.rows} history rows written to {config.history}; frames top {s.frames.get('top', 0)}, side {s.frames.get('side', 0)}; "
           f"{summary.elapsed_s:.1f} s ({summary.stopped_by})", file=sys.stderr)
     if summary.error:
@@ -308,8 +338,92 @@ def cmd_model(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    import cv2
+    import numpy as np
+
+    from parcelorient.calibrate import Board, BoardPlacement, CalibrationError, calibrate, pose_error
+
+    try:
+        cols, rows = (int(n) for n in args.board_size.lower().split("x"))
+        board = Board(args.board, cols, rows, args.square_mm, args.marker_mm, args.dictionary)
+        centre = args.board_at or ((0.0, -250.0, board.size_mm[1] / 2) if args.standing else (0.0, 0.0, 0.0))
+        placement = BoardPlacement(tuple(centre), args.board_yaw, "standing" if args.standing else "flat")
+    except ValueError as e:
+        raise ConfigError(f"board: {e} (--board-size is COLSxROWS squares, e.g. 7x5)") from None
+    if args.print_board:
+        if not cv2.imwrite(args.print_board, board.image(10.0)):
+            raise ConfigError(f"cannot write {args.print_board}; give a writable .png path")
+        w, h = board.size_mm
+        print(f"wrote {args.print_board}: print it at 10 px/mm, {w:.0f} x {h:.0f} mm, and check a square is {args.square_mm:g} mm")
+        return 0
+    if args.write and not args.config:
+        raise ConfigError("--write needs --config FILE: the config file to write the pose into")
+    config = load_config(args.config).with_overrides(source=args.source, scenario=args.scenario)
+    view = View(args.camera)
+    image, intrinsics, truth = _calibration_image(args, config, view, board, placement)
+    try:
+        found = calibrate(image, intrinsics, board, placement)
+    except CalibrationError as e:
+        raise SourceError(str(e)) from None
+    c, r = found.camera.centre_mm, found.camera.rotation
+    print(f"{view.value} camera: centre {np.round(c, 1).tolist()} mm, image right {np.round(r[0], 4).tolist()}, "
+          f"down {np.round(r[1], 4).tolist()}, viewing {np.round(r[2], 4).tolist()}; "
+          f"{found.corners} corners, reprojection error {found.rms_px:.3f} px RMS")
+    if truth is not None:
+        d, a = pose_error(found.camera, truth)
+        print(f"against the simulator's own calibration: centre off by {d:.1f} mm, orientation by {a:.2f} deg")
+    if args.write:
+        from parcelorient.config import write_pose
+
+        keep = None if config.source == "realsense" else (intrinsics.width, intrinsics.height, intrinsics.fx,
+                                                          intrinsics.fy, intrinsics.cx, intrinsics.cy)
+        write_pose(Path(args.config), view, c, r, keep if args.image or config.source == "video" else None)
+        print(f"wrote cameras.{view.value}.eye_mm and rotation to {args.config}")
+    return 0
+
+
+def _calibration_image(args, config, view: View, board, placement):
+    """(image, intrinsics, the true camera where the simulator knows it) to calibrate from."""
+    from dataclasses import replace
+
+    import cv2
+
+    from parcelorient.camera import Intrinsics
+
+    if args.image:
+        image = cv2.imread(args.image)
+        if image is None:
+            raise SourceError(f"cannot read image {args.image}; give a PNG or JPEG of the board")
+        k = args.intrinsics or config.cameras[view].intrinsics
+        if not k:
+            raise ConfigError(f"--image needs the camera's intrinsics: --intrinsics W H FX FY CX CY, or "
+                              f"cameras.{view.value}.intrinsics in the config")
+        return image, Intrinsics(int(k[0]), int(k[1]), *map(float, k[2:])), None
+    if config.source == "sim":
+        from parcelorient.calibrate import render_board
+        from parcelorient.sim.conveyor import ConveyorSim
+
+        sim = ConveyorSim(load_scenario(config.scenario), parcels=[])
+        camera = sim.cameras[view]
+        return render_board(camera, board, placement, sim.render(view, 0)[0].color), camera.intrinsics, camera
+    from parcelorient.sources.factory import open_source
+
+    if config.source == "realsense":  # a placeholder pose: the frame then carries the device's intrinsics
+        config = replace(config, cameras={**config.cameras, view: replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0),
+                                                                          target_mm=(0.0, 0.0, 0.0), rotation=())})
+    with open_source(config, view) as source:
+        frame = source.read()
+    if frame is None:
+        raise SourceError(f"the {view.value} camera gave no frame to calibrate from")
+    if frame.camera is None:
+        raise ConfigError(f"the {view.value} recording has no intrinsics: set cameras.{view.value}.intrinsics "
+                          "(and a placeholder eye_mm/target_mm), or use --image with --intrinsics")
+    return frame.color, frame.camera.intrinsics, None
+
+
 COMMANDS = {"run": cmd_run, "sim": cmd_sim, "cameras": cmd_cameras, "bench": cmd_bench, "evaluate": cmd_evaluate,
-            "dataset": cmd_dataset, "train": cmd_train, "model": cmd_model,
+            "dataset": cmd_dataset, "train": cmd_train, "model": cmd_model, "calibrate": cmd_calibrate,
             "config": cmd_config}
 
 

@@ -12,9 +12,12 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from parcelorient.detect.belt import BeltDetectorSettings
 from parcelorient.detect.yolo import YoloSettings
 from parcelorient.measure.angle_type import THESIS_RANGES, AngleTypes
+from parcelorient.track import TrackSettings
 from parcelorient.types import AngleType, ArrowPosition, Method, View
 
 SOURCES = ("sim", "realsense", "video")
@@ -27,6 +30,7 @@ source = "sim"            # sim | realsense | video (video: set cameras.<view>.p
 method = "default"        # default (ours) | thesis (the thesis's own algorithms)
 scenario = "default"      # simulator scenario: a built-in name or a path to a .toml file
 history = "history.csv"   # CSV history (thesis Table 4.3); appended to, created with its header
+parcels = "parcels.csv"   # one row per parcel, written as it leaves the views; appended to likewise
 duration_s = 0            # stop after this many seconds (0: run until the source ends or Ctrl-C)
 realtime = true           # sim: pace frames to the wall clock like a live camera
 pair_tolerance_s = 0.05   # top and side frames closer in time than this are merged
@@ -41,6 +45,7 @@ measure_angle = true      # this camera measures the rotation angle (thesis: the
 arrow_position = "Top"    # what an arrow seen by this camera means: Top | Side
 eye_mm = []               # camera pose in the belt frame for real cameras: centre [x, y, z] ...
 target_mm = []            # ... and a point it looks at; [] = uncalibrated
+rotation = []             # ... or, instead of target_mm, its exact orientation (rows: image right, down, view) (`parcelorient calibrate`)
 intrinsics = []           # recordings only: [width, height, fx, fy, cx, cy] px (RealSense reports its own)
 detector = "belt"         # belt (model-free, depth) | model (the shipped ONNX model) | onnx | darknet
 model = ""                # onnx: a YOLO .onnx file; darknet: a .cfg file
@@ -56,6 +61,7 @@ measure_angle = false
 arrow_position = "Side"
 eye_mm = []
 target_mm = []
+rotation = []
 intrinsics = []
 detector = "belt"
 model = ""
@@ -82,6 +88,13 @@ classes = []              # class names kept, e.g. ["box"]; [] = all
 [measure]                 # the default method's measurement
 reread_every = 4          # read a parcel's mark afresh every this many frames, carry it over between (1: every frame)
 max_belt_speed_m_s = 2.5  # the fastest the belt runs: how far a parcel can move between two frames
+
+[track]                   # one id per parcel across frames and cameras (belt-frame tracking)
+belt_speed_m_s = 0.0      # the belt's speed; 0: estimated from the tracks (shown live)
+tolerance_mm = 30.0       # how far one box may stick out of another and still lie inside it
+gate_mm = 60.0            # the largest matching cost accepted (mm)
+lost_after_s = 0.5        # a parcel no camera has seen this long is finished
+min_observations = 3      # the fewest sightings of a parcel for a record (fewer: a flicker)
 
 [angle_types]             # thesis Table 4.4: [[low, high], ...] degrees, low included
 acute = [[50.0, 85.0]]
@@ -117,6 +130,7 @@ class CameraConfig:
     arrow_position: ArrowPosition = ArrowPosition.TOP
     eye_mm: tuple[float, ...] = ()
     target_mm: tuple[float, ...] = ()
+    rotation: tuple[tuple[float, ...], ...] = ()
     intrinsics: tuple[float, ...] = ()
     detector: str = "belt"
     model: str = ""
@@ -137,7 +151,14 @@ class CameraConfig:
             raise ConfigError(f"{key}.face = {self.face!r} must be horizontal, vertical or any")
         if self.arrow_position is ArrowPosition.NONE:
             raise ConfigError(f"{key}.arrow_position must be Top or Side")
-        if (len(self.eye_mm), len(self.target_mm)) not in ((0, 0), (3, 3)):
+        if self.rotation:
+            r = np.asarray(self.rotation, dtype=np.float64)
+            if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
+                raise ConfigError(f"{key}.rotation must be [] or a 3 x 3 rotation matrix (rows: the image's right, "
+                                  "down and viewing direction in belt coordinates)")
+            if len(self.eye_mm) != 3 or self.target_mm:
+                raise ConfigError(f"{key}.rotation needs eye_mm = [x, y, z] and target_mm = [] (one pose, not two)")
+        elif (len(self.eye_mm), len(self.target_mm)) not in ((0, 0), (3, 3)):
             raise ConfigError(f"{key}.eye_mm and target_mm must both be [] or both [x, y, z]")
         if len(self.intrinsics) not in (0, 6) or (self.intrinsics and min(self.intrinsics[:4]) <= 0):
             raise ConfigError(f"{key}.intrinsics must be [] or [width, height, fx, fy, cx, cy] with positive sizes")
@@ -174,6 +195,24 @@ class MeasureConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class TrackConfig:
+    belt_speed_m_s: float = 0.0
+    tolerance_mm: float = 30.0
+    gate_mm: float = 60.0
+    lost_after_s: float = 0.5
+    min_observations: int = 3
+
+    def __post_init__(self) -> None:
+        if self.belt_speed_m_s < 0:
+            raise ConfigError(f"track.belt_speed_m_s = {self.belt_speed_m_s} must be >= 0 (0: estimate it)")
+        for key in ("tolerance_mm", "gate_mm", "lost_after_s"):
+            if getattr(self, key) < 0 or (key != "tolerance_mm" and getattr(self, key) == 0):
+                raise ConfigError(f"track.{key} = {getattr(self, key)} must be > 0")
+        if not isinstance(self.min_observations, int) or self.min_observations < 1:
+            raise ConfigError(f"track.min_observations = {self.min_observations!r} must be an integer >= 1")
+
+
+@dataclass(frozen=True, slots=True)
 class ThesisConfig:
     hsv_lower: tuple[int, int, int] = (5, 60, 60)
     hsv_upper: tuple[int, int, int] = (30, 255, 255)
@@ -191,6 +230,7 @@ class Config:
     method: Method = Method.DEFAULT
     scenario: str = "default"
     history: Path = Path("history.csv")
+    parcels: Path = Path("parcels.csv")
     duration_s: float = 0.0
     realtime: bool = True
     pair_tolerance_s: float = 0.05
@@ -198,6 +238,7 @@ class Config:
     detect: BeltDetectorSettings = field(default_factory=BeltDetectorSettings)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
     model: YoloSettings = field(default_factory=YoloSettings)
+    track: TrackConfig = field(default_factory=TrackConfig)
     angle_types: AngleTypes = field(default_factory=AngleTypes)
     thesis: ThesisConfig = field(default_factory=ThesisConfig)
     queue: QueueConfig = field(default_factory=QueueConfig)
@@ -210,6 +251,14 @@ class Config:
             raise ConfigError(f"duration_s = {self.duration_s} must be >= 0")
         if self.pair_tolerance_s <= 0:
             raise ConfigError(f"pair_tolerance_s = {self.pair_tolerance_s} must be > 0")
+
+    @property
+    def tracking(self) -> TrackSettings:
+        """The tracker's settings: the [track] section, with the fastest belt from [measure]."""
+        t = self.track
+        return TrackSettings(belt_speed_mm_s=t.belt_speed_m_s * 1000.0, max_speed_mm_s=self.measure.max_belt_speed_m_s * 1000.0,
+                             tolerance_mm=t.tolerance_mm, gate_mm=t.gate_mm, lost_after_s=t.lost_after_s,
+                             min_observations=t.min_observations)
 
     def with_overrides(self, **changes: Any) -> Config:
         """A copy with the given top-level keys changed (None values are ignored)."""
@@ -316,14 +365,16 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
             kwargs["measure"] = _build(MeasureConfig, "measure", value, base.measure)
         elif key == "angle_types":
             kwargs["angle_types"] = _angle_types(value)
+        elif key == "track":
+            kwargs["track"] = _build(TrackConfig, "track", value, base.track)
         elif key == "thesis":
             kwargs["thesis"] = _build(ThesisConfig, "thesis", value, base.thesis)
         elif key == "queue":
             kwargs["queue"] = _build(QueueConfig, "queue", value, base.queue)
         elif key == "method":
             kwargs["method"] = parse_method(value)
-        elif key == "history":
-            kwargs["history"] = Path(_typed("history", value, ""))
+        elif key in ("history", "parcels"):
+            kwargs[key] = Path(_typed(key, value, ""))
         elif key in ("source", "scenario", "duration_s", "realtime", "pair_tolerance_s"):
             kwargs[key] = _typed(key, value, getattr(base, key))
         else:
@@ -353,3 +404,28 @@ def load_config(path: str | Path | None) -> Config:
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
     return config_from_dict(data, p)
+
+
+def write_pose(path: Path, view: View, eye_mm, rotation, intrinsics: tuple[float, ...] | None = None) -> None:
+    """Set a camera's pose (and intrinsics, for recordings) in a config file, keeping the rest of
+    the file and its comments as they are; the file is created if missing."""
+    import tomlkit
+
+    try:
+        doc = tomlkit.parse(path.read_text(encoding="utf-8")) if path.exists() else tomlkit.document()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot read config file {path}: {e}") from None
+    except tomlkit.exceptions.ParseError as e:
+        raise ConfigError(f"config file {path} is not valid TOML: {e}") from None
+    cameras = doc.setdefault("cameras", tomlkit.table(is_super_table=True))
+    camera = cameras.setdefault(view.value, tomlkit.table())
+    camera["eye_mm"] = [round(float(c), 2) for c in eye_mm]
+    camera["target_mm"] = []
+    camera["rotation"] = [[round(float(c), 6) for c in row] for row in np.asarray(rotation)]
+    if intrinsics is not None:
+        camera["intrinsics"] = [round(float(c), 3) for c in intrinsics]
+    config_from_dict(tomlkit.loads(tomlkit.dumps(doc)).unwrap(), path)  # never write a file that would not load
+    try:
+        path.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"cannot write config file {path}: {e.strerror}") from None

@@ -16,7 +16,12 @@ def status_line(s: Status) -> str:
         parts.append(f"{view} {fps:4.1f} fps {s.process_ms.get(view, 0.0):4.1f} ms" + (f" ({dropped} dropped)" if dropped else ""))
     parts.append(f"in view {s.in_view}")
     parts.append(f"rows {s.rows}")
-    if s.last_decision:
+    parts.append(f"parcels {s.parcels}")
+    if s.belt_speed_mm_s is not None:
+        parts.append(f"belt {s.belt_speed_mm_s / 1000.0:.2f} m/s")
+    if s.last_parcel:
+        parts.append(f"last parcel {s.last_parcel}")
+    elif s.last_decision:
         parts.append(f"last {s.last_decision}")
     return " | ".join(parts)
 

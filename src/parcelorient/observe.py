@@ -22,8 +22,9 @@ from parcelorient.measure.arrows import MarkArrows
 from parcelorient.measure.base import AngleMeasure, Downscaled, EveryFace
 from parcelorient.measure.memory import Answer, ArrowMemory
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
-from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowReading, Detection, Frame, FrameObservations, Method,
-                                ParcelObservation)
+from parcelorient.placement import arrow_in_belt, place, view_span_x
+from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowReading, BeltDirection, Detection, Frame,
+                                FrameObservations, Method, ParcelObservation)
 
 
 class CameraStage:
@@ -36,6 +37,7 @@ class CameraStage:
         self.arrows = arrows
         self.camera = camera
         self.angle_types = angle_types
+        self._view: tuple | None = None
 
     @classmethod
     def from_config(cls, config: Config, camera: CameraConfig) -> CameraStage:
@@ -56,7 +58,18 @@ class CameraStage:
         answers = self.arrows.find_all(frame, detections)
         parcels = tuple(self._observe(frame, i + 1, d, a) for i, (d, a) in enumerate(zip(detections, answers, strict=True)))
         ms = (time.perf_counter() - start) * 1000.0
-        return FrameObservations(frame.view, frame.index, frame.timestamp_s, parcels, round(ms, 3)), detections
+        camera_mm, span = self._where(frame)
+        return FrameObservations(frame.view, frame.index, frame.timestamp_s, parcels, round(ms, 3), camera_mm,
+                                 span), detections
+
+    def _where(self, frame: Frame) -> tuple[tuple[float, float, float] | None, tuple[float, float] | None]:
+        """The camera's centre and the stretch of belt it sees (worked out once per camera model)."""
+        if frame.camera is None:
+            return None, None
+        if self._view is None or self._view[0] is not frame.camera:
+            c = frame.camera.centre_mm
+            self._view = (frame.camera, (float(c[0]), float(c[1]), float(c[2])), view_span_x(frame.camera))
+        return self._view[1], self._view[2]
 
     def _observe(self, frame: Frame, number: int, detection: Detection, answer: Answer) -> ParcelObservation:
         angle = self.angle.measure(frame, detection) if self.angle is not None else None
@@ -64,13 +77,16 @@ class CameraStage:
         if direction is ArrowDirection.NONE:
             arrow = NO_ARROW if confidence == 0 else ArrowReading(confidence=float(confidence))
         else:
-            arrow = ArrowReading(self.camera.arrow_position, direction, float(confidence), direction_deg,
-                                 None if tip is None else (float(tip[0]), float(tip[1])))
+            tip_uv = None if tip is None else (float(tip[0]), float(tip[1]))
+            up = (arrow_in_belt(frame, detection, tip_uv, direction_deg)
+                  if tip_uv is not None and direction_deg is not None else BeltDirection.NONE)
+            arrow = ArrowReading(self.camera.arrow_position, direction, float(confidence), direction_deg, tip_uv, up)
         outline = tuple((round(float(u), 1), round(float(v), 1)) for u, v in np.asarray(detection.outline_uv).reshape(-1, 2))
         return ParcelObservation(
             box_number=number, box_xyxy=detection.box_xyxy, confidence=detection.confidence,
             angle_deg=None if angle is None else round(float(angle), 2) % 180.0,
             angle_type=self.angle_types.classify(angle), arrow=arrow, outline_uv=outline,
+            belt=place(frame, detection), truncated=detection.truncated,
         )
 
 

@@ -1,5 +1,9 @@
 """Wiring: one worker process per camera and a decision process, joined by a bounded queue.
 
+The decision process tracks every parcel in belt coordinates (parcelorient.track), writes the
+per-frame history with the parcel's id as its box number, and a parcel record (parcelorient.fuse)
+to parcels.csv as each parcel leaves the views.
+
 Camera workers (capture, detect, measure) send small FrameObservations, never frames. The thesis
 gave each camera its own queue; here both feed one bounded queue, so the decision process can
 block on a single get with a timeout. When it is full a worker applies the configured policy
@@ -22,7 +26,9 @@ from typing import Callable
 
 from parcelorient.config import Config
 from parcelorient.decide import decide_frame
-from parcelorient.sinks.csv import HistoryCsv, HistoryError
+from parcelorient.fuse import fuse
+from parcelorient.sinks.csv import HistoryCsv, HistoryError, ParcelsCsv
+from parcelorient.track import FinishedTrack, Tracker
 from parcelorient.sources.base import SourceError
 from parcelorient.types import EndOfStream, FrameObservations, View, WorkerFailed
 
@@ -44,6 +50,9 @@ class Status:
     sources: dict[str, str] = field(default_factory=dict)
     ended: tuple[str, ...] = ()
     done: bool = False
+    parcels: int = 0  # parcel records written
+    last_parcel: str = ""
+    belt_speed_mm_s: float | None = None  # as the tracks show it
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,9 +167,11 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         history = HistoryCsv(config.history)
+        records = ParcelsCsv(config.parcels)
     except HistoryError as e:
         _put(status_q, WorkerFailed(None, str(e)), "drop-oldest")
         return
+    tracker = Tracker(config.tracking)
     pairing = _Pairing(config.pair_tolerance_s)
     ended: set[View] = set()
     frames = {v: 0 for v in View}
@@ -168,7 +179,7 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
     ms = {v: 0.0 for v in View}
     sources: dict[str, str] = {}
     recent: dict[View, deque[float]] = {v: deque(maxlen=30) for v in View}
-    state = {"in_view": 0, "last": ""}
+    state = {"in_view": 0, "last": "", "parcel": ""}
     last_report = 0.0
     quiet_since = time.monotonic()
 
@@ -179,12 +190,28 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
             fps[v.value] = round((len(r) - 1) / (r[-1] - r[0]), 1) if len(r) > 1 and r[-1] > r[0] else 0.0
         return Status({v.value: n for v, n in frames.items()}, fps, {v.value: n for v, n in dropped.items()},
                       {v.value: round(x, 2) for v, x in ms.items()}, state["in_view"], history.rows, state["last"],
-                      dict(sources), tuple(v.value for v in ended), done)
+                      dict(sources), tuple(v.value for v in ended), done, records.rows, state["parcel"],
+                      tracker.estimated_speed_mm_s)
+
+    def record(finished: list[FinishedTrack]) -> None:
+        for track in finished:
+            r = fuse(track, config.angle_types)
+            records.write_record(r)
+            angle = "-" if r.rotate_angle_deg is None else f"{r.rotate_angle_deg:.1f} deg"
+            state["parcel"] = f"#{r.parcel_id} {r.orientation_type.value} {angle} up {r.up.value}"
 
     def decide(pairs) -> None:
         for top, side in pairs:
+            finished: list[FinishedTrack] = []
+            if top is not None:
+                top, done = tracker.update(top)
+                finished += done
+            if side is not None:
+                side, done = tracker.update(side)
+                finished += done
             decisions = decide_frame(top, side, config.angle_types)
             history.write(decisions)
+            record(finished)
             state["in_view"] = max(len(top.parcels) if top else 0, len(side.parcels) if side else 0)
             if decisions:
                 d = decisions[0]
@@ -222,8 +249,10 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
                 _put(status_q, status(), "drop-oldest")
                 last_report = now
         decide(pairing.flush(set(View)))
+        record(tracker.finish())
     finally:
         history.close()
+        records.close()
         _put(status_q, status(done=True), "drop-oldest")
 
 
@@ -254,7 +283,8 @@ def preflight(config: Config) -> dict[View, str | None]:
 def run(config: Config, on_status: Callable[[Status], None] | None = None) -> RunSummary:
     """Run the pipeline until the sources end, --duration passes, or Ctrl-C / SIGTERM."""
     serials = preflight(config)
-    HistoryCsv(config.history).close()  # fail before starting anything if the history is unusable
+    HistoryCsv(config.history).close()  # fail before starting anything if a CSV file is unusable
+    ParcelsCsv(config.parcels).close()
     ctx = mp.get_context("spawn")
     stop = ctx.Event()
     obs_q = ctx.Queue(maxsize=config.queue.size)

@@ -57,6 +57,50 @@ class ArrowDirection(enum.Enum):
         return cls.DOWN if dv > 0 else cls.UP
 
 
+class BeltDirection(enum.Enum):
+    """The axis direction of the belt frame nearest to a vector (see the module's Convention)."""
+
+    UP = "up"  # +z
+    DOWN = "down"  # -z
+    DOWNSTREAM = "downstream"  # +x
+    UPSTREAM = "upstream"  # -x
+    LEFT = "left"  # +y, the belt's left looking downstream
+    RIGHT = "right"  # -y
+    NONE = "none"
+
+    @classmethod
+    def from_vector(cls, v) -> BeltDirection:
+        """The nearest of the six; NONE for a zero or non-finite vector."""
+        v = np.asarray(v, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(v)) or not np.any(v):
+            return cls.NONE
+        axis = int(np.argmax(np.abs(v)))
+        positive = v[axis] > 0
+        return ((cls.DOWNSTREAM, cls.UPSTREAM), (cls.LEFT, cls.RIGHT), (cls.UP, cls.DOWN))[axis][0 if positive else 1]
+
+
+class UpDirection(enum.Enum):
+    """Where a parcel's "this way up" side points, in the terms of the line (a parcel record)."""
+
+    UP = "up"
+    DOWN = "down"
+    DOWNSTREAM = "downstream"
+    UPSTREAM = "upstream"
+    TOWARD_SIDE_CAMERA = "toward-side-camera"
+    AWAY_FROM_SIDE_CAMERA = "away-from-side-camera"
+    UNKNOWN = "unknown"
+
+    @classmethod
+    def of(cls, direction: BeltDirection, side_camera_y_mm: float) -> UpDirection:
+        """A belt direction told relative to the side camera, which stands at `side_camera_y_mm`."""
+        if direction is BeltDirection.LEFT:
+            return cls.AWAY_FROM_SIDE_CAMERA if side_camera_y_mm < 0 else cls.TOWARD_SIDE_CAMERA
+        if direction is BeltDirection.RIGHT:
+            return cls.TOWARD_SIDE_CAMERA if side_camera_y_mm < 0 else cls.AWAY_FROM_SIDE_CAMERA
+        return {BeltDirection.UP: cls.UP, BeltDirection.DOWN: cls.DOWN, BeltDirection.DOWNSTREAM: cls.DOWNSTREAM,
+                BeltDirection.UPSTREAM: cls.UPSTREAM}.get(direction, cls.UNKNOWN)
+
+
 class OrientationType(enum.Enum):
     """How a parcel lies, by the thesis's rules (thesis Fig. 4.3 and 4.3.12.2)."""
 
@@ -69,12 +113,13 @@ class OrientationType(enum.Enum):
     Z_HORIZONTAL_UP = "Z-Horizontal-Up"
     Z_HORIZONTAL_DOWN = "Z-Horizontal-Down"
     NONE = "None"
+    UNKNOWN = "Unknown"  # a parcel record whose evidence was not enough (never a per-frame decision)
 
     @property
     def family(self) -> str:
         """"vertical", "horizontal", "z-horizontal" or "none" (the thesis's three types)."""
-        if self is OrientationType.NONE:
-            return "none"
+        if self in (OrientationType.NONE, OrientationType.UNKNOWN):
+            return self.value.lower()
         return self.value.rsplit("-", 1)[0].lower()
 
 
@@ -137,7 +182,8 @@ class Detection:
     and calibration give them. `truncated` says the parcel runs out of the image or the region of
     interest, so its outline is not the whole face. `other_faces_uv` are the outlines of the other
     faces of the same kind that the camera sees (the second side face a turned parcel shows the side
-    camera), where a mark may be printed too.
+    camera), where a mark may be printed too. `extent_mm` is the (low, high) corner of the belt-frame
+    box around the parcel's seen surface, where depth gives it.
     """
 
     box_xyxy: tuple[int, int, int, int]
@@ -148,6 +194,7 @@ class Detection:
     centre_mm: tuple[float, float, float] | None = None
     truncated: bool = False
     other_faces_uv: tuple[np.ndarray, ...] = ()
+    extent_mm: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)
@@ -160,7 +207,8 @@ class ArrowReading:
     """The "this way up" mark found on one parcel by one camera, or its absence.
 
     `direction_deg` is the arrows' pointing direction in the image, counter-clockwise from the
-    image's +u axis with image-up positive (so 90 is up); None when no arrow was found.
+    image's +u axis with image-up positive (so 90 is up); None when no arrow was found. `up` is
+    where the arrows point in the belt frame, where the camera is calibrated.
     """
 
     position: ArrowPosition = ArrowPosition.NONE
@@ -168,6 +216,7 @@ class ArrowReading:
     confidence: float = 0.0
     direction_deg: float | None = None
     tip_uv: tuple[float, float] | None = None
+    up: BeltDirection = BeltDirection.NONE
 
     def __post_init__(self) -> None:
         if (self.position is ArrowPosition.NONE) != (self.direction is ArrowDirection.NONE):
@@ -179,6 +228,32 @@ class ArrowReading:
 
 
 NO_ARROW = ArrowReading()
+
+Point3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class BeltPlacement:
+    """Where one camera saw a parcel, in the belt frame (mm).
+
+    `centre_mm` is the centre of the parcel's seen surface, `low_mm` and `high_mm` the corners of
+    the axis-aligned box around it (with depth: the seen points; without: the outline on the belt
+    plane, so z is 0 to 0). `size_mm` is the parcel's length >= width (its top face) and height,
+    where the camera saw the whole top face with depth; None otherwise. `open_low` / `open_high`
+    say, per axis, that the parcel runs out of the image on that side of the box, so it may reach
+    further than the box does.
+    """
+
+    centre_mm: Point3
+    low_mm: Point3
+    high_mm: Point3
+    size_mm: Point3 | None = None
+    open_low: tuple[bool, bool, bool] = (False, False, False)
+    open_high: tuple[bool, bool, bool] = (False, False, False)
+
+    def __post_init__(self) -> None:
+        if any(lo > hi for lo, hi in zip(self.low_mm, self.high_mm)):
+            raise ValueError(f"placement low {self.low_mm} must not exceed high {self.high_mm}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,6 +275,8 @@ class ParcelObservation:
     angle_type: AngleType
     arrow: ArrowReading
     outline_uv: tuple[tuple[float, float], ...] = ()
+    belt: BeltPlacement | None = None
+    truncated: bool = False
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)
@@ -211,13 +288,19 @@ class ParcelObservation:
 
 @dataclass(frozen=True, slots=True)
 class FrameObservations:
-    """Everything one camera measured in one frame, with how long it took."""
+    """Everything one camera measured in one frame, with how long it took.
+
+    Where the camera is calibrated, `camera_mm` is its centre in the belt frame and `view_x_mm`
+    the stretch of the belt's centreline (x from, to) that it sees.
+    """
 
     view: View
     frame_index: int
     timestamp_s: float
     parcels: tuple[ParcelObservation, ...]
     process_ms: float = 0.0
+    camera_mm: Point3 | None = None
+    view_x_mm: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -255,3 +338,45 @@ class Decision:
     angle_type: AngleType
     timestamp_s: float
     write_time: str = field(default="")
+
+
+@dataclass(frozen=True, slots=True)
+class ParcelRecord:
+    """The one final answer for one parcel, given when it has left the cameras' views (parcels.csv).
+
+    `rotate_angle_deg` follows the convention of ParcelObservation.angle_deg; `angle_spread_deg`
+    is the spread of the readings it was fused from. `arrow_position`, `arrow_direction` and
+    `orientation_type` follow the thesis's rule (4.3.12.2) on the arrows each camera read over the
+    parcel's passage; `orientation_type` is UNKNOWN where the cameras could not tell, never a guess.
+    `up` is where the parcel's "this way up" side points; `upright` whether that is straight up
+    (None where `up` is unknown). `size_mm` is length >= width (the top face) and height, where
+    depth gave them. `unknown_reason` says, for each unknown value, why ("" when all are known).
+    """
+
+    parcel_id: int
+    first_seen_s: float
+    last_seen_s: float
+    sightings_top: int
+    sightings_side: int
+    rotate_angle_deg: float | None
+    angle_spread_deg: float | None
+    angle_type: AngleType
+    arrow_position: ArrowPosition
+    arrow_direction: ArrowDirection
+    orientation_type: OrientationType
+    up: UpDirection
+    upright: bool | None
+    size_mm: Point3 | None
+    confidence_top: float | None
+    confidence_side: float | None
+    arrow_confidence: float | None
+    unknown_reason: str = ""
+    ended: str = ""
+
+    def __post_init__(self) -> None:
+        if self.parcel_id < 1:
+            raise ValueError(f"parcel_id {self.parcel_id} must be >= 1")
+        if self.last_seen_s < self.first_seen_s:
+            raise ValueError(f"last seen {self.last_seen_s} is before first seen {self.first_seen_s}")
+        if self.rotate_angle_deg is not None and not 0.0 <= self.rotate_angle_deg < 180.0:
+            raise ValueError(f"rotate_angle_deg {self.rotate_angle_deg} is outside [0, 180)")

@@ -30,7 +30,7 @@ def tiny_scenario(tmp_path):
 def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenario, capsys):
     out = tmp_path / "e.json"
     report = tmp_path / "report"
-    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "12", "--workers", "1",
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "12", "--workers", "1", "--groups", "2",
                  "--json", str(out), "--report", str(report)]) == 0
     result = json.loads(out.read_text())
     assert set(result["per_method"]) == {"default", "thesis"}
@@ -51,6 +51,12 @@ def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenar
     assert d["detection"]["recall"] == 1.0 and d["detection"]["precision"] == 1.0
     assert d["angle"]["within_5deg"] == 1.0
     assert result["run"]["frames_per_scenario"] == 12 and result["run"]["buckets"] == ["parcels=1"]
+    assert d["association"]["accuracy"] == 1.0 and result["per_method"]["thesis"]["association"]["n"] > 0
+    # per parcel: two parcels passing one at a time, each one record, both cameras joined on it
+    p = result["per_parcel"]["default"]
+    assert p["parcels"] == 2 and p["missed"] == 0 and p["duplicated"] == 0 and p["spurious"] == 0
+    assert p["association_accuracy"] == 1.0 and p["id_switches"] == 0
+    assert set(p["per_bucket"]) == {"parcels=1"} and set(p["per_suite"]) == {"mine"}
     text = (report / "report.md").read_text()
     assert "parcels=1" in text and "Table 7.1" in text
     pngs = sorted(p.name for p in report.glob("*.png"))
@@ -70,6 +76,9 @@ def test_frames_are_sampled_by_belt_travel():
 def test_suites_hold_the_thesis_tables():
     lab = {load_scenario(p).bucket for p in suite_scenarios("lab")}
     field = {load_scenario(p).bucket for p in suite_scenarios("field")}
+    tracking = {load_scenario(p).bucket for p in suite_scenarios("tracking")}
+    assert {"in_view=1", "in_view=5", "in_view=10", "attached, in_view=10", "speed=2.5 m/s, in_view=10"} == tracking
+    assert all(load_scenario(p).belt.speed_mm_s >= 2000.0 for p in suite_scenarios("tracking"))
     assert {"parcels=1", "parcels=2", "parcels=3", "noise=clean", "noise=medium", "noise=hard", "colour=own",
             "colour=different", "distance=below_50cm", "distance=above_50cm", "size=small", "size=medium",
             "size=large", "light=bright", "light=normal"} == lab

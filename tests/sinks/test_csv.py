@@ -66,3 +66,24 @@ def test_an_unwritable_place_is_a_clear_error(tmp_path):
     (tmp_path / "dir.csv").mkdir()
     with pytest.raises(HistoryError, match="--history"):
         HistoryCsv(tmp_path / "dir.csv")
+
+
+def test_parcels_csv_has_one_documented_row_per_record_and_refuses_a_history(tmp_path):
+    from parcelorient.sinks.csv import PARCEL_COLUMNS, ParcelsCsv
+    from parcelorient.types import ParcelRecord, UpDirection
+
+    record = ParcelRecord(3, 1.0, 2.5, 40, 38, 81.04, 0.31, AngleType.ACUTE, ArrowPosition.SIDE, ArrowDirection.UP,
+                          OrientationType.Z_HORIZONTAL_UP, UpDirection.UP, True, (401.2, 299.6, 250.4), 0.91, 0.88, 0.7,
+                          "", "left the views")
+    out = ParcelsCsv(tmp_path / "p.csv")
+    out.write_record(record)
+    out.close()
+    header, row = rows(tmp_path / "p.csv")
+    assert tuple(header) == PARCEL_COLUMNS
+    got = dict(zip(header, row))
+    assert (got["parcel_id"], got["rotate_angle"], got["orientation_type"], got["up"], got["upright"]) == \
+        ("3", "81.0", "Z-Horizontal-Up", "up", "true")
+    assert (got["length_mm"], got["width_mm"], got["height_mm"]) == ("401", "300", "250")
+    HistoryCsv(tmp_path / "h.csv").close()
+    with pytest.raises(HistoryError, match="not a parcelorient parcels file"):
+        ParcelsCsv(tmp_path / "h.csv")

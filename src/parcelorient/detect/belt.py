@@ -250,10 +250,10 @@ class BeltDetector:
         area = int(np.count_nonzero(comp))
         if area * s.scale * s.scale < s.min_area_px:
             return None
-        face, face_height, centre, other = comp, None, None, None
+        face, face_height, centre, other, extent = comp, None, None, None, None
         if points is not None:
             pts = points[comp]
-            centre = tuple(float(c) for c in np.median(pts[:: max(1, len(pts) // 400)], axis=0))
+            centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)])
             face, horizontal, other = self._face(comp, points, frame.camera)
             if face is None:
                 return None
@@ -279,7 +279,7 @@ class BeltDetector:
         confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
         return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4),
                          face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset),
-                         other_faces_uv=others)
+                         other_faces_uv=others, extent_mm=extent)
 
     def _truncated(self, face: np.ndarray, offset: tuple[int, int]) -> bool:
         """Does the face reach the edge of the image or of the region of interest?"""
@@ -363,6 +363,14 @@ class BeltDetector:
         norm = np.linalg.norm(vec, axis=1, keepdims=True) + 1e-9
         area = float(np.count_nonzero(face)) * s * s
         return uv + vec / norm * (s / 2.0), area
+
+
+def seen_surface(points: np.ndarray) -> tuple[tuple[float, float, float],
+                                             tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """The centre (median) and the box (2nd to 98th percentile per axis: a stray depth pixel does
+    not stretch it) of a parcel's seen points (N x 3, belt frame)."""
+    low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (2.0, 50.0, 98.0), axis=0))
+    return mid, (low, high)
 
 
 def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) -> np.ndarray:

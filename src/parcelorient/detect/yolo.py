@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from parcelorient.detect.base import iou
+from parcelorient.detect.belt import seen_surface
 from parcelorient.types import Detection, Frame
 
 PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider", "tensorrt": "TensorrtExecutionProvider",
@@ -366,9 +367,8 @@ class YoloDetector:
         seen = depth > 0
         if np.count_nonzero(seen) < 10:
             return d
-        points = frame.camera.from_depth(uv[seen], depth[seen])
-        centre = tuple(float(c) for c in np.median(points, axis=0))
-        return replace(d, centre_mm=centre, face_height_mm=centre[2] if self.horizontal_face else None)
+        centre, extent = seen_surface(frame.camera.from_depth(uv[seen], depth[seen]))
+        return replace(d, centre_mm=centre, extent_mm=extent, face_height_mm=centre[2] if self.horizontal_face else None)
 
 
 def _outline_box(d: Detection) -> tuple[float, float, float, float]:

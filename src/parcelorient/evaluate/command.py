@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from rich.console import Console
@@ -12,6 +13,7 @@ from rich.table import Table
 
 from parcelorient.config import Config
 from parcelorient.evaluate import EvaluationError
+from parcelorient.evaluate.parcels import DEFAULT_GROUPS
 from parcelorient.evaluate.samples import summarise
 from parcelorient.evaluate.simrun import DEFAULT_FRAMES, STEP_MM, load, run_scenarios, suite_scenarios
 from parcelorient.evaluate.thesis import PUBLISHED, TABLE_7_1
@@ -31,6 +33,9 @@ def evaluate(args, config: Config) -> int:
     step_mm = STEP_MM if args.step_mm is None else args.step_mm
     if step_mm < 0:
         raise EvaluationError(f"--step-mm {step_mm:g} must be >= 0 (0: every frame)")
+    groups = DEFAULT_GROUPS if args.groups is None else args.groups
+    if groups < 0:
+        raise EvaluationError(f"--groups {groups} must be >= 0 (0: no per-parcel run)")
     if args.workers is not None and args.workers < 1:
         raise EvaluationError(f"--workers {args.workers} must be at least 1")
     # everything that could fail at the end is checked now, so that no result is lost to it
@@ -59,7 +64,17 @@ def evaluate(args, config: Config) -> int:
         result |= summarise(samples)
         result["run"] = {"suite": suite, "scenarios": [s.name for s in scenarios],
                          "buckets": sorted({s.bucket or s.name for s in scenarios}), "frames_per_scenario": frames,
-                         "step_mm": step_mm, "seed": args.seed, "methods": [m.value for m in methods]}
+                         "step_mm": step_mm, "seed": args.seed, "methods": [m.value for m in methods],
+                         "groups_per_scenario": groups}
+        if groups and Method.DEFAULT in methods:
+            from parcelorient.evaluate.parcels import run_passages, summarise_parcels
+
+            with Progress(TextColumn("per-parcel passages"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                          TimeRemainingColumn(), console=console, transient=True) as bar:
+                task = bar.add_task("frames", total=None)
+                passed = run_passages(scenarios, groups, replace(config, method=Method.DEFAULT), args.workers,
+                                      progress=lambda done, total: bar.update(task, completed=done, total=total))
+            result["per_parcel"] = {Method.DEFAULT.value: summarise_parcels(passed)}
     if args.dataset:
         from parcelorient.evaluate.dataset import evaluate_dataset
 
@@ -106,6 +121,7 @@ def print_summary(result: dict, console: Console) -> None:
                 ("angle within 5 deg", lambda f: f["stages"]["angle"], "angle"),
                 ("arrow position + direction", lambda f: f["stages"]["arrow"], "arrow"),
                 ("overall (mean of the three)", lambda f: f["overall"], "overall"),
+                ("top/side association", lambda f: f["association"]["accuracy"], None),
                 ("good (end to end)", lambda f: f["good"], None),
                 ("medium", lambda f: f["medium"], None), ("bad", lambda f: f["bad"], None)]
         for label, get, key in rows:
@@ -117,6 +133,19 @@ def print_summary(result: dict, console: Console) -> None:
             worst = sorted(f["per_bucket"].items(), key=lambda kv: kv[1]["good"] if kv[1]["good"] is not None else 2)[:3]
             console.print(f"{m}: weakest buckets by good share: " +
                           ", ".join(f"{b} {_pct(v['good'])}" for b, v in worst))
+    for m, f in result.get("per_parcel", {}).items():
+        table = Table(title=f"per parcel ({m}): {result['run']['groups_per_scenario']} passages per scenario, every frame")
+        for col in ("", "parcels", "missed", "duplicated", "id switches", "spurious", "top/side association",
+                    "record right", "unknown (expected)"):
+            table.add_column(col, justify="left" if not col else "right")
+        for name, g in [("all", f)] + sorted(f["per_suite"].items()):
+            table.add_row(name, str(g["parcels"]), str(g["missed"]), str(g["duplicated"]), str(g["id_switches"]),
+                          str(g["spurious"]), _pct(g["association_accuracy"]), _pct(g["record_accuracy"]),
+                          f"{_pct(g['unknown'])} ({_pct(g['unknown_expected'])})")
+        console.print(table)
+        worst = sorted(f["per_bucket"].items(), key=lambda kv: kv[1]["record_accuracy"] if kv[1]["record_accuracy"] is not None else 2)[:3]
+        console.print(f"{m}: weakest buckets by per-parcel record accuracy: " +
+                      ", ".join(f"{b} {_pct(v['record_accuracy'])}" for b, v in worst))
     for m, f in result.get("dataset", {}).get("per_method", {}).items():
         d, a, r = f["detection"], f["angle"], f["arrow"]
         console.print(f"dataset, {m}: detection precision {_pct(d['precision'])} recall {_pct(d['recall'])}; "

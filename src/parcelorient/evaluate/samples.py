@@ -7,7 +7,9 @@ the folder of a user's own scenario):
   ArrowSample      one matched detection in one camera: that camera's own arrow reading against
                    that camera's truth (position top/side/none, direction in its image);
   ParcelSample     one parcel in one pair of frames: the final decision (thesis 4.3.12.2) that the
-                   method made for it against the truth, with the angle from the top camera.
+                   method made for it against the truth, with the angle from the top camera;
+  AssociationSample one parcel both cameras detected in one pair of frames: were the top and
+                   side detections merged as one parcel?
 
 `figures(samples)` turns samples into the figures of the JSON schema (docs/EVALUATION.md).
 """
@@ -75,7 +77,17 @@ class ParcelSample:
                      self.predicted[1] is self.truth[1])
 
 
-Sample = DetectionSample | ArrowSample | ParcelSample
+@dataclass(frozen=True, slots=True)
+class AssociationSample:
+    """One parcel detected by both cameras in one pair of frames: were the two detections joined?"""
+
+    method: str
+    bucket: str
+    joined: bool
+    suite: str = ""
+
+
+Sample = DetectionSample | ArrowSample | ParcelSample | AssociationSample
 
 
 def _ratio(a: float, b: float) -> float | None:
@@ -145,6 +157,7 @@ def figures(samples: Iterable[Sample]) -> dict:
     det = [s for s in samples if isinstance(s, DetectionSample)]
     arrows = [s for s in samples if isinstance(s, ArrowSample)]
     parcels = [s for s in samples if isinstance(s, ParcelSample)]
+    joins = [s.joined for s in samples if isinstance(s, AssociationSample)]
     grades = [p.grade for p in parcels]
     out = {
         "detection": detection_figures([s for s in det if s.view is View.TOP]),
@@ -154,6 +167,7 @@ def figures(samples: Iterable[Sample]) -> dict:
         "arrow_per_camera": {v.value: arrow_figures([(a.truth, a.predicted) for a in arrows if a.view is v])
                              for v in View},
         "parcels": len(parcels),
+        "association": {"n": len(joins), "accuracy": _ratio(sum(joins), len(joins))},
     }
     for g in Grade:
         out[g.value] = _ratio(grades.count(g), len(grades))

@@ -14,8 +14,10 @@ Who is judged on what:
               false positive, as in the COCO protocol's ignore regions.
   final       every parcel whose top face lies entirely inside the top camera's image and is
               MIN_TOP_VISIBLE unoccluded: the decision of the box number its top detection got
-              (the thesis merge: box numbers of the two cameras are paired), against the truth
-              of both cameras for that parcel, merged by the same rule.
+              (box numbers of the two cameras are paired: the thesis numbers boxes by their
+              order in each frame, ours by the parcel the tracker places them on), against the
+              truth of both cameras for that parcel, merged by the same rule.
+  association every parcel both cameras detected: were its two detections given one number?
 """
 
 from __future__ import annotations
@@ -34,11 +36,12 @@ from parcelorient.config import Config
 from parcelorient.decide import decide_frame, orientation_type
 from parcelorient.evaluate import EvaluationError
 from parcelorient.evaluate.metrics import covered, match
-from parcelorient.evaluate.samples import ArrowSample, DetectionSample, ParcelSample, Sample
+from parcelorient.evaluate.samples import ArrowSample, AssociationSample, DetectionSample, ParcelSample, Sample
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import BUILTIN_DIR, Scenario, load_scenario
 from parcelorient.sim.truth import FrameTruth, ParcelViewTruth
+from parcelorient.track import Tracker
 from parcelorient.types import ArrowDirection, ArrowPosition, FrameObservations, Method, View
 
 MIN_VISIBLE = 0.5
@@ -46,15 +49,15 @@ MIN_TOP_VISIBLE = 0.9
 STEP_MM = 250.0
 DEFAULT_FRAMES = 200
 CHUNK_FRAMES = 20
-SUITES = ("lab", "field")
+SUITES = ("lab", "field", "tracking")
 
 
 def suite_scenarios(suite: str) -> list[Path]:
-    """The scenario files of a built-in suite (thesis Table 6.2 for "lab", 6.3 for "field"), without
-    the base they vary; "all" is both."""
+    """The scenario files of a built-in suite (thesis Table 6.2 for "lab", 6.3 for "field", parcels
+    close together at speed for "tracking"), without the base they vary; "all" is every suite."""
     names = SUITES if suite == "all" else (suite,)
     if any(n not in SUITES for n in names):
-        raise EvaluationError(f"--suite {suite!r} must be lab, field or all")
+        raise EvaluationError(f"--suite {suite!r} must be lab, field, tracking or all")
     return [p for n in names for p in sorted((BUILTIN_DIR / n).glob("*.toml")) if p.stem != "base"]
 
 
@@ -101,9 +104,18 @@ def run_job(job: Job, config: Config) -> list[Sample]:
         truths = {v: rendered[v][1] for v in View}
         for method, by_view in stages.items():
             obs = {v: by_view[v].process(rendered[v][0])[0] for v in View}
+            if method is Method.DEFAULT:  # ours joins the cameras by belt position; the thesis by box number
+                obs = associated(obs, config)
             out.extend(judge_frame(method.value, job.bucket, job.suite, obs, truths, config,
                                    sim.cameras[View.TOP].intrinsics))
     return out
+
+
+def associated(obs: dict[View, FrameObservations], config: Config) -> dict[View, FrameObservations]:
+    """Both cameras' observations of one moment numbered by parcel, as the pipeline's tracker
+    numbers them when it meets them first."""
+    tracker = Tracker(config.tracking)
+    return {v: tracker.update(obs[v])[0] for v in View}
 
 
 def _arrow(t: ParcelViewTruth | None) -> tuple[ArrowPosition, ArrowDirection]:
@@ -136,6 +148,11 @@ def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObser
             out.append(ArrowSample(method, bucket, view, _arrow(truth[ti]), (a.position, a.direction), suite))
         if view is View.TOP:
             top_match = {truth[ti].parcel_id: di for ti, di in m.pairs}
+        else:
+            for ti, di in m.pairs:
+                if truth[ti].parcel_id in top_match:
+                    top_number = obs[View.TOP].parcels[top_match[truth[ti].parcel_id]].box_number
+                    out.append(AssociationSample(method, bucket, top_number == parcels[di].box_number, suite))
     decisions = {d.box_number: d for d in decide_frame(obs[View.TOP], obs[View.SIDE], config.angle_types)}
     side_truth = truths[View.SIDE].by_id()
     for t in truths[View.TOP].parcels:

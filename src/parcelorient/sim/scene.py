@@ -182,7 +182,12 @@ class ParcelStream:
         size = tuple(float(d * j) for d, j in zip(dims, jitter))
         return Parcel(pid, size, size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked))
 
-    def _add_group(self) -> None:
+    def groups(self, n: int) -> list[list[Parcel]]:
+        """The first `n` groups of the stream, each placed as at t = 0 (for judging passages)."""
+        fresh = ParcelStream(self.scenario)
+        return [fresh._add_group() for _ in range(n)]
+
+    def _add_group(self) -> list[Parcel]:
         spec, rng = self.scenario.parcels, self._rng
         gap = SPACING_MM[spec.spacing]
         half_belt = self.scenario.belt.width_mm / 2 - 10.0
@@ -214,6 +219,7 @@ class ParcelStream:
         front = close_row(front)
         self._parcels.extend(placed)
         self._next_front_x = front - (2 * self._span + 200.0)
+        return placed
 
 
 def make_parcel(pid: int, size_class: str = "medium", family: str = "z-horizontal", flip: bool = False,

@@ -1,6 +1,7 @@
-"""The CSV history of thesis Table 4.3 / Figure 4.9: one row per box per merged pair of frames.
+"""The CSV files: the history of thesis Table 4.3 / Figure 4.9 (one row per parcel per merged pair
+of frames, box_number = the parcel's id) and parcels.csv (one row per parcel, when it has left).
 
-Exactly these columns, in this order. The file is created with its header when missing (or
+Exactly these columns, in this order. A file is created with its header when missing (or
 empty) and appended to otherwise; every row is flushed as it is written, so a crash or a power cut
 loses at most the row being written. A file whose header differs is refused, never overwritten.
 
@@ -19,15 +20,22 @@ import io
 import os
 from pathlib import Path
 
-from parcelorient.types import Decision
+from parcelorient.types import Decision, ParcelRecord
 
 COLUMNS = ("box_number", "rotate_angle", "arrow_position", "arrow_direction", "orientation_type",
            "box_detect_confidence_top_cam", "box_detect_confidence_side_cam", "total_boxes", "angle_type",
            "data_write_time")
 
 
+# parcels.csv: times are the source's clock (seconds); sizes mm; confidences 0-1; empty = unknown
+PARCEL_COLUMNS = ("parcel_id", "first_seen_s", "last_seen_s", "sightings_top", "sightings_side", "rotate_angle",
+                  "angle_spread", "angle_type", "arrow_position", "arrow_direction", "orientation_type", "up",
+                  "upright", "length_mm", "width_mm", "height_mm", "confidence_top", "confidence_side",
+                  "arrow_confidence", "unknown_reason", "ended", "data_write_time")
+
+
 class HistoryError(RuntimeError):
-    """The history file cannot be used; the message says what to do."""
+    """A CSV file cannot be used; the message says what to do."""
 
 
 def _pct(x: float | None) -> str:
@@ -41,8 +49,25 @@ def decision_row(d: Decision, now: dt.datetime | None = None) -> list[str]:
             _pct(d.confidence_top), _pct(d.confidence_side), str(d.total_boxes), d.angle_type.value, stamp]
 
 
+def _num(x: float | None, digits: int) -> str:
+    return "" if x is None else f"{x:.{digits}f}"
+
+
+def record_row(r: ParcelRecord, now: dt.datetime | None = None) -> list[str]:
+    size = r.size_mm or (None, None, None)
+    return [str(r.parcel_id), f"{r.first_seen_s:.3f}", f"{r.last_seen_s:.3f}", str(r.sightings_top),
+            str(r.sightings_side), _num(r.rotate_angle_deg, 1), _num(r.angle_spread_deg, 1), r.angle_type.value,
+            r.arrow_position.value, r.arrow_direction.value, r.orientation_type.value, r.up.value,
+            "" if r.upright is None else str(r.upright).lower(), *(_num(v, 0) for v in size),
+            _num(r.confidence_top, 3), _num(r.confidence_side, 3), _num(r.arrow_confidence, 3), r.unknown_reason,
+            r.ended, (now or dt.datetime.now()).isoformat(timespec="microseconds")]
+
+
 class HistoryCsv:
     """Appends decisions to the history file (see module docstring)."""
+
+    columns = COLUMNS
+    option = "--history"
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -54,10 +79,10 @@ class HistoryCsv:
                 self._check_header()
             self._file = open(self.path, "a", newline="", encoding="utf-8")
         except OSError as e:
-            raise HistoryError(f"cannot open history file {self.path}: {e.strerror or e}; choose another with --history") from None
+            raise HistoryError(f"cannot open {self.path}: {e.strerror or e}; choose another with {self.option}") from None
         self._writer = csv.writer(self._file)
         if fresh:
-            self._writer.writerow(COLUMNS)
+            self._writer.writerow(self.columns)
             self._flush()
 
     def _check_header(self) -> None:
@@ -66,9 +91,9 @@ class HistoryCsv:
             f.seek(-1, os.SEEK_END)
             last = f.read(1)
         header = next(csv.reader(io.StringIO(first)), [])
-        if tuple(header) != COLUMNS:
-            raise HistoryError(f"{self.path} is not a parcelorient history (its header is {','.join(header)[:80]!r}); "
-                               "move it away or choose another file with --history")
+        if tuple(header) != self.columns:
+            raise HistoryError(f"{self.path} is not a parcelorient {self.option[2:]} file (its header is "
+                               f"{','.join(header)[:80]!r}); move it away or choose another file with {self.option}")
         if last not in (b"\n", b"\r"):
             raise HistoryError(f"{self.path} ends in the middle of a row; repair or move it before appending")
 
@@ -89,3 +114,16 @@ class HistoryCsv:
         if not self._file.closed:
             self._flush()
             self._file.close()
+
+
+class ParcelsCsv(HistoryCsv):
+    """Appends parcel records to parcels.csv (see module docstring); fsync'd per record, since a
+    record is what a sorter acts on and there are few of them."""
+
+    columns = PARCEL_COLUMNS
+    option = "--parcels"
+
+    def write_record(self, record: ParcelRecord) -> None:
+        self._writer.writerow(record_row(record))
+        self.rows += 1
+        self._flush()

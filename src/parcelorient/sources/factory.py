@@ -14,10 +14,12 @@ from parcelorient.types import View
 
 
 def pose_of(config: Config, view: View) -> tuple[np.ndarray, np.ndarray] | None:
-    """(rotation, centre) of a camera from its configured eye and target, or None."""
+    """(rotation, centre) of a camera from its configured eye and rotation (or target), or None."""
     cam = config.cameras[view]
     if not cam.eye_mm:
         return None
+    if cam.rotation:
+        return np.asarray(cam.rotation, dtype=np.float64), np.asarray(cam.eye_mm, dtype=np.float64)
     model = CameraModel.look_at(Intrinsics(1280, 720, 900.0, 900.0, 640.0, 360.0), cam.eye_mm, cam.target_mm)
     return model.rotation, model.centre_mm
 

@@ -1,0 +1,156 @@
+"""One record per parcel: everything the cameras saw of it over its passage, fused.
+
+Only usable sightings count (the parcel whole in the image, not merged with a touching one).
+
+Angle (top camera): a robust circular mean of the readings, weighted by detection confidence, on
+the face's symmetry (180 degrees, or 90 when the top face is square to within 8%): the mean, then
+the mean again over the readings within 10 degrees of it. Its spread is their circular standard
+deviation. Unknown when the top camera never saw the whole top face, or when fewer than half the
+readings agree with the mean.
+
+Arrows, per camera: a mark is seen when it was read in at least a third of the camera's usable
+sightings (a mark on a side face comes into legible view for part of the passage only), and then
+its direction is the vote of those readings, which must agree at least 3 to 1; no mark, when the
+camera had at least `min_views` usable sightings and read one in fewer than a third; otherwise
+that camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side
+camera's, else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
+
+Up: where the chosen mark's arrows point in the belt frame (the vote of the readings behind it),
+told relative to the side camera. Size: the median of the top camera's measurements.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from parcelorient.decide import orientation_type
+from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.track import FinishedTrack, Sighting
+from parcelorient.types import (ArrowDirection, ArrowPosition, BeltDirection, OrientationType, ParcelRecord,
+                                UpDirection, View)
+
+SQUARE_RATIO = 1.08
+ANGLE_INLIER_DEG = 10.0
+MARK_SHARE = 1.0 / 3.0
+AGREEMENT = 0.75
+MIN_VIEWS = 2
+
+
+@dataclass(frozen=True, slots=True)
+class CameraArrow:
+    """What one camera's sightings say of the mark: `seen` (a direction), no mark, or cannot tell (`reason`)."""
+
+    direction: ArrowDirection | None  # NONE: no mark; None: cannot tell
+    up: BeltDirection
+    confidence: float | None
+    reason: str = ""
+
+
+def fuse(track: FinishedTrack, angle_types: AngleTypes) -> ParcelRecord:
+    """The parcel record of a finished track (see module docstring)."""
+    top = [s for s in track.sightings if s.view is View.TOP]
+    side = [s for s in track.sightings if s.view is View.SIDE]
+    usable_top = [s for s in top if s.usable]
+    size = _size(usable_top)
+    symmetry = 90.0 if size is not None and size[0] / max(size[1], 1e-6) < SQUARE_RATIO else 180.0
+    angle, spread, angle_reason = fuse_angle(usable_top, symmetry)
+    arrows = {View.TOP: camera_arrow(usable_top, View.TOP), View.SIDE: camera_arrow([s for s in side if s.usable], View.SIDE)}
+    kind, position, direction, chosen, arrow_reason = decide_orientation(arrows)
+    side_y = track.cameras_mm.get(View.SIDE, (0.0, -1.0, 0.0))[1]
+    up = UpDirection.UNKNOWN if chosen is None else UpDirection.of(arrows[chosen].up, side_y)
+    up_reason = ""
+    if up is UpDirection.UNKNOWN and not arrow_reason:
+        up_reason = "up: no mark seen" if kind is OrientationType.NONE else "up: the mark's direction on the belt was not measured"
+    reasons = [r for r in (angle_reason, arrow_reason, up_reason) if r]
+    if size is None:
+        reasons.append("size: the top camera never saw the whole top face with depth")
+    return ParcelRecord(
+        parcel_id=track.parcel_id, first_seen_s=track.first_seen_s, last_seen_s=track.last_seen_s,
+        sightings_top=len(top), sightings_side=len(side), rotate_angle_deg=angle, angle_spread_deg=spread,
+        angle_type=angle_types.classify(angle), arrow_position=position, arrow_direction=direction,
+        orientation_type=kind, up=up, upright=None if up is UpDirection.UNKNOWN else up is UpDirection.UP,
+        size_mm=size, confidence_top=_mean_confidence(top), confidence_side=_mean_confidence(side),
+        arrow_confidence=None if chosen is None else arrows[chosen].confidence,
+        unknown_reason="; ".join(reasons), ended=track.reason,
+    )
+
+
+def fuse_angle(sightings: list[Sighting], symmetry_deg: float) -> tuple[float | None, float | None, str]:
+    """(angle in [0, 180), spread, reason when unknown) from the top camera's usable sightings."""
+    readings = [(s.observation.angle_deg, s.observation.confidence) for s in sightings if s.observation.angle_deg is not None]
+    if not readings:
+        return None, None, "angle: the top camera never saw the whole top face"
+    k = 360.0 / symmetry_deg
+    angles = np.radians(np.array([a for a, _ in readings]) * k)
+    weights = np.array([max(c, 1e-3) for _, c in readings])
+    mean = _circular_mean(angles, weights)
+    off = np.abs(np.angle(np.exp(1j * (angles - mean)))) / k
+    inliers = off <= math.radians(ANGLE_INLIER_DEG)
+    if inliers.sum() * 2 < len(readings):
+        return None, None, f"angle: the top camera's {len(readings)} readings disagree"
+    mean = _circular_mean(angles[inliers], weights[inliers])
+    r = abs(np.average(np.exp(1j * angles[inliers]), weights=weights[inliers]))
+    spread = math.degrees(math.sqrt(max(0.0, -2.0 * math.log(max(r, 1e-12))))) / k
+    angle = (math.degrees(mean) / k) % symmetry_deg % 180.0
+    return round(angle, 2) % 180.0, round(spread, 2), ""
+
+
+def _circular_mean(angles: np.ndarray, weights: np.ndarray) -> float:
+    return float(np.angle(np.sum(weights * np.exp(1j * angles))))
+
+
+def camera_arrow(sightings: list[Sighting], view: View) -> CameraArrow:
+    """What one camera's usable sightings say of the mark (see module docstring)."""
+    return arrow_vote([(s.observation.arrow.direction, s.observation.arrow.up) for s in sightings], view)
+
+
+def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View) -> CameraArrow:
+    """The rule of the module docstring on one camera's readings (direction in its image, and in
+    the belt frame), one per usable sighting; NONE directions are sightings without a mark."""
+    n = len(readings)
+    found = [(d, up) for d, up in readings if d is not ArrowDirection.NONE]
+    if n < MIN_VIEWS:
+        return CameraArrow(None, BeltDirection.NONE, None,
+                           f"the {view.value} camera saw the parcel whole {n} time{'s' * (n != 1)}")
+    if len(found) < MARK_SHARE * n:
+        return CameraArrow(ArrowDirection.NONE, BeltDirection.NONE, round(1.0 - len(found) / n, 3))
+    votes = Counter(d for d, _ in found)
+    direction, count = votes.most_common(1)[0]
+    if count < AGREEMENT * len(found):
+        told = ", ".join(f"{c} {d.value}" for d, c in votes.most_common())
+        return CameraArrow(None, BeltDirection.NONE, None, f"the {view.value} camera's arrow readings disagree ({told})")
+    ups = Counter(up for d, up in found if d is direction and up is not BeltDirection.NONE)
+    up = ups.most_common(1)[0][0] if ups else BeltDirection.NONE
+    return CameraArrow(direction, up, round(count / n, 3))
+
+
+def decide_orientation(arrows: dict[View, CameraArrow]) -> tuple[OrientationType, ArrowPosition, ArrowDirection, View | None, str]:
+    """The thesis's rule on both cameras' fused arrows: (type, position, direction, deciding camera, reason)."""
+    top, side = arrows[View.TOP], arrows[View.SIDE]
+    if top.direction is None:
+        return OrientationType.UNKNOWN, ArrowPosition.NONE, ArrowDirection.NONE, None, "arrow: " + top.reason
+    if top.direction is not ArrowDirection.NONE:
+        kind, position, direction = orientation_type((ArrowPosition.TOP, top.direction), (ArrowPosition.NONE, ArrowDirection.NONE))
+        return kind, position, direction, View.TOP, ""
+    if side.direction is None:
+        return OrientationType.UNKNOWN, ArrowPosition.NONE, ArrowDirection.NONE, None, "arrow: " + side.reason
+    if side.direction is ArrowDirection.NONE:
+        return OrientationType.NONE, ArrowPosition.NONE, ArrowDirection.NONE, None, ""
+    kind, position, direction = orientation_type((ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, side.direction))
+    return kind, position, direction, View.SIDE, ""
+
+
+def _size(sightings: list[Sighting]) -> tuple[float, float, float] | None:
+    sizes = [s.observation.belt.size_mm for s in sightings if s.observation.belt and s.observation.belt.size_mm]
+    if not sizes:
+        return None
+    return tuple(round(float(statistics.median(v)), 1) for v in zip(*sizes))  # type: ignore[return-value]
+
+
+def _mean_confidence(sightings: list[Sighting]) -> float | None:
+    return None if not sightings else round(statistics.fmean(s.observation.confidence for s in sightings), 4)

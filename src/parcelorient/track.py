@@ -1,0 +1,314 @@
+"""One identity per parcel: tracking in belt coordinates across frames and both cameras.
+
+The thesis numbered boxes by their order in each frame and merged the cameras by that number
+(thesis 4.3.12.2); with two parcels in view, or a parcel seen by one camera before the other,
+the numbers stop naming the same parcel. Here every observation is placed in the belt frame
+(parcelorient.placement) and a track is a parcel's box in the belt frame, moving downstream with
+the belt. Both cameras' observations update the same tracks, so the top and side views of a
+parcel are joined by where and when they were seen, not by list position.
+
+Matching (`Tracker.update`, one camera's frame at a time, in time order):
+    predict  every track's box to the frame's time: x moves by belt speed x elapsed time (the
+             configured speed, or the one estimated from the tracks; before there is one, every
+             speed from 0 to `max_speed_mm_s` is tried);
+    cost     per axis, how far one box sticks out of the other (the smaller of "observation in
+             track" and "track in observation", less `tolerance_mm`): a camera sees all or part
+             of a parcel (the side camera its near face, an entering parcel its front), never
+             another parcel; plus a tenth of the distance of the centres along the belt;
+    assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`.
+An observation that holds two or more tracks is two touching parcels seen as one: it joins the
+nearest track but is not used to measure it. An unassigned observation that lies within a track
+matched in the same frame is a piece of that parcel and is dropped. Any other unassigned
+observation starts a track.
+
+A track ends when its box has left every camera's view downstream, or when no camera has seen
+it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at least
+`min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
+not a parcel). Observations without a placement
+(an uncalibrated camera) are not tracked and keep the thesis's per-frame number.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from parcelorient.types import BeltPlacement, FrameObservations, ParcelObservation, Point3, View
+
+UNKNOWN_SPEED_STEPS = 9  # speeds tried between 0 and max_speed_mm_s while none is known
+MIN_SPEED_SAMPLES = 5
+
+
+@dataclass(frozen=True, slots=True)
+class TrackSettings:
+    """belt_speed_mm_s: the belt's speed, or 0 to estimate it from the tracks.
+    max_speed_mm_s: the fastest the belt can run (bounds the search while no speed is known).
+    tolerance_mm: how far a box may stick out of another's and still count as inside it.
+    gate_mm: the largest matching cost accepted. lost_after_s: a track nobody saw this long ends.
+    min_observations: the fewest sightings for a track to be a parcel."""
+
+    belt_speed_mm_s: float = 0.0
+    max_speed_mm_s: float = 2500.0
+    tolerance_mm: float = 30.0
+    gate_mm: float = 60.0
+    lost_after_s: float = 0.5
+    min_observations: int = 3
+
+    def __post_init__(self) -> None:
+        if self.belt_speed_mm_s < 0 or self.max_speed_mm_s <= 0:
+            raise ValueError("belt speed must be >= 0 and the largest belt speed > 0")
+        if self.tolerance_mm < 0 or self.gate_mm <= 0 or self.lost_after_s <= 0 or self.min_observations < 1:
+            raise ValueError("tolerance_mm >= 0, gate_mm > 0, lost_after_s > 0 and min_observations >= 1 are needed")
+
+
+@dataclass(frozen=True, slots=True)
+class Sighting:
+    """One observation of a tracked parcel. `usable`: it shows that parcel alone and whole enough
+    to measure (not cut by the image edge, not merged with a touching parcel)."""
+
+    view: View
+    frame_index: int
+    timestamp_s: float
+    observation: ParcelObservation
+    usable: bool
+
+
+@dataclass(frozen=True, slots=True)
+class FinishedTrack:
+    """A parcel that has left the views, with everything the cameras saw of it.
+    `cameras_mm`: each camera's centre in the belt frame (where the fusion needs to know which way
+    the side camera looks)."""
+
+    parcel_id: int
+    sightings: tuple[Sighting, ...]
+    cameras_mm: dict[View, Point3]
+    reason: str  # "left the views" or "lost"
+
+    @property
+    def first_seen_s(self) -> float:
+        return min(s.timestamp_s for s in self.sightings)
+
+    @property
+    def last_seen_s(self) -> float:
+        return max(s.timestamp_s for s in self.sightings)
+
+
+@dataclass(slots=True)
+class _Track:
+    id: int
+    low: np.ndarray  # box in the belt frame at time t_s
+    high: np.ndarray
+    open_low: np.ndarray  # per axis: the box may not reach the parcel's end on that side yet
+    open_high: np.ndarray
+    t_s: float
+    last_seen_s: float
+    sightings: list[Sighting] = field(default_factory=list)
+    last_centre: dict[View, tuple[float, float]] = field(default_factory=dict)  # (t, x) of the last whole sighting
+
+    def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
+        step = np.array([dx, 0.0, 0.0])
+        return self.low + step, self.high + step
+
+
+def _out(a_low: np.ndarray, a_high: np.ndarray, b_low: np.ndarray, b_high: np.ndarray, b_open_low: np.ndarray,
+         b_open_high: np.ndarray, tol: float) -> np.ndarray:
+    """Per axis, how far box a sticks out of box b beyond `tol` (0 where it lies inside, or
+    where b is open on that side: the parcel may reach further than b shows)."""
+    return (np.where(b_open_low, 0.0, np.maximum(0.0, b_low - tol - a_low))
+            + np.where(b_open_high, 0.0, np.maximum(0.0, a_high - b_high - tol)))
+
+
+def _box(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(low, high, open low, open high) of a placement as arrays."""
+    return (np.asarray(p.low_mm, dtype=np.float64), np.asarray(p.high_mm, dtype=np.float64),
+            np.asarray(p.open_low, dtype=bool), np.asarray(p.open_high, dtype=bool))
+
+
+class Tracker:
+    """See the module docstring. One Tracker per line: it sees both cameras' frames."""
+
+    def __init__(self, settings: TrackSettings | None = None) -> None:
+        self.settings = settings or TrackSettings()
+        self._tracks: list[_Track] = []
+        self._next_id = 1
+        self._speeds: deque[float] = deque(maxlen=60)
+        self._exit_x: dict[View, float] = {}
+        self._cameras: dict[View, Point3] = {}
+        self._now_s: float | None = None
+        self.merged = 0  # observations that held two touching parcels
+        self.pieces = 0  # observations dropped as a piece of a parcel already matched
+        self.flickers = 0  # tracks too short to be a parcel
+
+    @property
+    def estimated_speed_mm_s(self) -> float | None:
+        """The belt speed the tracks show (median of recent frame-to-frame moves), once there are enough."""
+        if len(self._speeds) < MIN_SPEED_SAMPLES:
+            return None
+        return float(statistics.median(self._speeds))
+
+    @property
+    def active(self) -> int:
+        return len(self._tracks)
+
+    def _speed(self) -> float | None:
+        return self.settings.belt_speed_mm_s or self.estimated_speed_mm_s
+
+    def update(self, frame: FrameObservations) -> tuple[FrameObservations, list[FinishedTrack]]:
+        """The frame with each placed observation numbered by its parcel id, and the tracks that ended."""
+        if frame.camera_mm is not None:
+            self._cameras[frame.view] = frame.camera_mm
+        if frame.view_x_mm is not None:
+            self._exit_x[frame.view] = frame.view_x_mm[1]
+        t = frame.timestamp_s
+        self._now_s = t if self._now_s is None else max(self._now_s, t)
+        placed = [i for i, p in enumerate(frame.parcels) if p.belt is not None]
+        numbered = list(frame.parcels)
+        if placed:
+            for i, track, usable, merged in self._assign(frame, placed):
+                if track is None:
+                    numbered[i] = None
+                    continue
+                obs = frame.parcels[i]
+                numbered[i] = replace(obs, box_number=track.id)
+                self._absorb(track, frame, obs, usable, merged)
+        out = replace(frame, parcels=tuple(p for p in numbered if p is not None))
+        return out, self._finished()
+
+    def finish(self) -> list[FinishedTrack]:
+        """Every track still open (the end of the run), handed out as if it had left the views."""
+        done = [self._hand_out(tr, "end of run") for tr in self._tracks]
+        self._tracks = []
+        return [d for d in done if d is not None]
+
+    # -- matching ---------------------------------------------------------------------------------
+    def _assign(self, frame: FrameObservations, placed: list[int]) -> list[tuple[int, _Track | None, bool, bool]]:
+        """(observation index, its track or None to drop it, usable, merged) for every placed observation."""
+        s = self.settings
+        tracks = self._tracks
+        obs = [frame.parcels[i] for i in placed]
+        boxes = [_box(o.belt) for o in obs]
+        o_low, o_high, o_open_low, o_open_high = (np.array([b[n] for b in boxes])[:, None, None, :] for n in range(4))
+        if tracks:
+            shifts = self._shifts(np.array([frame.timestamp_s - tr.t_s for tr in tracks]))  # (K, S)
+            step = np.zeros(shifts.shape + (3,))
+            step[..., 0] = shifts
+            t_low = np.array([tr.low for tr in tracks])[:, None, :] + step  # (K, S, 3)
+            t_high = np.array([tr.high for tr in tracks])[:, None, :] + step
+            t_open_low = np.array([tr.open_low for tr in tracks])[:, None, :]
+            t_open_high = np.array([tr.open_high for tr in tracks])[:, None, :]
+            a = _out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)  # (J, K, S, 3): obs out of track
+            b = _out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)  # track out of observation
+            centre = np.abs(o_low[..., 0] + o_high[..., 0] - t_low[..., 0] - t_high[..., 0]) / 2
+            total = np.minimum(a, b).sum(axis=-1) + 0.1 * centre  # (J, K, S)
+            best = np.argmin(total, axis=2)[..., None]
+            cost = np.take_along_axis(total, best, axis=2)[..., 0]
+            a = np.take_along_axis(a, best[..., None], axis=2)[:, :, 0, :2]  # (J, K, 2), at the best shift
+            b = np.take_along_axis(b, best[..., None], axis=2)[:, :, 0, :2]
+            nested = (np.minimum(a, b) == 0).all(axis=-1)
+            holds = nested & (b == 0).any(axis=-1)  # the track lies within the observation along the belt or across it
+            within = (a == 0).all(axis=-1)  # the observation lies within the track
+        else:
+            cost = np.full((len(obs), 0), np.inf)
+            holds = within = np.zeros((len(obs), 0), bool)
+        gated = cost <= s.gate_mm
+        merged = {j for j in range(len(obs)) if np.count_nonzero(holds[j] & gated[j]) >= 2}
+        pairs: dict[int, int] = {}
+        if tracks:
+            free = np.where(gated, cost, 1e9)
+            free[sorted(merged)] = 1e9
+            rows, cols = linear_sum_assignment(free)
+            pairs = {int(j): int(k) for j, k in zip(rows, cols) if free[j, k] < 1e9}
+        out: list[tuple[int, _Track | None, bool, bool]] = []
+        matched = set(pairs.values())
+        for j, i in enumerate(placed):
+            if j in pairs:
+                out.append((i, tracks[pairs[j]], not obs[j].truncated, False))
+            elif j in merged:  # two touching parcels seen as one: filed under the nearest, not measured
+                self.merged += 1
+                free_tracks = [k for k in np.argsort(cost[j]) if holds[j, k] and gated[j, k] and k not in matched]
+                if free_tracks:
+                    matched.add(int(free_tracks[0]))
+                out.append((i, tracks[int(free_tracks[0])] if free_tracks else None, False, True))
+            elif any(within[j, k] and gated[j, k] for k in matched):
+                self.pieces += 1
+                out.append((i, None, False, False))
+            else:
+                out.append((i, self._new_track(frame.timestamp_s, boxes[j]), not obs[j].truncated, False))
+        return out
+
+    def _shifts(self, dt: np.ndarray) -> np.ndarray:
+        """(K, S): the moves along the belt tried for each track, `dt` (K,) seconds on."""
+        speed = self._speed()
+        if speed is not None:
+            return (speed * dt)[:, None]
+        return dt[:, None] * np.linspace(0.0, self.settings.max_speed_mm_s, UNKNOWN_SPEED_STEPS)[None, :]
+
+    def _new_track(self, t: float, box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> _Track:
+        track = _Track(self._next_id, box[0].copy(), box[1].copy(), box[2].copy(), box[3].copy(), t, t)
+        self._next_id += 1
+        self._tracks.append(track)
+        return track
+
+    def _absorb(self, track: _Track, frame: FrameObservations, obs: ParcelObservation, usable: bool,
+                merged: bool) -> None:
+        """Move the track to the frame's time and fold the observation into its box (a merged
+        observation, of two parcels, only moves it)."""
+        t = frame.timestamp_s
+        if track.sightings:
+            speed = self._speed()
+            dx = speed * (t - track.t_s) if speed is not None else self._fitted_shift(track, obs)
+            track.low, track.high = track.shifted(dx)
+            track.t_s = t
+        o_low, o_high, o_open_low, o_open_high = _box(obs.belt)
+        if usable and obs.belt.size_mm is not None:  # the whole top face: it says where the parcel is
+            track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
+            track.open_low[:2] = track.open_high[:2] = False
+            track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
+        elif usable:
+            track.low, track.high = np.minimum(track.low, o_low), np.maximum(track.high, o_high)
+        elif obs.truncated and not merged:  # a cut view: it shows part of the parcel, which may reach further
+            track.low, track.high = np.minimum(track.low, o_low), np.maximum(track.high, o_high)
+            track.open_low |= o_open_low
+            track.open_high |= o_open_high
+        track.last_seen_s = max(track.last_seen_s, t)
+        track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable))
+        if usable:
+            x = obs.belt.centre_mm[0]
+            last = track.last_centre.get(frame.view)
+            if last is not None and t - last[0] > 1e-6:
+                self._speeds.append((x - last[1]) / (t - last[0]))
+            track.last_centre[frame.view] = (t, x)
+
+    def _fitted_shift(self, track: _Track, obs: ParcelObservation) -> float:
+        """Without a known speed: the move that best lays the track's box over the observation."""
+        centre_t = (track.low[0] + track.high[0]) / 2
+        centre_o = (obs.belt.low_mm[0] + obs.belt.high_mm[0]) / 2
+        return float(np.clip(centre_o - centre_t, 0.0, None))
+
+    # -- ending -----------------------------------------------------------------------------------
+    def _finished(self) -> list[FinishedTrack]:
+        if self._now_s is None:
+            return []
+        exit_x = max(self._exit_x.values()) if self._exit_x else None
+        speed = self._speed() or 0.0
+        done, keep = [], []
+        for tr in self._tracks:
+            low_x = tr.low[0] + speed * (self._now_s - tr.t_s)
+            if exit_x is not None and low_x > exit_x + self.settings.tolerance_mm:
+                done.append((tr, "left the views"))
+            elif self._now_s - tr.last_seen_s > self.settings.lost_after_s:
+                done.append((tr, "lost"))
+            else:
+                keep.append(tr)
+        self._tracks = keep
+        return [f for f in (self._hand_out(tr, why) for tr, why in done) if f is not None]
+
+    def _hand_out(self, track: _Track, reason: str) -> FinishedTrack | None:
+        if len(track.sightings) < self.settings.min_observations or not any(s.usable for s in track.sightings):
+            self.flickers += 1
+            return None
+        return FinishedTrack(track.id, tuple(track.sightings), dict(self._cameras), reason)

@@ -1,0 +1,119 @@
+"""Per-parcel records: the fusion rules on hand-made sightings, and a whole passage on the simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from parcelorient.config import Config
+from parcelorient.evaluate.parcels import lying_size_mm
+from parcelorient.fuse import fuse, fuse_angle
+from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.observe import CameraStage
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import load_scenario
+from parcelorient.sim.scene import make_parcel
+from parcelorient.sim.truth import true_orientation
+from parcelorient.track import FinishedTrack, Sighting, Tracker
+from parcelorient.types import (NO_ARROW, AngleType, ArrowDirection, ArrowPosition, ArrowReading, BeltDirection,
+                                BeltPlacement, OrientationType, ParcelObservation, UpDirection, View)
+
+PLACE = BeltPlacement((0.0, 0.0, 250.0), (-200.0, -150.0, 245.0), (200.0, 150.0, 255.0), (400.0, 300.0, 250.0))
+
+
+def sighting(view: View, i: int, *, angle=30.0, arrow=NO_ARROW, usable=True) -> Sighting:
+    o = ParcelObservation(1, (0, 0, 10, 10), 0.9, angle if view is View.TOP else None, AngleType.NONE, arrow,
+                          belt=PLACE, truncated=not usable)
+    return Sighting(view, i, i / 30.0, o, usable)
+
+
+def arrow(view: View, direction: ArrowDirection, up: BeltDirection) -> ArrowReading:
+    return ArrowReading(ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE, direction, 0.8, 90.0, (5.0, 5.0), up)
+
+
+def track(sightings, side_y=-1300.0) -> FinishedTrack:
+    return FinishedTrack(7, tuple(sightings), {View.SIDE: (0.0, side_y, 450.0)}, "left the views")
+
+
+def test_angles_fuse_on_the_face_symmetry_and_outliers_are_left_out():
+    readings = [179.0, 1.0, 0.5, 179.5, 60.0]  # around 0 = 180; one stray reading
+    angle, spread, reason = fuse_angle([sighting(View.TOP, i, angle=a) for i, a in enumerate(readings)], 180.0)
+    assert reason == "" and min(angle, 180.0 - angle) < 0.5 and spread < 1.0
+
+
+def test_a_mark_on_top_makes_a_vertical_record_whose_up_side_points_along_the_belt():
+    s = [sighting(View.TOP, i, arrow=arrow(View.TOP, ArrowDirection.LEFT, BeltDirection.UPSTREAM)) for i in range(6)]
+    s += [sighting(View.SIDE, i) for i in range(6)]
+    r = fuse(track(s), AngleTypes())
+    assert r.orientation_type is OrientationType.VERTICAL_LEFT and r.arrow_position is ArrowPosition.TOP
+    assert r.up is UpDirection.UPSTREAM and r.upright is False
+    assert r.size_mm == (400.0, 300.0, 250.0) and r.unknown_reason == ""
+
+
+@pytest.mark.parametrize("side_y, belt, expected", [(-1300.0, BeltDirection.RIGHT, UpDirection.TOWARD_SIDE_CAMERA),
+                                                     (1300.0, BeltDirection.RIGHT, UpDirection.AWAY_FROM_SIDE_CAMERA),
+                                                     (-1300.0, BeltDirection.LEFT, UpDirection.AWAY_FROM_SIDE_CAMERA)])
+def test_across_the_belt_is_told_relative_to_the_side_camera(side_y, belt, expected):
+    s = [sighting(View.TOP, i, arrow=arrow(View.TOP, ArrowDirection.DOWN, belt)) for i in range(4)]
+    assert fuse(track(s, side_y), AngleTypes()).up is expected
+
+
+def test_a_side_mark_read_in_part_of_the_passage_is_seen():
+    """Marks on side faces come into legible view for part of the passage: 3 of 8 is enough."""
+    s = [sighting(View.TOP, i) for i in range(8)]
+    s += [sighting(View.SIDE, i, arrow=arrow(View.SIDE, ArrowDirection.UP, BeltDirection.UP) if i < 3 else NO_ARROW)
+          for i in range(8)]
+    r = fuse(track(s), AngleTypes())
+    assert r.orientation_type is OrientationType.Z_HORIZONTAL_UP and r.upright is True
+
+
+def test_no_mark_seen_by_cameras_that_saw_the_parcel_well_is_none_not_unknown():
+    s = [sighting(v, i) for v in View for i in range(8)]
+    r = fuse(track(s), AngleTypes())
+    assert r.orientation_type is OrientationType.NONE and r.up is UpDirection.UNKNOWN and r.upright is None
+    assert r.unknown_reason == "up: no mark seen"
+
+
+@pytest.mark.parametrize("sightings, reason", [
+    ([sighting(View.TOP, i, usable=False) for i in range(8)], "the top camera saw the parcel whole 0 times"),
+    ([sighting(View.TOP, i, arrow=arrow(View.TOP, d, BeltDirection.UPSTREAM))
+      for i, d in enumerate([ArrowDirection.LEFT, ArrowDirection.RIGHT] * 3)], "arrow readings disagree"),
+    ([sighting(View.TOP, i) for i in range(8)] + [sighting(View.SIDE, 0)], "the side camera saw the parcel whole 1 time"),
+])
+def test_not_enough_evidence_gives_unknown_with_the_reason(sightings, reason):
+    r = fuse(track(sightings), AngleTypes())
+    assert r.orientation_type is OrientationType.UNKNOWN and r.up is UpDirection.UNKNOWN
+    assert reason in r.unknown_reason
+
+
+def test_an_angle_never_measured_on_the_whole_face_is_unknown():
+    r = fuse(track([sighting(View.TOP, i, usable=False) for i in range(5)]), AngleTypes())
+    assert r.rotate_angle_deg is None and "angle: the top camera never saw the whole top face" in r.unknown_reason
+
+
+@pytest.mark.parametrize("family, flip, yaw", [("vertical", False, 25.0), ("z-horizontal", True, 160.0),
+                                               ("horizontal", False, 10.0)])
+def test_a_parcel_crossing_both_views_gives_one_record_that_matches_the_truth(family, flip, yaw):
+    scenario = load_scenario("default")
+    parcel = make_parcel(1, "small", family, flip, yaw, x0_mm=-1200.0, y_mm=40.0)
+    sim = ConveyorSim(scenario, [parcel])
+    config = Config()
+    stages = {v: CameraStage.from_config(config, config.cameras[v]) for v in View}
+    tracker = Tracker(config.tracking)
+    finished, truths = [], {v: [] for v in View}
+    for i in range(0, 75):
+        for v in View:
+            frame, truth = sim.render(v, i)
+            truths[v] += [t for t in truth.parcels if t.visible_fraction > 0.9]
+            finished += tracker.update(stages[v].process(frame)[0])[1]
+    finished += tracker.finish()
+    assert len(finished) == 1
+    record = fuse(finished[0], config.angle_types)
+    top = next((t for t in truths[View.TOP] if t.arrow_position is not ArrowPosition.NONE), truths[View.TOP][0])
+    side = next((t for t in truths[View.SIDE] if t.arrow_position is not ArrowPosition.NONE), truths[View.SIDE][0])
+    assert record.orientation_type is true_orientation(top, side)
+    error = abs((record.rotate_angle_deg - top.rotate_angle_deg + 90.0) % 180.0 - 90.0)
+    assert error <= 2.0
+    up = BeltDirection.from_vector(parcel.up_axis_belt)
+    assert record.up is UpDirection.of(up, float(sim.cameras[View.SIDE].centre_mm[1]))
+    assert np.allclose(record.size_mm, lying_size_mm(top), atol=12.0)

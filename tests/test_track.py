@@ -1,0 +1,160 @@
+"""The tracker on hand-laid observations: known parcels moving on a known belt."""
+
+from __future__ import annotations
+
+import pytest
+
+from parcelorient.track import Tracker, TrackSettings
+from parcelorient.types import (NO_ARROW, AngleType, BeltPlacement, FrameObservations, ParcelObservation, View)
+
+FPS = 30.0
+TOP_SPAN = (-800.0, 800.0)
+
+
+def obs(low, high, *, angle=30.0, truncated=False, size=True, open_low=(False,) * 3, open_high=(False,) * 3):
+    centre = tuple((a + b) / 2 for a, b in zip(low, high))
+    size_mm = (high[0] - low[0], high[1] - low[1], high[2]) if size and not truncated else None
+    return ParcelObservation(box_number=1, box_xyxy=(0, 0, 10, 10), confidence=0.9, angle_deg=angle,
+                             angle_type=AngleType.NONE, arrow=NO_ARROW,
+                             belt=BeltPlacement(centre, tuple(low), tuple(high), size_mm, open_low, open_high),
+                             truncated=truncated)
+
+
+def top_box(x: float, y: float = 0.0, length: float = 400.0, width: float = 300.0, height: float = 250.0):
+    """A parcel's top face as the top camera sees it, centre (x, y)."""
+    return (x - length / 2, y - width / 2, height - 5), (x + length / 2, y + width / 2, height + 5)
+
+
+def side_box(x: float, y: float = 0.0, length: float = 400.0, width: float = 300.0, height: float = 250.0):
+    """Its near face as a side camera at -y sees it."""
+    return (x - length / 2, y - width / 2 - 10, 15.0), (x + length / 2, y - width / 2 + 10, height)
+
+
+def frame(view: View, i: int, parcels, t_offset: float = 0.0, span=TOP_SPAN, camera=(0.0, 0.0, 1200.0)):
+    return FrameObservations(view, i, i / FPS + t_offset, tuple(parcels), camera_mm=camera, view_x_mm=span)
+
+
+def ids(f: FrameObservations) -> list[int]:
+    return [p.box_number for p in f.parcels]
+
+
+def run(tracker: Tracker, frames):
+    out, done = [], []
+    for f in frames:
+        numbered, finished = tracker.update(f)
+        out.append(numbered)
+        done += finished
+    return out, done + tracker.finish()
+
+
+def test_one_parcel_keeps_its_id_through_missed_frames_and_is_handed_out_once():
+    speed = 1000.0
+    frames = [frame(View.TOP, i, [] if 10 <= i < 14 else [obs(*top_box(-700 + speed * i / FPS))]) for i in range(45)]
+    numbered, done = run(Tracker(), frames)
+    assert {n for f in numbered for n in ids(f)} == {1}
+    assert len(done) == 1 and len(done[0].sightings) == 41
+
+
+def test_the_belt_speed_is_estimated_from_the_tracks():
+    tracker = Tracker()
+    run(tracker, [frame(View.TOP, i, [obs(*top_box(-700 + 1500.0 * i / FPS))]) for i in range(20)])
+    assert tracker.estimated_speed_mm_s == pytest.approx(1500.0, abs=1.0)
+
+
+def test_a_parcel_that_leaves_the_views_is_finished_at_once():
+    tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
+    done_at = None
+    for i in range(80):
+        x = -700 + 1000.0 * i / FPS
+        parcels = [obs(*top_box(x))] if x - 200 < TOP_SPAN[1] else []
+        _, done = tracker.update(frame(View.TOP, i, parcels))
+        if done:
+            done_at = x
+            break
+    assert done_at is not None and done_at - 200 <= TOP_SPAN[1] + 30 + 1000.0 / FPS + 1e-6
+    assert done[0].reason == "left the views"
+
+
+def test_touching_parcels_keep_their_own_ids():
+    """Two parcels end to end, then two side by side: never swapped, never merged."""
+    frames = []
+    for i in range(12):  # all four in view
+        x = -500 + 2000.0 * i / FPS
+        frames.append(frame(View.TOP, i, [obs(*top_box(x + 400)), obs(*top_box(x)),
+                                          obs(*top_box(x, 320, width=320)), obs(*top_box(x, -320, width=320))]))
+    numbered, done = run(Tracker(), frames)
+    assert all(ids(f) == ids(numbered[0]) for f in numbered)
+    assert len(set(ids(numbered[0]))) == 4 and len(done) == 4
+
+
+def test_two_touching_parcels_seen_as_one_are_not_a_new_parcel():
+    frames = []
+    for i in range(20):
+        x = -500 + 1000.0 * i / FPS
+        if 8 <= i < 11:  # the detector sees one box over both
+            (lo, _), (_, hi) = top_box(x), top_box(x + 400)
+            parcels = [obs(lo, hi)]
+        else:
+            parcels = [obs(*top_box(x + 400)), obs(*top_box(x))]
+        frames.append(frame(View.TOP, i, parcels))
+    tracker = Tracker()
+    numbered, done = run(tracker, frames)
+    assert len(done) == 2 and tracker.merged == 3
+    merged = [s for d in done for s in d.sightings if not s.usable]
+    assert len(merged) == 3  # filed under one of them, not used to measure it
+    assert ids(numbered[0]) == ids(numbered[-1])
+
+
+def test_top_and_side_are_joined_by_belt_position_when_they_see_the_parcel_at_different_times():
+    """The side camera looks 1 m further downstream and takes its frames half a frame later:
+    it sees each parcel after the top camera has, and never in the same frame as the other one."""
+    speed = 1000.0
+    side_span = (200.0, 1800.0)
+    frames = []
+    for i in range(90):
+        xs = [-700 + speed * i / FPS, -1300 + speed * i / FPS]
+        frames.append(frame(View.TOP, i, [obs(*top_box(x)) for x in xs if TOP_SPAN[0] < x - 200 and x + 200 < TOP_SPAN[1]]))
+        t = i / FPS + 0.5 / FPS
+        xs = [-700 + speed * t, -1300 + speed * t]
+        frames.append(frame(View.SIDE, i, [obs(*side_box(x), angle=None, size=False) for x in xs
+                                           if side_span[0] < x - 200 and x + 200 < side_span[1]],
+                            t_offset=0.5 / FPS, span=side_span, camera=(1000.0, -1300.0, 450.0)))
+    _, done = run(Tracker(), frames)
+    assert len(done) == 2
+    for d in done:
+        views = {s.view for s in d.sightings}
+        assert views == {View.TOP, View.SIDE}
+    assert done[0].cameras_mm[View.SIDE] == (1000.0, -1300.0, 450.0)
+
+
+def test_a_parcel_entering_cut_by_the_image_edge_stays_one_parcel():
+    """While it comes into view its box grows from the edge; the track is open on that side."""
+    frames = []
+    for i in range(25):
+        x = -900 + 1000.0 * i / FPS
+        lo, hi = top_box(x)
+        cut = lo[0] < TOP_SPAN[0]
+        lo = (max(lo[0], TOP_SPAN[0]), lo[1], lo[2])
+        frames.append(frame(View.TOP, i, [obs(lo, hi, truncated=cut, open_low=(cut, False, False))]))
+    numbered, done = run(Tracker(), frames)
+    assert {n for f in numbered for n in ids(f)} == {1}
+    assert len(done) == 1
+
+
+def test_a_flicker_is_not_a_parcel():
+    tracker = Tracker()
+    _, done = run(tracker, [frame(View.TOP, 0, [obs(*top_box(0))]), frame(View.TOP, 1, [])])
+    assert done == [] and tracker.flickers == 1
+
+
+def test_observations_without_a_placement_keep_their_numbers():
+    plain = ParcelObservation(2, (0, 0, 10, 10), 0.9, None, AngleType.NONE, NO_ARROW)
+    numbered, done = Tracker().update(frame(View.TOP, 0, [plain]))
+    assert ids(numbered) == [2] and done == []
+
+
+@pytest.mark.parametrize("kwargs", [dict(belt_speed_mm_s=-1.0), dict(gate_mm=0.0), dict(lost_after_s=0.0),
+                                    dict(min_observations=0), dict(max_speed_mm_s=0.0)])
+def test_bad_settings_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        TrackSettings(**kwargs)
