@@ -6,8 +6,11 @@ camera worker. Figures go to the console and, with --json, to a file:
     {"methods": {"<name>": {"fps_per_camera": F, "latency_ms": {"p50": F, "p99": F},
                             "per_view": {"top": {...}, "side": {...}}}},
      "render_fps": F, "render_ms": {"p50": F, "p99": F}, "frames": N, "scenario": S, "machine": {...},
-     "detectors": {"shipped": {...}, "yolov3_416": {...}, "speedup_shipped_over_yolov3": F}}
+     "detectors": {"shipped": {...}, "yolov3_416": {...}, "speedup_shipped_over_yolov3": F},
+     "tracking": {"scenario": S, "camera_frames": N, "parcels_per_frame": F, "ms_per_frame": {...}}}
 The learned detectors are timed alone (detection only) on the first `model_frames` frames of each camera.
+Tracking (the decision process's tracker and per-parcel fusion) is timed alone on the observations
+of both cameras over one passage of `tracking/parcels_10` (10 parcels travelling together at 2 m/s).
 """
 
 from __future__ import annotations
@@ -73,7 +76,40 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
         result["methods"][method.value] = {"fps_per_camera": round(1000.0 / float(np.mean(all_ms)), 1),
                                            "latency_ms": _pcts(all_ms), "per_view": per_view}
     result["detectors"] = detector_costs(config, rendered, model_frames, progress)
+    result["tracking"] = tracking_cost(config, progress)
     return result
+
+
+def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
+    """Milliseconds the tracker and the fusion of finished parcels add per camera frame, on the
+    observations of one passage of 10 parcels at 2 m/s (measured once, replayed `repeats` times)."""
+    from parcelorient.evaluate.parcels import passages
+    from parcelorient.fuse import fuse
+    from parcelorient.sim.scenario import load_scenario
+    from parcelorient.track import Tracker
+
+    scenario = load_scenario("tracking/parcels_10")
+    job = passages(scenario, 1)[0]
+    sim = ConveyorSim(scenario)
+    cfg = replace(config, method=Method.DEFAULT)
+    stages = {v: CameraStage.from_config(cfg, cfg.cameras[v]) for v in View}
+    frames = []
+    for i in range(job.start, job.stop):
+        for view in View:
+            frames.append(stages[view].process(sim.render(view, i)[0])[0])
+        if progress:
+            progress("tracking: measuring", i - job.start + 1, job.stop - job.start)
+    ms = []
+    for _ in range(repeats):
+        tracker = Tracker(cfg.tracking)
+        for f in frames:
+            t0 = time.perf_counter()
+            for track in tracker.update(f)[1]:
+                fuse(track, cfg.angle_types)
+            ms.append((time.perf_counter() - t0) * 1000)
+    return {"scenario": scenario.name, "camera_frames": len(frames),
+            "parcels_per_frame": round(float(np.mean([len(f.parcels) for f in frames])), 1),
+            "parcels_per_frame_max": max(len(f.parcels) for f in frames), "ms_per_frame": _pcts(ms)}
 
 
 def _time_detector(detector, frames: list, progress, label: str) -> dict:

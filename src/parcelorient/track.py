@@ -107,7 +107,8 @@ class _Track:
     t_s: float
     last_seen_s: float
     sightings: list[Sighting] = field(default_factory=list)
-    last_centre: dict[View, tuple[float, float]] = field(default_factory=dict)  # (t, x) of the last whole sighting
+    last_edge: dict[View, tuple[str, float, float]] = field(default_factory=dict)  # (which, t, x) last seen
+    measured: bool = False  # a whole top face has placed it: only such views move its box across the belt
 
     def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
         step = np.array([dx, 0.0, 0.0])
@@ -142,6 +143,7 @@ class Tracker:
         self.merged = 0  # observations that held two touching parcels
         self.pieces = 0  # observations dropped as a piece of a parcel already matched
         self.flickers = 0  # tracks too short to be a parcel
+        self.joined = 0  # tracks found to be the same parcel as another, and joined to it
 
     @property
     def estimated_speed_mm_s(self) -> float | None:
@@ -168,6 +170,7 @@ class Tracker:
         placed = [i for i, p in enumerate(frame.parcels) if p.belt is not None]
         numbered = list(frame.parcels)
         if placed:
+            updated = []
             for i, track, usable, merged in self._assign(frame, placed):
                 if track is None:
                     numbered[i] = None
@@ -175,8 +178,46 @@ class Tracker:
                 obs = frame.parcels[i]
                 numbered[i] = replace(obs, box_number=track.id)
                 self._absorb(track, frame, obs, usable, merged)
+                updated.append(track)
+            renamed = self._join_twins(updated, t)
+            numbered = [p if p is None or p.box_number not in renamed else replace(p, box_number=renamed[p.box_number])
+                        for p in numbered]
         out = replace(frame, parcels=tuple(p for p in numbered if p is not None))
         return out, self._finished()
+
+    def _join_twins(self, updated: list[_Track], t: float) -> dict[int, int]:
+        """Join tracks that turn out to be one parcel: their boxes lie one within the other, and
+        no camera ever saw both in one frame (a parcel first seen in pieces, or by the two cameras
+        before either saw it whole). The older id stays; returns {dropped id: kept id}."""
+        renamed: dict[int, int] = {}
+        tol = self.settings.tolerance_mm
+        speed = self._speed() or 0.0
+        for a in updated:
+            if a.id in renamed:
+                continue
+            a_low, a_high, a_ol, a_oh = a.low, a.high, a.open_low, a.open_high
+            seen_a = {(s.view, s.frame_index) for s in a.sightings}
+            for b in list(self._tracks):
+                if b is a or b.id in renamed:
+                    continue
+                b_low, b_high = b.shifted(speed * (t - b.t_s))
+                inside = np.minimum(_out(a_low, a_high, b_low, b_high, b.open_low, b.open_high, tol),
+                                    _out(b_low, b_high, a_low, a_high, a_ol, a_oh, tol))[:2]
+                if inside.sum() > 0 or seen_a & {(s.view, s.frame_index) for s in b.sightings}:
+                    continue
+                keep, drop = (a, b) if a.id < b.id else (b, a)
+                if drop.measured and not keep.measured:
+                    keep.low, keep.high, keep.open_low, keep.open_high = drop.shifted(speed * (t - drop.t_s)) + (
+                        drop.open_low, drop.open_high)
+                    keep.t_s, keep.measured = t, True
+                keep.sightings = sorted(keep.sightings + drop.sightings, key=lambda s: s.timestamp_s)
+                keep.last_seen_s = max(keep.last_seen_s, drop.last_seen_s)
+                self._tracks.remove(drop)
+                renamed[drop.id] = keep.id
+                self.joined += 1
+                if drop is a:
+                    break
+        return renamed
 
     def finish(self) -> list[FinishedTrack]:
         """Every track still open (the end of the run), handed out as if it had left the views."""
@@ -209,7 +250,8 @@ class Tracker:
             a = np.take_along_axis(a, best[..., None], axis=2)[:, :, 0, :2]  # (J, K, 2), at the best shift
             b = np.take_along_axis(b, best[..., None], axis=2)[:, :, 0, :2]
             nested = (np.minimum(a, b) == 0).all(axis=-1)
-            holds = nested & (b == 0).any(axis=-1)  # the track lies within the observation along the belt or across it
+            # the observation holds a parcel placed by a whole top face, along the belt or across it
+            holds = nested & (b == 0).any(axis=-1) & np.array([tr.measured for tr in tracks])[None, :]
             within = (a == 0).all(axis=-1)  # the observation lies within the track
         else:
             cost = np.full((len(obs), 0), np.inf)
@@ -268,20 +310,31 @@ class Tracker:
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
-        elif usable:
-            track.low, track.high = np.minimum(track.low, o_low), np.maximum(track.high, o_high)
-        elif obs.truncated and not merged:  # a cut view: it shows part of the parcel, which may reach further
+            track.measured = True
+        elif track.measured:  # other views only tell its height
+            track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
+        elif not merged:  # a part of the parcel, which may reach further where the view was cut
             track.low, track.high = np.minimum(track.low, o_low), np.maximum(track.high, o_high)
             track.open_low |= o_open_low
             track.open_high |= o_open_high
         track.last_seen_s = max(track.last_seen_s, t)
         track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable))
-        if usable:
-            x = obs.belt.centre_mm[0]
-            last = track.last_centre.get(frame.view)
-            if last is not None and t - last[0] > 1e-6:
-                self._speeds.append((x - last[1]) / (t - last[0]))
-            track.last_centre[frame.view] = (t, x)
+        if not merged:
+            self._speed_sample(track, frame.view, t, obs)
+
+    def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation) -> None:
+        """A belt speed from how far the parcel moved since this camera last saw it: its centre,
+        or while it is cut by the image's edge on one side along the belt, its other end."""
+        p = obs.belt
+        cut_low, cut_high = p.open_low[0], p.open_high[0]
+        if cut_low and cut_high:
+            return
+        which, x = (("high", p.high_mm[0]) if cut_low else ("low", p.low_mm[0]) if cut_high
+                    else ("centre", p.centre_mm[0]))
+        last = track.last_edge.get(view)
+        if last is not None and last[0] == which and t - last[1] > 1e-6:
+            self._speeds.append((x - last[2]) / (t - last[1]))
+        track.last_edge[view] = (which, t, x)
 
     def _fitted_shift(self, track: _Track, obs: ParcelObservation) -> float:
         """Without a known speed: the move that best lays the track's box over the observation."""

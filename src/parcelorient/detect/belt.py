@@ -123,8 +123,9 @@ class BeltDetector:
             seeds = fg & ~self._depth_edges(depth)
             labels = self._components(small, fg, seeds)
             labels = self._extend_down(labels, depth, points, roi)
+            valid = depth > 0  # the closing above fills small holes: pixels without a point of their own
         else:
-            points = None
+            points = valid = None
             fg = self._colour_foreground(small, roi)
             labels = self._components(small, fg, fg)
         out = []
@@ -135,7 +136,8 @@ class BeltDetector:
                 continue
             y0, x0 = max(y - 1, 0), max(x - 1, 0)
             roi = (slice(y0, y + h + 1), slice(x0, x + w + 1))
-            d = self._detection(frame, comp8[roi] > 0, None if points is None else points[roi], (x0, y0))
+            d = self._detection(frame, comp8[roi] > 0, None if points is None else points[roi], (x0, y0),
+                                None if valid is None else valid[roi])
             if d is not None:
                 out.append(d)
         return out
@@ -244,17 +246,21 @@ class BeltDetector:
 
     # -- one parcel ---------------------------------------------------------------------------------
     def _detection(self, frame: Frame, comp: np.ndarray, points: np.ndarray | None,
-                   offset: tuple[int, int]) -> Detection | None:
-        """One parcel from its grid pixels `comp` (a window of the grid starting at `offset`)."""
+                   offset: tuple[int, int], valid: np.ndarray | None = None) -> Detection | None:
+        """One parcel from its grid pixels `comp` (a window of the grid starting at `offset`);
+        `valid`: the pixels with a depth measurement."""
         s = self.settings
         area = int(np.count_nonzero(comp))
         if area * s.scale * s.scale < s.min_area_px:
             return None
         face, face_height, centre, other, extent = comp, None, None, None, None
         if points is not None:
-            pts = points[comp]
+            measured = comp & valid
+            if np.count_nonzero(measured) < 4:
+                return None
+            pts = points[measured]
             centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)])
-            face, horizontal, other = self._face(comp, points, frame.camera)
+            face, horizontal, other = self._face(measured, points, frame.camera)
             if face is None:
                 return None
             if horizontal:
