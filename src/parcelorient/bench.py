@@ -99,7 +99,7 @@ def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
             frames.append(stages[view].process(sim.render(view, i)[0])[0])
         if progress:
             progress("tracking: measuring", i - job.start + 1, job.stop - job.start)
-    ms = []
+    ms, counts = [], []
     for _ in range(repeats):
         tracker = Tracker(cfg.tracking)
         for f in frames:
@@ -107,9 +107,15 @@ def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
             for track in tracker.update(f)[1]:
                 fuse(track, cfg.angle_types)
             ms.append((time.perf_counter() - t0) * 1000)
+            counts.append(len(f.parcels) + tracker.active)
+    by_load: dict[int, list[float]] = {}
+    for n, t in zip(counts, ms):
+        by_load.setdefault(n, []).append(t)
     return {"scenario": scenario.name, "camera_frames": len(frames),
             "parcels_per_frame": round(float(np.mean([len(f.parcels) for f in frames])), 1),
-            "parcels_per_frame_max": max(len(f.parcels) for f in frames), "ms_per_frame": _pcts(ms)}
+            "parcels_per_frame_max": max(len(f.parcels) for f in frames), "ms_per_frame": _pcts(ms),
+            # by how many parcels the frame held plus how many the tracker was following
+            "ms_by_load": {str(n): round(float(np.mean(v)), 3) for n, v in sorted(by_load.items())}}
 
 
 def _time_detector(detector, frames: list, progress, label: str) -> dict:

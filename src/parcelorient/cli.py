@@ -287,7 +287,8 @@ def cmd_bench(args) -> int:
         print(f"the shipped model detects {detectors['speedup_shipped_over_yolov3']}x faster than the thesis's YOLOv3-416")
     t = result["tracking"]
     print(f"tracking + fusion ({t['scenario']}, {t['parcels_per_frame']} parcels per frame, up to "
-          f"{t['parcels_per_frame_max']}): {t['ms_per_frame']['mean']} ms per camera frame, p99 {t['ms_per_frame']['p99']} ms")
+          f"{t['parcels_per_frame_max']}): {t['ms_per_frame']['mean']} ms per camera frame, p99 {t['ms_per_frame']['p99']} ms; "
+          "by observations + tracks: " + ", ".join(f"{n}: {v} ms" for n, v in t["ms_by_load"].items()))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return 0

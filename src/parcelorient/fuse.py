@@ -1,6 +1,8 @@
 """One record per parcel: everything the cameras saw of it over its passage, fused.
 
-Only usable sightings count (the parcel whole in the image, not merged with a touching one).
+Only usable sightings count (the parcel whole in the image, not merged with a touching one);
+for the arrows, a view of less than half the parcel (hidden behind another) counts only where it
+found a mark.
 
 Angle (top camera): a robust circular mean of the readings, weighted by detection confidence, on
 the face's symmetry (180 degrees, or 90 when the top face is square to within 8%): the mean, then
@@ -8,11 +10,11 @@ the mean again over the readings within 10 degrees of it. Its spread is their ci
 deviation. Unknown when the top camera never saw the whole top face, or when fewer than half the
 readings agree with the mean.
 
-Arrows, per camera: a mark is seen when it was read in at least a third of the camera's usable
-sightings (a mark on a side face comes into legible view for part of the passage only), and then
-its direction is the vote of those readings, which must agree at least 3 to 1; no mark, when the
-camera had at least `min_views` usable sightings and read one in fewer than a third; otherwise
-that camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side
+Arrows, per camera: a mark is seen when it was read in at least two and a fifth of the camera's
+usable sightings (a mark on a side face turned from the camera comes into legible view for part
+of the passage only), and then its direction is the vote of those readings, which must agree at
+least 3 to 1; no mark, when the camera had at least MIN_VIEWS usable sightings and read one in
+fewer; otherwise that camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side
 camera's, else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
 
 Up: where the chosen mark's arrows point in the belt frame (the vote of the readings behind it),
@@ -36,9 +38,11 @@ from parcelorient.types import (ArrowDirection, ArrowPosition, BeltDirection, Or
 
 SQUARE_RATIO = 1.08
 ANGLE_INLIER_DEG = 10.0
-MARK_SHARE = 1.0 / 3.0
+MARK_SHARE = 0.2
+MIN_MARK_READINGS = 2
 AGREEMENT = 0.75
 MIN_VIEWS = 2
+MIN_COVERAGE = 0.5  # as the truth's "in view": at least half of the parcel seen
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,8 +109,11 @@ def _circular_mean(angles: np.ndarray, weights: np.ndarray) -> float:
 
 
 def camera_arrow(sightings: list[Sighting], view: View) -> CameraArrow:
-    """What one camera's usable sightings say of the mark (see module docstring)."""
-    return arrow_vote([(s.observation.arrow.direction, s.observation.arrow.up) for s in sightings], view)
+    """What one camera's usable sightings say of the mark (see module docstring); a view of less
+    than MIN_COVERAGE of the parcel counts only where it found a mark: not seeing one on a
+    parcel mostly hidden says nothing."""
+    return arrow_vote([(s.observation.arrow.direction, s.observation.arrow.up) for s in sightings
+                       if s.coverage is None or s.coverage >= MIN_COVERAGE or s.observation.arrow.found], view)
 
 
 def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View) -> CameraArrow:
@@ -117,7 +124,7 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
     if n < MIN_VIEWS:
         return CameraArrow(None, BeltDirection.NONE, None,
                            f"the {view.value} camera saw the parcel whole {n} time{'s' * (n != 1)}")
-    if len(found) < MARK_SHARE * n:
+    if len(found) < max(MIN_MARK_READINGS, MARK_SHARE * n):
         return CameraArrow(ArrowDirection.NONE, BeltDirection.NONE, round(1.0 - len(found) / n, 3))
     votes = Counter(d for d, _ in found)
     direction, count = votes.most_common(1)[0]

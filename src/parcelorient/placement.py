@@ -38,7 +38,13 @@ def place(frame: Frame, d: Detection) -> BeltPlacement | None:
         low, high = points.min(axis=0), points.max(axis=0)
         centre = (low + high) / 2.0
     open_low, open_high = open_sides(camera, d)
-    return BeltPlacement(_point3(centre), _point3(low), _point3(high), footprint(camera, d), open_low, open_high)
+    size, face = footprint(camera, d)
+    if face is not None:  # the whole top face: the parcel's own centre and extent across the belt plane
+        (fx0, fy0), (fx1, fy1) = face.min(axis=0), face.max(axis=0)
+        centre = ((fx0 + fx1) / 2.0, (fy0 + fy1) / 2.0, centre[2])
+        low = (fx0, fy0, min(low[2], d.face_height_mm))
+        high = (fx1, fy1, max(high[2], d.face_height_mm))
+    return BeltPlacement(_point3(centre), _point3(low), _point3(high), size, open_low, open_high)
 
 
 def open_sides(camera: CameraModel, d: Detection) -> tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]]:
@@ -57,16 +63,21 @@ def open_sides(camera: CameraModel, d: Detection) -> tuple[tuple[bool, bool, boo
     return (low[0], low[1], low[2]), (high[0], high[1], high[2])
 
 
-def footprint(camera: CameraModel, d: Detection) -> tuple[float, float, float] | None:
-    """(length, width, height) mm of a parcel whose whole top face the camera outlined with depth."""
+def footprint(camera: CameraModel, d: Detection) -> tuple[tuple[float, float, float] | None, np.ndarray | None]:
+    """((length, width, height) mm, the face's four corners (4 x 2, x and y)) of a parcel whose
+    whole top face the camera outlined with depth; (None, None) otherwise. The seen surface is not
+    the parcel's footprint: a camera above sees the side facing it too, the downstream side of a
+    parcel upstream of the camera and the upstream side downstream."""
     if d.face_height_mm is None or d.truncated or d.face_height_mm <= 0:
-        return None
+        return None, None
     corners = camera.to_plane(np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2), d.face_height_mm)
     corners = corners[np.all(np.isfinite(corners), axis=1)]
     if len(corners) < 3:
-        return None
-    (_, _), (a, b), _ = cv2.minAreaRect(corners[:, :2].astype(np.float32))
-    return (round(float(max(a, b)), 1), round(float(min(a, b)), 1), round(float(d.face_height_mm), 1))
+        return None, None
+    rect = cv2.minAreaRect(corners[:, :2].astype(np.float32))
+    (_, _), (a, b), _ = rect
+    size = (round(float(max(a, b)), 1), round(float(min(a, b)), 1), round(float(d.face_height_mm), 1))
+    return size, cv2.boxPoints(rect).astype(np.float64)
 
 
 def arrow_in_belt(frame: Frame, d: Detection, tip_uv: tuple[float, float], direction_deg: float) -> BeltDirection:

@@ -41,6 +41,7 @@ from parcelorient.types import BeltPlacement, FrameObservations, ParcelObservati
 
 UNKNOWN_SPEED_STEPS = 9  # speeds tried between 0 and max_speed_mm_s while none is known
 MIN_SPEED_SAMPLES = 5
+SPEED_BASELINE_S = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,13 +69,17 @@ class TrackSettings:
 @dataclass(frozen=True, slots=True)
 class Sighting:
     """One observation of a tracked parcel. `usable`: it shows that parcel alone and whole enough
-    to measure (not cut by the image edge, not merged with a touching parcel)."""
+    to measure (not cut by the image edge, not merged with a touching parcel). `coverage`: the
+    share of the parcel's extent along the belt times its height that the view spans, once a whole
+    top face has placed the parcel (None before): a parcel mostly hidden behind another is seen
+    in part even where no image edge cuts it."""
 
     view: View
     frame_index: int
     timestamp_s: float
     observation: ParcelObservation
     usable: bool
+    coverage: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,7 +112,7 @@ class _Track:
     t_s: float
     last_seen_s: float
     sightings: list[Sighting] = field(default_factory=list)
-    last_edge: dict[View, tuple[str, float, float]] = field(default_factory=dict)  # (which, t, x) last seen
+    first_whole: dict[View, tuple[float, float]] = field(default_factory=dict)  # (t, x) first seen whole, per camera
     measured: bool = False  # a whole top face has placed it: only such views move its box across the belt
 
     def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
@@ -129,6 +134,22 @@ def _box(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
             np.asarray(p.open_low, dtype=bool), np.asarray(p.open_high, dtype=bool))
 
 
+def _coverage(track: _Track, obs: ParcelObservation) -> float | None:
+    """How much of the parcel's extent along the belt and of its height the observation spans."""
+    if not track.measured:
+        return None
+    if obs.belt.size_mm is not None:
+        return 1.0
+    lo, hi = obs.belt.low_mm, obs.belt.high_mm
+    length = track.high[0] - track.low[0]
+    height = track.high[2]
+    if length <= 0 or height <= 0:
+        return None
+    along = max(0.0, min(hi[0], track.high[0]) - max(lo[0], track.low[0])) / length
+    up = max(0.0, min(hi[2], height) - max(lo[2], 0.0)) / height
+    return round(min(1.0, along) * min(1.0, up), 3)
+
+
 class Tracker:
     """See the module docstring. One Tracker per line: it sees both cameras' frames."""
 
@@ -136,7 +157,7 @@ class Tracker:
         self.settings = settings or TrackSettings()
         self._tracks: list[_Track] = []
         self._next_id = 1
-        self._speeds: deque[float] = deque(maxlen=60)
+        self._speeds: deque[float] = deque(maxlen=200)
         self._exit_x: dict[View, float] = {}
         self._cameras: dict[View, Point3] = {}
         self._now_s: float | None = None
@@ -190,25 +211,35 @@ class Tracker:
         no camera ever saw both in one frame (a parcel first seen in pieces, or by the two cameras
         before either saw it whole). The older id stays; returns {dropped id: kept id}."""
         renamed: dict[int, int] = {}
+        if not updated or len(self._tracks) < 2:
+            return renamed
         tol = self.settings.tolerance_mm
         speed = self._speed() or 0.0
+        tracks = list(self._tracks)
+        step = np.array([[speed * (t - tr.t_s), 0.0, 0.0] for tr in tracks])
+        low = np.array([tr.low for tr in tracks]) + step  # (K, 3), all at time t
+        high = np.array([tr.high for tr in tracks]) + step
+        open_low = np.array([tr.open_low for tr in tracks])
+        open_high = np.array([tr.open_high for tr in tracks])
+        index = {id(tr): k for k, tr in enumerate(tracks)}
         for a in updated:
-            if a.id in renamed:
+            if a.id in renamed or id(a) not in index:
                 continue
-            a_low, a_high, a_ol, a_oh = a.low, a.high, a.open_low, a.open_high
+            k = index[id(a)]
+            inside = np.minimum(_out(low[k], high[k], low, high, open_low, open_high, tol),
+                                _out(low, high, low[k], high[k], open_low[k], open_high[k], tol))[:, :2].sum(axis=1) == 0
+            inside[k] = False
+            candidates = [tracks[j] for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
+            if not candidates:
+                continue
             seen_a = {(s.view, s.frame_index) for s in a.sightings}
-            for b in list(self._tracks):
-                if b is a or b.id in renamed:
-                    continue
-                b_low, b_high = b.shifted(speed * (t - b.t_s))
-                inside = np.minimum(_out(a_low, a_high, b_low, b_high, b.open_low, b.open_high, tol),
-                                    _out(b_low, b_high, a_low, a_high, a_ol, a_oh, tol))[:2]
-                if inside.sum() > 0 or seen_a & {(s.view, s.frame_index) for s in b.sightings}:
+            for b in candidates:
+                if seen_a & {(s.view, s.frame_index) for s in b.sightings}:
                     continue
                 keep, drop = (a, b) if a.id < b.id else (b, a)
                 if drop.measured and not keep.measured:
-                    keep.low, keep.high, keep.open_low, keep.open_high = drop.shifted(speed * (t - drop.t_s)) + (
-                        drop.open_low, drop.open_high)
+                    keep.low, keep.high = drop.shifted(speed * (t - drop.t_s))
+                    keep.open_low, keep.open_high = drop.open_low.copy(), drop.open_high.copy()
                     keep.t_s, keep.measured = t, True
                 keep.sightings = sorted(keep.sightings + drop.sightings, key=lambda s: s.timestamp_s)
                 keep.last_seen_s = max(keep.last_seen_s, drop.last_seen_s)
@@ -318,23 +349,22 @@ class Tracker:
             track.open_low |= o_open_low
             track.open_high |= o_open_high
         track.last_seen_s = max(track.last_seen_s, t)
-        track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable))
-        if not merged:
-            self._speed_sample(track, frame.view, t, obs)
+        track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable, _coverage(track, obs)))
+        self._speed_sample(track, frame.view, t, obs, usable)
 
-    def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation) -> None:
-        """A belt speed from how far the parcel moved since this camera last saw it: its centre,
-        or while it is cut by the image's edge on one side along the belt, its other end."""
-        p = obs.belt
-        cut_low, cut_high = p.open_low[0], p.open_high[0]
-        if cut_low and cut_high:
+    def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation, usable: bool) -> None:
+        """A belt speed from how far the centre of the parcel's whole top face has moved since this
+        camera first saw it (at least SPEED_BASELINE_S before: a longer baseline, a smaller
+        error). Other views are left out: what is seen of a parcel cut by the image's edge, or of
+        its sides in perspective, does not move with it."""
+        if not usable or obs.belt.size_mm is None:
             return
-        which, x = (("high", p.high_mm[0]) if cut_low else ("low", p.low_mm[0]) if cut_high
-                    else ("centre", p.centre_mm[0]))
-        last = track.last_edge.get(view)
-        if last is not None and last[0] == which and t - last[1] > 1e-6:
-            self._speeds.append((x - last[2]) / (t - last[1]))
-        track.last_edge[view] = (which, t, x)
+        x = obs.belt.centre_mm[0]
+        first = track.first_whole.get(view)
+        if first is None:
+            track.first_whole[view] = (t, x)
+        elif t - first[0] >= SPEED_BASELINE_S:
+            self._speeds.append((x - first[1]) / (t - first[0]))
 
     def _fitted_shift(self, track: _Track, obs: ParcelObservation) -> float:
         """Without a known speed: the move that best lays the track's box over the observation."""

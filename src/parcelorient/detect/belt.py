@@ -29,6 +29,9 @@ from parcelorient.types import Detection, Frame
 
 FACES = ("horizontal", "vertical", "any")
 LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
+# a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
+# and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
+SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
 
 
 @dataclass(frozen=True, slots=True)
@@ -259,7 +262,7 @@ class BeltDetector:
             if np.count_nonzero(measured) < 4:
                 return None
             pts = points[measured]
-            centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)])
+            centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)], SURFACE_PCT[s.face])
             face, horizontal, other = self._face(measured, points, frame.camera)
             if face is None:
                 return None
@@ -371,11 +374,11 @@ class BeltDetector:
         return uv + vec / norm * (s / 2.0), area
 
 
-def seen_surface(points: np.ndarray) -> tuple[tuple[float, float, float],
-                                             tuple[tuple[float, float, float], tuple[float, float, float]]]:
-    """The centre (median) and the box (2nd to 98th percentile per axis: a stray depth pixel does
-    not stretch it) of a parcel's seen points (N x 3, belt frame)."""
-    low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (2.0, 50.0, 98.0), axis=0))
+def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[tuple[float, float, float],
+                                                            tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """The centre (median) and the box (`pct` to 100 - `pct` percentile per axis) of a parcel's
+    seen points (N x 3, belt frame)."""
+    low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (pct, 50.0, 100.0 - pct), axis=0))
     return mid, (low, high)
 
 

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from parcelorient.detect.base import iou
-from parcelorient.detect.belt import seen_surface
+from parcelorient.detect.belt import SURFACE_PCT, seen_surface
 from parcelorient.types import Detection, Frame
 
 PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider", "tensorrt": "TensorrtExecutionProvider",
@@ -367,7 +367,8 @@ class YoloDetector:
         seen = depth > 0
         if np.count_nonzero(seen) < 10:
             return d
-        centre, extent = seen_surface(frame.camera.from_depth(uv[seen], depth[seen]))
+        pct = SURFACE_PCT["horizontal" if self.horizontal_face else "vertical"]
+        centre, extent = seen_surface(frame.camera.from_depth(uv[seen], depth[seen]), pct)
         return replace(d, centre_mm=centre, extent_mm=extent, face_height_mm=centre[2] if self.horizontal_face else None)
 
 

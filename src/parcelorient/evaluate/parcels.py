@@ -16,8 +16,8 @@ Judged (for every parcel whose top face was wholly in the top camera's view at l
                5 degrees of the truth (a missed parcel counts wrong).
 The truth of the orientation type follows the fusion's own rule (parcelorient.fuse) on what each
 camera could really read in each frame (parcelorient.sim.truth) over the frames where the parcel
-was in view (at least half of it seen, not cut by the image's edge): where a perfect reader
-could not tell, the right answer is Unknown.
+was in view (not cut by the image's edge, and at least half of it seen or its mark readable):
+where a perfect reader could not tell, the right answer is Unknown.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from parcelorient.sim.scenario import Scenario
 from parcelorient.sim.scene import view_span_x_mm
 from parcelorient.sim.truth import ParcelViewTruth
 from parcelorient.track import Tracker
-from parcelorient.types import BeltDirection, OrientationType, ParcelRecord, UpDirection, View
+from parcelorient.types import ArrowPosition, BeltDirection, OrientationType, ParcelRecord, UpDirection, View
 
 MIN_WHOLE = 0.5  # as the detection judging of parcelorient.evaluate.simrun: less is hardly in view
 DEFAULT_GROUPS = 4
@@ -135,10 +135,10 @@ def run_passage(job: Passage, config: Config) -> PassageResult:
                     ids_of[pid].append(obs.parcels[di].box_number)
             for t in judged:
                 truths.setdefault(t.parcel_id, t)
-                if _whole(t, k.width, k.height):
+                if _in_view(t, k.width, k.height):
                     views[(view, t.parcel_id)].append(t)
-                    if view is View.TOP:
-                        top_whole.add(t.parcel_id)
+                if view is View.TOP and _whole(t, k.width, k.height):
+                    top_whole.add(t.parcel_id)
     finished.extend(tracker.finish())
     records = {f.parcel_id: (fuse(f, config.angle_types), f) for f in finished}
     made_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> its records
@@ -175,8 +175,17 @@ def run_passage(job: Passage, config: Config) -> PassageResult:
 
 
 def _whole(t: ParcelViewTruth, width: int, height: int) -> bool:
+    """At least MIN_WHOLE of the parcel seen, and not cut by the image's edge."""
     x0, y0, x1, y1 = t.box_xyxy
     return t.visible_fraction >= MIN_WHOLE and x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
+
+
+def _in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
+    """A view that counts for the arrow truth, by the rule the fusion uses: the parcel whole, or
+    less of it but its mark readable."""
+    x0, y0, x1, y1 = t.box_xyxy
+    inside = x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
+    return inside and (t.visible_fraction >= MIN_WHOLE or t.arrow_position is not ArrowPosition.NONE)
 
 
 def _expected(views: dict[tuple[View, int], list[ParcelViewTruth]], pid: int) -> OrientationType:
