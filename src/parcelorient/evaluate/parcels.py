@@ -12,7 +12,8 @@ Judged (for every parcel whose top face was wholly in the top camera's view at l
   spurious     records made of no parcel's observations;
   association  the share of side-camera observations filed under a record that are of that
                record's parcel;
-  record right its record's orientation type is the one the truth gives and its angle is within
+  record right its record's orientation type is the one the truth gives (or it names where the
+               parcel's up side is, rightly: see ParcelOutcome.type_right) and its angle is within
                5 degrees of the truth (a missed parcel counts wrong).
 The truth of the orientation type follows the fusion's own rule (parcelorient.fuse) on what each
 camera could really read in each frame (parcelorient.sim.truth) over the frames where the parcel
@@ -70,14 +71,30 @@ class ParcelOutcome:
     expected: OrientationType
     got: OrientationType | None  # None: missed
     angle_error_deg: float | None
-    up_expected: UpDirection
+    up_expected: UpDirection  # where the truth's readable mark says up is; UNKNOWN without one
     up_got: UpDirection | None
     size_error_mm: float | None
+    up_physical: UpDirection = UpDirection.UNKNOWN  # where the parcel's up axis really points
+
+    marked: bool = True  # the parcel bears a mark at all
+
+    @property
+    def type_right(self) -> bool:
+        """The type the truth's rule gives, or a type that says where up is and is right about it:
+        the per-frame truth calls a mark unreadable in some views a reader does read (14 px, the
+        mark's centre unhidden), and a record that then tells the parcel's real pose is no error."""
+        if self.got is None:
+            return False
+        if self.got is self.expected:
+            return True
+        if self.got in (OrientationType.NONE, OrientationType.UNKNOWN) or not self.marked:
+            return False
+        vertical_up = self.up_physical in (UpDirection.UP, UpDirection.DOWN)
+        return self.up_got is self.up_physical and (self.got.family == "z-horizontal") == vertical_up
 
     @property
     def right(self) -> bool:
-        return (self.got is not None and self.got is self.expected and self.angle_error_deg is not None
-                and abs(self.angle_error_deg) <= WITHIN_DEG)
+        return self.type_right and self.angle_error_deg is not None and abs(self.angle_error_deg) <= WITHIN_DEG
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,13 +181,14 @@ def run_passage(job: Passage, config: Config) -> PassageResult:
         mine = made_of.get(pid, [])
         record = records[mine[0]][0] if mine else None
         ids = ids_of.get(pid, [])
-        up_expected = (UpDirection.of(BeltDirection.from_vector(np.asarray(truth.rotation)[:, 2]), side_y)
-                       if expected not in (OrientationType.NONE, OrientationType.UNKNOWN) else UpDirection.UNKNOWN)
+        up_physical = UpDirection.of(BeltDirection.from_vector(np.asarray(truth.rotation)[:, 2]), side_y)
+        up_expected = up_physical if expected not in (OrientationType.NONE, OrientationType.UNKNOWN) else UpDirection.UNKNOWN
         outcomes.append(ParcelOutcome(
             job.bucket, job.suite, records=len(mine), id_switches=sum(a != b for a, b in zip(ids, ids[1:])),
             expected=expected, got=None if record is None else record.orientation_type,
-            angle_error_deg=_angle_error(record, truth), up_expected=up_expected,
-            up_got=None if record is None else record.up, size_error_mm=_size_error(record, truth)))
+            angle_error_deg=_angle_error(record, truth), up_expected=up_expected, up_physical=up_physical,
+            up_got=None if record is None else record.up, size_error_mm=_size_error(record, truth),
+            marked=bool(truth.marked_faces)))
     return PassageResult(tuple(outcomes), spurious, side_joined, side_right, job.bucket, job.suite)
 
 
@@ -224,6 +242,7 @@ def parcel_figures(results: list[PassageResult]) -> dict:
     n = len(outcomes)
     found = [o for o in outcomes if o.got is not None]
     marked = [o for o in found if o.up_expected is not UpDirection.UNKNOWN]
+    claims = [o for o in found if o.up_got is not UpDirection.UNKNOWN]
     sizes = [o.size_error_mm for o in found if o.size_error_mm is not None]
     joined = sum(r.side_joined for r in results)
     return {
@@ -233,10 +252,14 @@ def parcel_figures(results: list[PassageResult]) -> dict:
         "id_switches": sum(o.id_switches for o in outcomes),
         "spurious": sum(r.spurious for r in results),
         "record_accuracy": _ratio(sum(o.right for o in outcomes), n),
-        "orientation_accuracy": _ratio(sum(o.got is o.expected for o in found), n),
+        "orientation_accuracy": _ratio(sum(o.type_right for o in found), n),
+        "orientation_as_truth_rule": _ratio(sum(o.got is o.expected for o in found), n),
         "angle_within_5deg": _ratio(sum(o.angle_error_deg is not None and abs(o.angle_error_deg) <= WITHIN_DEG
                                         for o in found), n),
         "up_accuracy": _ratio(sum(o.up_got is o.up_expected for o in marked), len(marked)),
+        # of the records that say where up is, the share that point where the parcel's up axis does
+        "up_claims_right": _ratio(sum(o.up_got is o.up_physical for o in claims), len(claims)),
+        "up_claims": len(claims),
         "unknown": _ratio(sum(o.got is OrientationType.UNKNOWN for o in found), n),
         "unknown_expected": _ratio(sum(o.expected is OrientationType.UNKNOWN for o in outcomes), n),
         "association_accuracy": _ratio(sum(r.side_right for r in results), joined),
