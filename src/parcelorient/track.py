@@ -16,16 +16,23 @@ Matching (`Tracker.update`, one camera's frame at a time, in time order):
              of a parcel (the side camera its near face, an entering parcel its front), never
              another parcel; plus a tenth of the distance of the centres along the belt;
     assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`.
-An observation that holds two or more tracks is two touching parcels seen as one: it joins the
-nearest track but is not used to measure it. An unassigned observation that lies within a track
-matched in the same frame is a piece of that parcel and is dropped. Any other unassigned
-observation starts a track.
+An observation that holds two or more tracks placed by a whole top face is two touching parcels
+seen as one: it joins the nearest track but is not used to measure it. An unassigned
+observation that lies within a track matched in the same frame is a piece of that parcel and is
+dropped. Any other unassigned observation starts a track. Two tracks whose boxes turn out to lie
+one within the other, and which no camera ever saw in one frame, are one parcel seen first in
+pieces (or by each camera before either saw it whole): they are joined under the older id.
+
+A track's box is the parcel's footprint once a whole top face has been seen (its corners, not
+the seen surface, which includes the side a camera sees in perspective); before that, the union
+of what was seen, open on the sides cut by an image's edge. The belt speed is the median of the
+moves of whole top faces, each over at least SPEED_BASELINE_S.
 
 A track ends when its box has left every camera's view downstream, or when no camera has seen
 it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at least
 `min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
-not a parcel). Observations without a placement
-(an uncalibrated camera) are not tracked and keep the thesis's per-frame number.
+not a parcel). Observations without a placement (an uncalibrated camera) are not tracked and
+keep the thesis's per-frame number.
 """
 
 from __future__ import annotations
@@ -168,7 +175,8 @@ class Tracker:
 
     @property
     def estimated_speed_mm_s(self) -> float | None:
-        """The belt speed the tracks show (median of recent frame-to-frame moves), once there are enough."""
+        """The belt speed the tracks show, once there are enough: the median of recent moves of
+        whole top faces, each over at least SPEED_BASELINE_S."""
         if len(self._speeds) < MIN_SPEED_SAMPLES:
             return None
         return float(statistics.median(self._speeds))
@@ -201,8 +209,9 @@ class Tracker:
                 self._absorb(track, frame, obs, usable, merged)
                 updated.append(track)
             renamed = self._join_twins(updated, t)
-            numbered = [p if p is None or p.box_number not in renamed else replace(p, box_number=renamed[p.box_number])
-                        for p in numbered]
+            for i in placed:
+                if numbered[i] is not None and numbered[i].box_number in renamed:
+                    numbered[i] = replace(numbered[i], box_number=renamed[numbered[i].box_number])
         out = replace(frame, parcels=tuple(p for p in numbered if p is not None))
         return out, self._finished()
 
