@@ -24,8 +24,6 @@ where a perfect reader could not tell, the right answer is Unknown.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Callable
@@ -35,6 +33,7 @@ import numpy as np
 
 from parcelorient.config import Config
 from parcelorient.evaluate.metrics import WITHIN_DEG, angle_error_deg, match
+from parcelorient.evaluate.pool import run_jobs
 from parcelorient.fuse import arrow_vote, decide_orientation, fuse
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
@@ -286,27 +285,5 @@ def summarise_parcels(results: list[PassageResult]) -> dict:
 def run_passages(scenarios: list[Scenario], groups: int, config: Config, workers: int | None = None,
                  progress: Callable[[int, int], None] | None = None) -> list[PassageResult]:
     """Every passage of every scenario, computed by `workers` processes; `progress(done, total)` in frames."""
-    from parcelorient.evaluate.simrun import _worker_init
-
     jobs = [j for s in scenarios for j in passages(s, groups)]
-    total = sum(j.stop - j.start for j in jobs)
-    out: list[PassageResult] = []
-    done = 0
-    if progress:
-        progress(0, total)
-    if not jobs:
-        return out
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_worker_init) as pool:
-        for n, result in pool.imap_unordered(_run, [(j, config) for j in jobs]):
-            out.append(result)
-            done += n
-            if progress:
-                progress(done, total)
-    return out
-
-
-def _run(args: tuple[Passage, Config]) -> tuple[int, PassageResult]:
-    job, config = args
-    return job.stop - job.start, run_passage(job, config)
+    return run_jobs(run_passage, jobs, lambda j: j.stop - j.start, config, workers, progress)

@@ -22,9 +22,6 @@ Who is judged on what:
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import signal
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -36,6 +33,7 @@ from parcelorient.config import Config
 from parcelorient.decide import decide_frame, orientation_type
 from parcelorient.evaluate import EvaluationError
 from parcelorient.evaluate.metrics import covered, match
+from parcelorient.evaluate.pool import run_jobs
 from parcelorient.evaluate.samples import ArrowSample, AssociationSample, DetectionSample, ParcelSample, Sample
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
@@ -176,27 +174,5 @@ def run_scenarios(scenarios: list[Scenario], frames: int, methods: tuple[Method,
     """All samples of all scenarios, computed by `workers` processes (default: one per CPU).
     `progress(done, total)` is called in this process as frames complete."""
     jobs = [j for s in scenarios for j in jobs_for(s, frames, methods, step_mm=step_mm)]
-    total = sum(len(j.indices) for j in jobs)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    out: list[Sample] = []
-    done = 0
-    if progress:
-        progress(0, total)
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_worker_init) as pool:  # leaving the block terminates the workers
-        for n, samples in pool.imap_unordered(_run, [(j, config) for j in jobs]):
-            out.extend(samples)
-            done += n
-            if progress:
-                progress(done, total)
-    return out
-
-
-def _worker_init() -> None:
-    """Ctrl-C is the parent's to handle (it stops the pool); a worker just keeps quiet."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run(args: tuple[Job, Config]) -> tuple[int, list[Sample]]:
-    job, config = args
-    return len(job.indices), run_job(job, config)
+    chunks = run_jobs(run_job, jobs, lambda j: len(j.indices), config, workers, progress)
+    return [sample for chunk in chunks for sample in chunk]
