@@ -76,9 +76,9 @@ def add_bench_parser(sub) -> None:
 
 def add_evaluate_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="the thesis's lab and field tests on the simulator, and labelled real images")
-    p.add_argument("--suite", choices=("lab", "field", "tracking", "all"),
-                   help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field), parcels close together at "
-                        "speed (tracking) or every one (default: all, unless --scenario or --dataset is given)")
+    p.add_argument("--suite", choices=("lab", "field", "tracking", "thesis", "all"),
+                   help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field), both (thesis), parcels close "
+                        "together at speed (tracking) or every one (default: all, unless --scenario or --dataset is given)")
     p.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files (or built-in names) to evaluate")
     p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
     p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
@@ -100,8 +100,8 @@ def add_dataset_parser(sub) -> None:
     dsub = p.add_subparsers(dest="dataset_command", required=True)
     e = dsub.add_parser("export", help="simulator frames of both cameras with YOLO or YOLO-OBB labels and a data.yaml")
     e.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files or built-in names")
-    e.add_argument("--suite", choices=("lab", "field", "tracking", "all"),
-                   help="built-in suite (default: all, unless --scenario)")
+    e.add_argument("--suite", choices=("lab", "field", "tracking", "thesis", "all"),
+                   help="built-in suite (thesis: lab and field; default: all, unless --scenario)")
     e.add_argument("--frames", type=int, default=100, help="frames per scenario, one every 250 mm of belt (default 100)")
     e.add_argument("--out", required=True, help="a new or empty folder")
     e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")

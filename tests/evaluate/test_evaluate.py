@@ -79,6 +79,8 @@ def test_suites_hold_the_thesis_tables():
     tracking = {load_scenario(p).bucket for p in suite_scenarios("tracking")}
     assert {"in_view=1", "in_view=5", "in_view=10", "attached, in_view=10", "speed=2.5 m/s, in_view=10"} == tracking
     assert all(load_scenario(p).belt.speed_mm_s >= 2000.0 for p in suite_scenarios("tracking"))
+    assert suite_scenarios("thesis") == suite_scenarios("lab") + suite_scenarios("field")
+    assert suite_scenarios("all") == suite_scenarios("thesis") + suite_scenarios("tracking")
     assert {"parcels=1", "parcels=2", "parcels=3", "noise=clean", "noise=medium", "noise=hard", "colour=own",
             "colour=different", "distance=below_50cm", "distance=above_50cm", "size=small", "size=medium",
             "size=large", "light=bright", "light=normal"} == lab

@@ -52,10 +52,11 @@ SUITES = ("lab", "field", "tracking")
 
 def suite_scenarios(suite: str) -> list[Path]:
     """The scenario files of a built-in suite (thesis Table 6.2 for "lab", 6.3 for "field", parcels
-    close together at speed for "tracking"), without the base they vary; "all" is every suite."""
-    names = SUITES if suite == "all" else (suite,)
+    close together at speed for "tracking"), without the base they vary; "thesis" is lab and
+    field, "all" every suite."""
+    names = {"all": SUITES, "thesis": ("lab", "field")}.get(suite, (suite,))
     if any(n not in SUITES for n in names):
-        raise EvaluationError(f"--suite {suite!r} must be lab, field, tracking or all")
+        raise EvaluationError(f"--suite {suite!r} must be lab, field, tracking, thesis (lab and field) or all")
     return [p for n in names for p in sorted((BUILTIN_DIR / n).glob("*.toml")) if p.stem != "base"]
 
 
