@@ -60,7 +60,8 @@ def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenar
     text = (report / "report.md").read_text()
     assert "parcels=1" in text and "Table 7.1" in text
     pngs = sorted(p.name for p in report.glob("*.png"))
-    assert "accuracy.png" in pngs and "mine_confusion.png" in pngs
+    assert "accuracy.png" in pngs and "mine_confusion.png" in pngs and "parcels.png" in pngs
+    assert "## Per parcel" in text and "| **mine** | 2 | 0 | 0 | 0 | 0 | 100.0 |" in text
     assert all(cv2.imread(str(report / p)) is not None for p in pngs)
     assert "parcel detection" in capsys.readouterr().out
 

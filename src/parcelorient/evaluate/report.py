@@ -79,6 +79,8 @@ def write_report(result: dict, out: Path) -> Path:
         for suite in _suites_of(per_method):
             lines += _suite_section(plt, suite, {m: f["per_suite"][suite] for m, f in per_method.items()
                                                  if suite in f["per_suite"]}, out)
+    for method, f in result.get("per_parcel", {}).items():
+        lines += _parcel_section(plt, method, f, run.get("groups_per_scenario"), out)
     if "dataset" in result:
         lines += _dataset_section(result["dataset"])
     path = out / "report.md"
@@ -311,3 +313,35 @@ def _dataset_section(dataset: dict) -> list[str]:
         lines.append(f"| {m} | {_pct(d['precision'])} / {_pct(d['recall'])} | {_pct(a['within_5deg'])} / "
                      f"{_deg(a['mae_deg'])} | {_pct(r['accuracy'])}, {r['n']} |")
     return lines + [""]
+
+
+PARCEL_COLUMNS = (("parcels", "parcels", str), ("missed", "missed", str), ("duplicated", "duplicated", str),
+                  ("id switches", "id_switches", str), ("spurious", "spurious", str),
+                  ("top/side association", "association_accuracy", _pct), ("record right", "record_accuracy", _pct),
+                  ("angle within 5 deg", "angle_within_5deg", _pct), ("up claims right", "up_claims_right", _pct),
+                  ("Unknown", "unknown", _pct), ("truth Unknown", "unknown_expected", _pct))
+
+
+def _parcel_section(plt, method: str, f: dict, groups: int | None, out: Path) -> list[str]:
+    """Per-parcel figures (tracking and records) per suite and bucket, with a plot of the records right."""
+    head = "| | " + " | ".join(name for name, _, _ in PARCEL_COLUMNS) + " |"
+    lines = [f"## Per parcel ({_label(method)}): {groups} passages per scenario, every frame", "",
+             head, "|" + "---|" * (len(PARCEL_COLUMNS) + 1)]
+    rows = [("**all**", f)] + [(f"**{suite}**", g) for suite, g in sorted(f["per_suite"].items())]
+    rows += [(f"{suite}: {b}", v) for suite, g in sorted(f["per_suite"].items()) for b, v in g["per_bucket"].items()]
+    for name, g in rows:
+        lines.append(f"| {name} | " + " | ".join("-" if g.get(k) is None else (fmt(g[k]) if fmt is not str else str(g[k]))
+                                                for _, k, fmt in PARCEL_COLUMNS) + " |")
+    buckets = [(f"{suite}: {b}", v) for suite, g in sorted(f["per_suite"].items()) for b, v in g["per_bucket"].items()
+               if v["parcels"]]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(buckets)), 3.8))
+    ax.bar(range(len(buckets)), [v["record_accuracy"] or 0.0 for _, v in buckets], color="#4c72b0")
+    ax.axhline(0.99, color="#c44e52", linestyle="--", linewidth=1, label="target 99%")
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("records right")
+    _bucket_axis(ax, [b for b, _ in buckets])
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "parcels.png", dpi=110)
+    plt.close(fig)
+    return lines + ["", "![per-parcel records right per bucket](parcels.png)", ""]
