@@ -12,7 +12,8 @@ def test_bench_writes_its_schema(tmp_path, capsys):
     r = json.loads(out.read_text())
     for method in ("default", "thesis"):
         m = r["methods"][method]
-        assert {"fps_per_camera", "latency_ms", "per_view"} <= set(m) and {"p50", "p99"} <= set(m["latency_ms"])
+        assert set(m).issuperset({"fps_per_camera", "latency_ms", "per_view"})  # keys only: speed is not tested
+        assert set(m["latency_ms"]).issuperset({"p50", "p99"})
         assert set(m["per_view"]) == {"top", "side"}
     assert {"render_ms", "frames", "machine"} <= set(r) and {"p50", "p99"} <= set(r["render_ms"])
     thesis = r["detectors"]["yolov3_416"]

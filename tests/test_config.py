@@ -44,6 +44,10 @@ def test_values_are_read():
     ({"measure": {"reread_every": 0}}, "measure.reread_every"),
     ({"measure": {"max_belt_speed_m_s": 0}}, "measure.max_belt_speed_m_s"),
     ({"queue": {"policy": "drop-newest"}}, "queue.policy"),
+    ({"track": {"belt_speed_m_s": -1.0}}, "track.belt_speed_m_s"),
+    ({"track": {"gate_mm": 0.0}}, "gate_mm"),
+    ({"track": {"min_observations": 0}}, "min_observations"),
+    ({"track": {"max_speed_mm_s": 1.0}}, "unknown key track.max_speed_mm_s"),
     ({"colour": "red"}, "unknown key"),
 ])
 def test_bad_values_are_refused_with_the_key(data, words):
@@ -82,3 +86,8 @@ def test_with_detector_sets_both_cameras():
     c = Config().with_detector("onnx", "m.onnx")
     assert all(cam.detector == "onnx" and cam.model == "m.onnx" for cam in c.cameras.values())
     assert Config().with_detector(None) == Config()
+
+
+def test_the_track_section_gives_the_tracker_its_settings_in_mm():
+    c = config_from_dict({"track": {"belt_speed_m_s": 2.0, "gate_mm": 80.0}, "measure": {"max_belt_speed_m_s": 3.0}})
+    assert (c.tracking.belt_speed_mm_s, c.tracking.max_speed_mm_s, c.tracking.gate_mm) == (2000.0, 3000.0, 80.0)

@@ -195,24 +195,6 @@ class MeasureConfig:
 
 
 @dataclass(frozen=True, slots=True)
-class TrackConfig:
-    belt_speed_m_s: float = 0.0
-    tolerance_mm: float = 30.0
-    gate_mm: float = 60.0
-    lost_after_s: float = 0.5
-    min_observations: int = 3
-
-    def __post_init__(self) -> None:
-        if self.belt_speed_m_s < 0:
-            raise ConfigError(f"track.belt_speed_m_s = {self.belt_speed_m_s} must be >= 0 (0: estimate it)")
-        for key in ("tolerance_mm", "gate_mm", "lost_after_s"):
-            if getattr(self, key) < 0 or (key != "tolerance_mm" and getattr(self, key) == 0):
-                raise ConfigError(f"track.{key} = {getattr(self, key)} must be > 0")
-        if not isinstance(self.min_observations, int) or self.min_observations < 1:
-            raise ConfigError(f"track.min_observations = {self.min_observations!r} must be an integer >= 1")
-
-
-@dataclass(frozen=True, slots=True)
 class ThesisConfig:
     hsv_lower: tuple[int, int, int] = (5, 60, 60)
     hsv_upper: tuple[int, int, int] = (30, 255, 255)
@@ -238,7 +220,7 @@ class Config:
     detect: BeltDetectorSettings = field(default_factory=BeltDetectorSettings)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
     model: YoloSettings = field(default_factory=YoloSettings)
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: TrackSettings = field(default_factory=TrackSettings)  # [track], belt speeds as set there
     angle_types: AngleTypes = field(default_factory=AngleTypes)
     thesis: ThesisConfig = field(default_factory=ThesisConfig)
     queue: QueueConfig = field(default_factory=QueueConfig)
@@ -255,10 +237,7 @@ class Config:
     @property
     def tracking(self) -> TrackSettings:
         """The tracker's settings: the [track] section, with the fastest belt from [measure]."""
-        t = self.track
-        return TrackSettings(belt_speed_mm_s=t.belt_speed_m_s * 1000.0, max_speed_mm_s=self.measure.max_belt_speed_m_s * 1000.0,
-                             tolerance_mm=t.tolerance_mm, gate_mm=t.gate_mm, lost_after_s=t.lost_after_s,
-                             min_observations=t.min_observations)
+        return replace(self.track, max_speed_mm_s=self.measure.max_belt_speed_m_s * 1000.0)
 
     def with_overrides(self, **changes: Any) -> Config:
         """A copy with the given top-level keys changed (None values are ignored)."""
@@ -320,6 +299,22 @@ def _build(cls, key: str, values: Any, base: Any, **fixed: Any):
         raise ConfigError(f"[{key}]: {e}") from None
 
 
+def _track(values: Any, base: TrackSettings) -> TrackSettings:
+    """[track]: the tracker's settings, its belt speed given in m/s like [measure]'s."""
+    if not isinstance(values, dict):
+        raise ConfigError("[track] must be a table")
+    values = dict(values)
+    known = {"belt_speed_m_s", "tolerance_mm", "gate_mm", "lost_after_s", "min_observations"}
+    for name in values:
+        if name not in known:
+            raise ConfigError(f"unknown key track.{name}; known: {', '.join(sorted(known))}")
+    speed = _typed("track.belt_speed_m_s", values.pop("belt_speed_m_s", base.belt_speed_mm_s / 1000.0), 0.0)
+    if speed < 0:
+        raise ConfigError(f"track.belt_speed_m_s = {speed} must be >= 0 (0: estimate it)")
+    return _build(TrackSettings, "track", values, base, belt_speed_mm_s=speed * 1000.0,
+                  max_speed_mm_s=base.max_speed_mm_s)
+
+
 def _camera(view: View, values: Any) -> CameraConfig:
     return _build(CameraConfig, f"cameras.{view.value}", values, _default_camera(view))
 
@@ -366,7 +361,7 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
         elif key == "angle_types":
             kwargs["angle_types"] = _angle_types(value)
         elif key == "track":
-            kwargs["track"] = _build(TrackConfig, "track", value, base.track)
+            kwargs["track"] = _track(value, base.track)
         elif key == "thesis":
             kwargs["thesis"] = _build(ThesisConfig, "thesis", value, base.thesis)
         elif key == "queue":

@@ -67,10 +67,14 @@ class TrackSettings:
     min_observations: int = 3
 
     def __post_init__(self) -> None:
-        if self.belt_speed_mm_s < 0 or self.max_speed_mm_s <= 0:
-            raise ValueError("belt speed must be >= 0 and the largest belt speed > 0")
-        if self.tolerance_mm < 0 or self.gate_mm <= 0 or self.lost_after_s <= 0 or self.min_observations < 1:
-            raise ValueError("tolerance_mm >= 0, gate_mm > 0, lost_after_s > 0 and min_observations >= 1 are needed")
+        for name, ok, what in (("belt_speed_mm_s", self.belt_speed_mm_s >= 0, ">= 0 (0: estimate it)"),
+                               ("max_speed_mm_s", self.max_speed_mm_s > 0, "> 0"),
+                               ("tolerance_mm", self.tolerance_mm >= 0, ">= 0"), ("gate_mm", self.gate_mm > 0, "> 0"),
+                               ("lost_after_s", self.lost_after_s > 0, "> 0"),
+                               ("min_observations", isinstance(self.min_observations, int) and self.min_observations >= 1,
+                                "an integer >= 1")):
+            if not ok:
+                raise ValueError(f"{name} = {getattr(self, name)!r} must be {what}")
 
 
 @dataclass(frozen=True, slots=True)

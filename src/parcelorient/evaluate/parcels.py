@@ -191,18 +191,21 @@ def run_passage(job: Passage, config: Config) -> PassageResult:
     return PassageResult(tuple(outcomes), spurious, side_joined, side_right, job.bucket, job.suite)
 
 
+def _inside(t: ParcelViewTruth, width: int, height: int) -> bool:
+    """Not cut by the image's edge."""
+    x0, y0, x1, y1 = t.box_xyxy
+    return x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
+
+
 def _whole(t: ParcelViewTruth, width: int, height: int) -> bool:
     """At least MIN_WHOLE of the parcel seen, and not cut by the image's edge."""
-    x0, y0, x1, y1 = t.box_xyxy
-    return t.visible_fraction >= MIN_WHOLE and x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
+    return t.visible_fraction >= MIN_WHOLE and _inside(t, width, height)
 
 
 def _in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
     """A view that counts for the arrow truth, by the rule the fusion uses: the parcel whole, or
     less of it but its mark readable."""
-    x0, y0, x1, y1 = t.box_xyxy
-    inside = x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
-    return inside and (t.visible_fraction >= MIN_WHOLE or t.arrow_position is not ArrowPosition.NONE)
+    return _inside(t, width, height) and (t.visible_fraction >= MIN_WHOLE or t.arrow_position is not ArrowPosition.NONE)
 
 
 def _expected(views: dict[tuple[View, int], list[ParcelViewTruth]], pid: int) -> OrientationType:
