@@ -61,6 +61,40 @@ def test_the_belt_speed_is_estimated_from_the_tracks():
     assert tracker.estimated_speed_mm_s == pytest.approx(1500.0, abs=1.0)
 
 
+def test_the_speed_is_not_taken_from_a_face_that_grew_or_shrank():
+    """A parcel whose face the detector sometimes takes in with its neighbour's (or cuts in two)
+    moves its centre by half the difference: those views give no speed; the same face does."""
+    frames = []
+    for i in range(20):
+        x = -700 + 1500.0 * i / FPS
+        if i % 3:  # two frames in three: 200 mm of a touching parcel taken in, downstream
+            (lo, _), (_, hi) = top_box(x), top_box(x + 100.0)
+            frames.append(frame(View.TOP, i, [obs(lo, hi)]))
+        else:
+            frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
+    tracker = Tracker()
+    run(tracker, frames)
+    assert tracker.estimated_speed_mm_s == pytest.approx(1500.0, abs=1.0)
+
+
+def test_a_track_no_top_face_ever_placed_is_no_parcel_where_top_faces_are_seen():
+    """The side camera sees a part of a parcel hidden behind another, which the top camera never
+    matches: that track is not handed out as a parcel of its own."""
+    speed, frames = 1000.0, []
+    for i in range(40):
+        x = -700 + speed * i / FPS
+        frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
+        lo, hi = side_box(x + 800.0, width=200.0)  # nowhere near the parcel the top camera sees
+        frames.append(frame(View.SIDE, i, [obs(lo, hi, angle=None, size=False)], t_offset=0.5 / FPS))
+    tracker = Tracker(TrackSettings(belt_speed_mm_s=speed))
+    _, done = run(tracker, frames)
+    assert len(done) == 1 and {s.view for s in done[0].sightings} == {View.TOP}
+    # with no camera that sees top faces (no depth), the side camera's tracks are parcels
+    side_only = [f for f in frames if f.view is View.SIDE]
+    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=speed)), side_only)
+    assert len(done) == 1 and {s.view for s in done[0].sightings} == {View.SIDE}
+
+
 def test_a_parcel_that_leaves_the_views_is_finished_at_once():
     tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
     done_at = None

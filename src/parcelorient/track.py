@@ -31,7 +31,9 @@ moves of whole top faces, each over at least SPEED_BASELINE_S.
 A track ends when its box has left every camera's view downstream, or when no camera has seen
 it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at least
 `min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
-not a parcel). Observations without a placement (an uncalibrated camera) are not tracked and
+not a parcel), and, on a line where a camera places parcels by their whole top faces, if one
+placed it (a parcel crosses that camera's view; a track no top face ever placed is a part of a
+parcel hidden behind others, or of two seen as one, not a parcel of its own). Observations without a placement (an uncalibrated camera) are not tracked and
 keep the thesis's per-frame number.
 """
 
@@ -49,6 +51,8 @@ from parcelorient.types import BeltPlacement, FrameObservations, ParcelObservati
 UNKNOWN_SPEED_STEPS = 9  # speeds tried between 0 and max_speed_mm_s while none is known
 MIN_SPEED_SAMPLES = 5
 SPEED_BASELINE_S = 0.1
+SAME_FACE_MM = 15.0  # a whole top face this close in length and width to an earlier one is the same face
+WHOLE_KEPT = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,7 +127,8 @@ class _Track:
     t_s: float
     last_seen_s: float
     sightings: list[Sighting] = field(default_factory=list)
-    first_whole: dict[View, tuple[float, float]] = field(default_factory=dict)  # (t, x) first seen whole, per camera
+    # per camera: when, where (x) and how large (L, W) its whole top face was seen, the latest WHOLE_KEPT
+    whole: dict[View, deque[tuple[float, float, np.ndarray]]] = field(default_factory=dict)
     measured: bool = False  # a whole top face has placed it: only such views move its box across the belt
 
     def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
@@ -176,6 +181,7 @@ class Tracker:
         self.pieces = 0  # observations dropped as a piece of a parcel already matched
         self.flickers = 0  # tracks too short to be a parcel
         self.joined = 0  # tracks found to be the same parcel as another, and joined to it
+        self.measuring = False  # a camera has placed a parcel by its whole top face
 
     @property
     def estimated_speed_mm_s(self) -> float | None:
@@ -354,7 +360,7 @@ class Tracker:
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
-            track.measured = True
+            track.measured = self.measuring = True
         elif track.measured:  # other views only tell its height
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
         elif not merged:  # a part of the parcel, which may reach further where the view was cut
@@ -367,17 +373,21 @@ class Tracker:
 
     def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation, usable: bool) -> None:
         """A belt speed from how far the centre of the parcel's whole top face has moved since this
-        camera first saw it (at least SPEED_BASELINE_S before: a longer baseline, a smaller
-        error). Other views are left out: what is seen of a parcel cut by the image's edge, or of
-        its sides in perspective, does not move with it."""
+        camera first saw the face as large as now (within SAME_FACE_MM: not a touching parcel's
+        face taken in, nor a piece of it), at least SPEED_BASELINE_S before (a longer baseline, a
+        smaller error). Other views are left out: what is seen of a parcel cut by the image's
+        edge, or of its sides in perspective, does not move with it."""
         if not usable or obs.belt.size_mm is None:
             return
-        x = obs.belt.centre_mm[0]
-        first = track.first_whole.get(view)
-        if first is None:
-            track.first_whole[view] = (t, x)
-        elif t - first[0] >= SPEED_BASELINE_S:
-            self._speeds.append((x - first[1]) / (t - first[0]))
+        x, size = obs.belt.centre_mm[0], np.asarray(obs.belt.size_mm[:2])
+        seen = track.whole.setdefault(view, deque(maxlen=WHOLE_KEPT))
+        for t0, x0, size0 in seen:  # the earliest sighting of the same face
+            if t - t0 < SPEED_BASELINE_S:
+                break
+            if np.all(np.abs(size - size0) <= SAME_FACE_MM):
+                self._speeds.append((x - x0) / (t - t0))
+                break
+        seen.append((t, x, size))
 
     def _fitted_shift(self, track: _Track, obs: ParcelObservation) -> float:
         """Without a known speed: the move that best lays the track's box over the observation."""
@@ -404,7 +414,8 @@ class Tracker:
         return [f for f in (self._hand_out(tr, why) for tr, why in done) if f is not None]
 
     def _hand_out(self, track: _Track, reason: str) -> FinishedTrack | None:
-        if len(track.sightings) < self.settings.min_observations or not any(s.usable for s in track.sightings):
+        if (len(track.sightings) < self.settings.min_observations or not any(s.usable for s in track.sightings)
+                or (self.measuring and not track.measured)):
             self.flickers += 1
             return None
         return FinishedTrack(track.id, tuple(track.sightings), dict(self._cameras), reason)
