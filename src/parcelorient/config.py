@@ -74,6 +74,7 @@ max_height_mm = 1000.0
 belt_width_mm = 700.0
 jump_mm = 30.0            # depth step that separates two touching surfaces
 min_area_px = 1500        # smallest parcel, full-resolution pixels
+min_face_mm = 80.0        # shortest side of a parcel's top face: touching parcels are split by shape into faces this wide (0: never)
 colour_threshold = 4.0    # without depth: distance from the belt colour
 
 [model]                   # how a learned detector (detector = model | onnx | darknet) runs

@@ -5,9 +5,13 @@ connected region of points standing at least `min_height_mm` above the belt surf
 belt's width. This does not care about the parcel's colour, and ignores flat things on the belt
 (paper, stickers, stains). Touching parcels are separated where the depth jumps between them
 (different heights, or a gap the camera sees into), then grown back to their full extent by a
-watershed on the colour image. Each parcel's faces are told apart by their surface normals; the
-outline is the face asked for (`face`: "horizontal" = the top face, for the top camera;
-"vertical" = the side face turned most towards the camera, for the side camera).
+watershed on the colour image. Where no depth step parts them, their top faces do: a region
+that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
+camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
+no single rectangle makes (parcelorient.detect.split); each face found then seeds the region's
+watershed. Each parcel's faces are told apart by their surface normals; the outline is the face
+asked for (`face`: "horizontal" = the top face, for the top camera; "vertical" = the side face
+turned most towards the camera, for the side camera).
 
 Without depth (a plain video), a belt colour model learned from the first frame stands in:
 what differs from the belt's colour is a parcel. That path does care about colour and is the
@@ -25,10 +29,14 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
+from parcelorient.detect.split import MIN_CELLS, SQUARE, excess, label_top_faces
 from parcelorient.types import Detection, Frame
 
 FACES = ("horizontal", "vertical", "any")
 LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
+PLATEAU_MM = 18.0  # a parcel's top face: within this of its highest points (depth noise is a few mm)
+FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
+CONVEX = 0.95  # a region filling this share of its convex hull is convex
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
 SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
@@ -41,6 +49,8 @@ class BeltDetectorSettings:
     belt_width_mm: parcels lie within |y| <= belt_width_mm / 2.
     jump_mm: depth step between neighbouring grid pixels that separates two surfaces.
     min_area_px: smallest parcel, in full-resolution pixels.
+    min_face_mm: the shortest side of a parcel's top face; touching parcels of one height are told
+    apart by the shape of their top level into faces at least this wide (0: never).
     face: which face to outline: "horizontal", "vertical" or "any" (the one most facing the camera).
     colour_threshold: without depth, distance from the belt's colour (in robust standard deviations).
     """
@@ -51,6 +61,7 @@ class BeltDetectorSettings:
     belt_width_mm: float = 700.0
     jump_mm: float = 30.0
     min_area_px: int = 1500
+    min_face_mm: float = 80.0
     face: str = "horizontal"
     colour_threshold: float = 4.0
 
@@ -61,6 +72,8 @@ class BeltDetectorSettings:
             raise ValueError("detect.min_height_mm must be > 0 and below detect.max_height_mm")
         if self.belt_width_mm <= 0 or self.jump_mm <= 0 or self.min_area_px <= 0:
             raise ValueError("detect.belt_width_mm, jump_mm and min_area_px must be positive")
+        if self.min_face_mm < 0:
+            raise ValueError(f"detect.min_face_mm = {self.min_face_mm} must be >= 0 (0: never split by shape)")
         if self.face not in FACES:
             raise ValueError(f"face = {self.face!r} must be one of {', '.join(FACES)}")
 
@@ -73,6 +86,7 @@ class _Grid:
     v: np.ndarray  # (h,)
     rays: np.ndarray  # (h, w, 3) belt-frame direction with unit camera-z: P = centre + depth * ray
     inside: np.ndarray  # (h, w) bool: the ray passes through the volume above the belt
+    slant: np.ndarray  # (h, w) how squarely the ray meets a level surface: |cos| of its angle to the vertical
 
 
 def _grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSettings) -> _Grid:
@@ -80,7 +94,8 @@ def _grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSet
     u = np.arange(s.scale // 2, w, s.scale, dtype=np.float64)
     v = np.arange(s.scale // 2, h, s.scale, dtype=np.float64)
     if camera is None:
-        return _Grid(u, v, np.zeros((len(v), len(u), 3), np.float32), np.ones((len(v), len(u)), bool))
+        return _Grid(u, v, np.zeros((len(v), len(u), 3), np.float32), np.ones((len(v), len(u)), bool),
+                     np.ones((len(v), len(u)), np.float32))
     k = camera.intrinsics
     uu, vv = np.meshgrid((u - k.cx) / k.fx, (v - k.cy) / k.fy)
     rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ camera.rotation  # camera -> belt frame
@@ -98,7 +113,8 @@ def _grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSet
         near = np.where(parallel, np.where(inside_slab, -np.inf, np.inf), near)
         far = np.where(parallel, np.where(inside_slab, np.inf, -np.inf), far)
         lo, hi = np.maximum(lo, near), np.minimum(hi, far)
-    return _Grid(u, v, rays.astype(np.float32), hi > lo)
+    slant = np.abs(rays[..., 2]) / np.linalg.norm(rays, axis=-1)
+    return _Grid(u, v, rays.astype(np.float32), hi > lo, slant.astype(np.float32))
 
 
 class BeltDetector:
@@ -112,7 +128,8 @@ class BeltDetector:
         self._roi_small: np.ndarray | None = None
         self._belt_colour: tuple[np.ndarray, np.ndarray] | None = None
         self._focal_px = 1.0
-        self._border: np.ndarray | None = None
+        self._border: np.ndarray | None = None  # the grid pixels along the region of interest's edge
+        self._view_edge: np.ndarray | None = None  # ... and along the image's
 
     def detect(self, frame: Frame) -> list[Detection]:
         grid = self._grid_for(frame)
@@ -124,9 +141,10 @@ class BeltDetector:
             points = frame.camera.centre_mm.astype(np.float32) + depth[..., None] * grid.rays
             fg = self._depth_foreground(depth, points) & roi
             seeds = fg & ~self._depth_edges(depth)
-            labels = self._components(small, fg, seeds)
-            labels = self._extend_down(labels, depth, points, roi)
             valid = depth > 0  # the closing above fills small holes: pixels without a point of their own
+            labels = self._components(small, fg, seeds)
+            labels = self._split_touching(labels, small, points, depth, frame.camera.centre_mm.astype(np.float32))
+            labels = self._extend_down(labels, depth, points, roi)
         else:
             points = valid = None
             fg = self._colour_foreground(small, roi)
@@ -161,6 +179,7 @@ class BeltDetector:
             self._roi_small = roi
             usable = roi.astype(np.uint8)  # the user's ROI (the belt's own edges cut no parcel off)
             self._border = (usable - cv2.erode(usable, np.ones((5, 5), np.uint8), borderValue=1)) > 0
+            self._view_edge = (usable - cv2.erode(usable, np.ones((5, 5), np.uint8), borderValue=0)) > 0
         return self._grid
 
     # -- foreground -------------------------------------------------------------------------------
@@ -247,6 +266,115 @@ class BeltDetector:
         out[(out < 1) | ~fg] = 0
         return out
 
+    def _split_touching(self, labels: np.ndarray, small: np.ndarray, points: np.ndarray, depth: np.ndarray,
+                        centre_mm: np.ndarray) -> np.ndarray:
+        """Split regions that hold two or more top faces (`_top_faces`): touching parcels whose
+        heights differ too little for a depth step, or differ but meet where the camera sees the
+        taller one's side in perspective (a ramp of small steps). Each face seeds a watershed of
+        its region on the colour image, which gives it its sides."""
+        s = self.settings
+        if s.min_face_mm == 0:
+            return labels
+        out, n = labels, int(labels.max())
+        valid = depth > 0
+        frame_maps = None
+        for k in range(1, n + 1):
+            comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+            x, y, w, h = cv2.boundingRect(comp8)
+            win = (slice(y, y + h), slice(x, x + w))
+            comp = (comp8[win] > 0) & valid[win]
+            if np.count_nonzero(comp) * s.scale * s.scale < 2 * s.min_area_px:
+                continue
+            mm_per_px = float(np.median(depth[win][comp][::4])) * s.scale / self._focal_px
+            if self._one_face(comp, points[win], win, mm_per_px):
+                continue
+            if frame_maps is None:  # computed once, over the window that holds every parcel
+                bx, by, bw, bh = cv2.boundingRect((labels > 0).astype(np.uint8))
+                around = (slice(max(0, by - 2), by + bh + 2), slice(max(0, bx - 2), bx + bw + 2))
+                seam, flat = np.zeros(valid.shape, np.float32), np.zeros(valid.shape, bool)
+                seam[around] = _seam(np.ascontiguousarray(small[around]), valid[around])
+                flat[around] = _flat(np.ascontiguousarray(points[around]))
+                frame_maps = seam, flat
+            seam, flat = frame_maps
+            faces = self._top_faces(comp, flat[win] & comp, points[win], win, (labels[win] > 0) & valid[win],
+                                    seam[win], mm_per_px, centre_mm)
+            if len(faces) < 2:
+                continue
+            markers = np.where(comp8[win] > 0, 0, 1).astype(np.int32)
+            for j, face in enumerate(faces):
+                markers[cv2.erode(face.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = j + 2
+            cv2.watershed(np.ascontiguousarray(small[win]), markers)
+            if out is labels:
+                out = labels.copy()
+            region, mine = out[win], comp8[win] > 0
+            region[mine] = 0  # watershed lines between the faces, and what none of them reached
+            for j in range(len(faces)):
+                if j:
+                    n += 1
+                region[mine & (markers == j + 2)] = n if j else k
+        return out
+
+    def _one_face(self, comp: np.ndarray, p: np.ndarray, win: tuple[slice, slice], mm_per_px: float) -> bool:
+        """A quick look that spares most parcels `_top_faces`: the region's heights pile up at
+        one level only, and its top is a rectangle in the image, or is cut by the view's edge, or
+        is seen too slanted for a face's shape to say anything (there only levels are told apart,
+        and only the level pixels count: a side face seen squarely spreads over every height)."""
+        s = self.settings
+        z = p[..., 2]
+        slant = float(np.median(self._grid.slant[win][comp][::4]))
+        min_px = max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant))
+        if s.min_face_mm < MIN_CELLS * mm_per_px / max(slant, 0.2):
+            return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm)) <= 1
+        heights = z[comp][::2]  # every other pixel tells the levels as well
+        levels = _levels(heights, max(2, min_px // 2), s.jump_mm)
+        if len(levels) > 1:
+            return False
+        top = comp & (z > (levels[0] if levels else float(heights.max())) - PLATEAU_MM)
+        if excess(top) < SQUARE * np.count_nonzero(top):
+            return True
+        # cut by the view's edge, one face is a triangle or a trapezoid: convex, unlike two
+        return bool((top & self._view_edge[win]).any() and _solidity(top) > CONVEX)
+
+    def _top_faces(self, comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: tuple[slice, slice],
+                   standing: np.ndarray, seam: np.ndarray, mm_per_px: float, centre_mm: np.ndarray) -> list[np.ndarray]:
+        """The top faces in a region (its pixels `comp`, those of them that lie level `flat`, their
+        points `p`, all in the grid's window `win`): at each level where a face's worth of it lies
+        flat, the flat pieces there, each split by its shape on the belt plane
+        (parcelorient.detect.split). Where something taller (`standing`: any parcel's pixels)
+        hides part of a level, or where the view ends, the notch it leaves is not a corner
+        between two faces."""
+        s = self.settings
+        z = p[..., 2]
+        slant = float(np.median(self._grid.slant[win][flat][::4])) if flat.any() else 1.0
+        cell = mm_per_px / max(slant, 0.2)  # the spacing of a level's grid points on the belt
+        min_px = max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant))  # the smallest face, in grid pixels
+        coarse = s.min_face_mm < MIN_CELLS * cell  # a view too coarse or too slanted to see a face's shape
+        rays = self._grid.rays[win]
+        faces = []
+        for height in _levels(z[flat], min_px, s.jump_mm):
+            level = cv2.morphologyEx((flat & (np.abs(z - height) < PLATEAU_MM)).astype(np.uint8), cv2.MORPH_CLOSE,
+                                     np.ones((3, 3), np.uint8))
+            level = cv2.morphologyEx(level & comp.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+            if coarse:  # the level's pieces cannot be told apart by shape: one seed for the level
+                if np.count_nonzero(level) >= min_px:
+                    faces.append(level > 0)
+                continue
+            taller = standing & (z > height + PLATEAU_MM)
+            behind = centre_mm[:2] + (height - centre_mm[2]) / rays[taller][:, 2:3] * rays[taller][:, :2]
+            # where the view ends, a face is cut off by the image's edge: no corner between faces there
+            behind = np.concatenate([behind, p[(level > 0) & self._view_edge[win]][:, :2]])
+            count, pieces, stats, _ = cv2.connectedComponentsWithStats(level, connectivity=4)
+            for i in range(1, count):
+                if stats[i, cv2.CC_STAT_AREA] < min_px:
+                    continue
+                piece = pieces == i
+                face = label_top_faces(p[piece][:, :2], cell, s.min_face_mm, seam[piece], behind)
+                for j in range(int(face.max()) + 1):
+                    mask = np.zeros(piece.shape, bool)
+                    mask[piece] = face == j
+                    faces.append(mask)
+        return faces
+
     # -- one parcel ---------------------------------------------------------------------------------
     def _detection(self, frame: Frame, comp: np.ndarray, points: np.ndarray | None,
                    offset: tuple[int, int], valid: np.ndarray | None = None) -> Detection | None:
@@ -307,7 +435,7 @@ class BeltDetector:
         zc = z[c]
         top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
         # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
-        horizontal = c & (z > top - 18.0)
+        horizontal = c & (z > top - PLATEAU_MM)
         if self.settings.face == "horizontal":
             return _largest_piece(horizontal), True, None
         normals = np.zeros(p.shape, np.float32)
@@ -380,6 +508,54 @@ def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[tuple[float, flo
     seen points (N x 3, belt frame)."""
     low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (pct, 50.0, 100.0 - pct), axis=0))
     return mid, (low, high)
+
+
+def _flat(p: np.ndarray) -> np.ndarray:
+    """Grid pixels where the surface lies level: along both image axes the height changes by less
+    than FLAT_SLOPE of the distance on the belt (smoothed derivatives: depth noise averages out)."""
+    flat = np.ones(p.shape[:2], bool)
+    for dx, dy in ((1, 0), (0, 1)):
+        d = cv2.Sobel(p, cv2.CV_32F, dx, dy, ksize=5)
+        flat &= np.abs(d[..., 2]) < FLAT_SLOPE * np.hypot(d[..., 0], d[..., 1])
+    return flat
+
+
+def _solidity(mask: np.ndarray) -> float:
+    """The share of its convex hull that a mask fills (1 for a convex shape; the hull is drawn
+    through the outer pixels' centres, so half its perimeter is added for the pixels' own area)."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return 1.0
+    hull = cv2.convexHull(np.concatenate(contours))
+    return float(np.count_nonzero(mask)) / (cv2.contourArea(hull) + cv2.arcLength(hull, True) / 2 + 1.0)
+
+
+def _levels(z: np.ndarray, min_px: int, apart_mm: float) -> list[float]:
+    """The heights at which at least `min_px` of the level pixels' heights `z` lie within
+    PLATEAU_MM, at least `apart_mm` from each other, highest first."""
+    if len(z) < min_px:
+        return []
+    step = PLATEAU_MM / 3
+    lo = float(z.min())
+    counts = np.bincount(((z - lo) // step).astype(np.intp))
+    window = np.convolve(counts, np.ones(3, np.int64), mode="same")  # PLATEAU_MM wide
+    found = []
+    while window.size and window.max() >= min_px:
+        b = int(np.argmax(window))
+        near = np.abs(z - (lo + (b + 0.5) * step)) < PLATEAU_MM
+        found.append(float(np.median(z[near])))
+        reach = int(np.ceil(apart_mm / step))
+        window[max(0, b - reach):b + reach + 1] = 0
+    return sorted(found, reverse=True)
+
+
+def _seam(small: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """How much each grid pixel looks like the seam between two touching faces: the brightness
+    gradient (carton edges are worn and darker), highest where the depth camera sees no surface."""
+    grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    seam = cv2.magnitude(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
+    seam[~valid] = seam.max()
+    return cv2.dilate(seam, np.ones((3, 3), np.uint8))  # a cut a pixel off the seam still finds it
 
 
 def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) -> np.ndarray:

@@ -1,0 +1,56 @@
+"""The model-free detector on rendered scenes: touching parcels apart, a lone parcel whole."""
+
+from dataclasses import replace
+
+import pytest
+
+from conftest import sim_with
+from parcelorient.config import Config
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.evaluate.metrics import match
+from parcelorient.sim.scene import make_parcel
+from parcelorient.types import View
+
+MEDIUM_LENGTH_MM = float(make_parcel(1, "medium").half_extents_belt[0] * 2)  # 400 mm along the belt, lying flat
+SMALL_LENGTH_MM = float(make_parcel(1, "small").half_extents_belt[0] * 2)
+
+
+def detect(specs: list[dict], view: View = View.TOP, min_face_mm: float | None = None):
+    """(truth parcels in view, detections, truth-detection pairs at IoU >= 0.5) of frame 0."""
+    frame, truth = sim_with(*specs).render(view, 0)
+    config = Config()
+    settings = replace(config.detect, face=config.cameras[view].face)
+    if min_face_mm is not None:
+        settings = replace(settings, min_face_mm=min_face_mm)
+    found = BeltDetector(settings).detect(frame)
+    judged = [t for t in truth.parcels if t.box_xyxy is not None]
+    return judged, found, match([t.box_xyxy for t in judged], [d.box_xyxy for d in found]).pairs
+
+
+def test_touching_parcels_of_one_height_are_told_apart_by_the_shape_of_their_top():
+    # two medium cartons end to end, shifted across the belt: no depth step between their tops
+    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0), dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
+    truth, found, pairs = detect(specs)
+    assert len(truth) == len(found) == len(pairs) == 2
+    _, found, _ = detect(specs, min_face_mm=0.0)  # the shape split switched off: one region
+    assert len(found) == 1
+
+
+def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
+    # a medium carton beside a small one, off the camera's axis: the top camera sees the taller
+    # one's side, so the height step between them is a slope of small depth steps
+    x0 = -400.0
+    specs = [dict(size_class="medium", x0_mm=x0), dict(size_class="small", x0_mm=x0 + (MEDIUM_LENGTH_MM + SMALL_LENGTH_MM) / 2)]
+    truth, found, pairs = detect(specs)
+    assert len(truth) == len(found) == len(pairs) == 2
+    _, found, _ = detect(specs, min_face_mm=0.0)
+    assert len(found) == 1
+
+
+@pytest.mark.parametrize("view", list(View))
+@pytest.mark.parametrize("family", ["vertical", "horizontal", "z-horizontal"])
+@pytest.mark.parametrize("size", ["small", "medium", "large"])
+@pytest.mark.parametrize("yaw_deg", [15.0, 60.0])
+def test_a_lone_parcel_stays_one_detection(view, family, size, yaw_deg):
+    truth, found, pairs = detect([dict(size_class=size, family=family, yaw_deg=yaw_deg, y_mm=50.0)], view)
+    assert len(truth) == len(found) == len(pairs) == 1
