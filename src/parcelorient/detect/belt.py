@@ -143,7 +143,7 @@ class BeltDetector:
             seeds = fg & ~self._depth_edges(depth)
             valid = depth > 0  # the closing above fills small holes: pixels without a point of their own
             labels = self._components(small, fg, seeds)
-            labels = self._split_touching(labels, small, points, depth, frame.camera.centre_mm.astype(np.float32))
+            labels = self._split_touching(labels, small, points, depth, valid, frame.camera.centre_mm.astype(np.float32))
             labels = self._extend_down(labels, depth, points, roi)
         else:
             points = valid = None
@@ -267,7 +267,7 @@ class BeltDetector:
         return out
 
     def _split_touching(self, labels: np.ndarray, small: np.ndarray, points: np.ndarray, depth: np.ndarray,
-                        centre_mm: np.ndarray) -> np.ndarray:
+                        valid: np.ndarray, centre_mm: np.ndarray) -> np.ndarray:
         """Split regions that hold two or more top faces (`_top_faces`): touching parcels whose
         heights differ too little for a depth step, or differ but meet where the camera sees the
         taller one's side in perspective (a ramp of small steps). Each face seeds a watershed of
@@ -276,7 +276,6 @@ class BeltDetector:
         if s.min_face_mm == 0:
             return labels
         out, n = labels, int(labels.max())
-        valid = depth > 0
         frame_maps = None
         for k in range(1, n + 1):
             comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
