@@ -313,6 +313,15 @@ class BeltDetector:
                 region[mine & (markers == j + 2)] = n if j else k
         return out
 
+    def _face_scale(self, pixels: np.ndarray, win: tuple[slice, slice], mm_per_px: float) -> tuple[float, int, bool]:
+        """How this view sees a level surface over `pixels` of the grid's window `win`: the
+        spacing of its grid points on the belt (mm), the smallest face in grid pixels, and whether
+        the view is too coarse or too slanted to see a face's shape (MIN_CELLS cells across)."""
+        s = self.settings
+        slant = float(np.median(self._grid.slant[win][pixels][::4])) if pixels.any() else 1.0
+        cell = mm_per_px / max(slant, 0.2)
+        return cell, max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant)), s.min_face_mm < MIN_CELLS * cell
+
     def _one_face(self, comp: np.ndarray, p: np.ndarray, win: tuple[slice, slice], mm_per_px: float) -> bool:
         """A quick look that spares most parcels `_top_faces`: the region's heights pile up at
         one level only, and its top is a rectangle in the image, or is cut by the view's edge, or
@@ -320,9 +329,8 @@ class BeltDetector:
         and only the level pixels count: a side face seen squarely spreads over every height)."""
         s = self.settings
         z = p[..., 2]
-        slant = float(np.median(self._grid.slant[win][comp][::4]))
-        min_px = max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant))
-        if s.min_face_mm < MIN_CELLS * mm_per_px / max(slant, 0.2):
+        _, min_px, coarse = self._face_scale(comp, win, mm_per_px)
+        if coarse:
             return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm)) <= 1
         heights = z[comp][::2]  # every other pixel tells the levels as well
         levels = _levels(heights, max(2, min_px // 2), s.jump_mm)
@@ -344,10 +352,7 @@ class BeltDetector:
         between two faces."""
         s = self.settings
         z = p[..., 2]
-        slant = float(np.median(self._grid.slant[win][flat][::4])) if flat.any() else 1.0
-        cell = mm_per_px / max(slant, 0.2)  # the spacing of a level's grid points on the belt
-        min_px = max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant))  # the smallest face, in grid pixels
-        coarse = s.min_face_mm < MIN_CELLS * cell  # a view too coarse or too slanted to see a face's shape
+        cell, min_px, coarse = self._face_scale(flat, win, mm_per_px)
         rays = self._grid.rays[win]
         faces = []
         for height in _levels(z[flat], min_px, s.jump_mm):

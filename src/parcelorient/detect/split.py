@@ -32,8 +32,7 @@ EDGE_FIT = (2, 9)  # the contour points, counted from a corner, that give the di
 SQUARE = 0.08  # a region whose excess over a rectangle is less than this share of its area is one face
 GAIN = 0.85  # a cut must leave at most this share of the region's excess
 SHAPELESS = 0.5  # a piece holding more than this share of its area beyond its rectangle is no face (a triangle holds all)
-OPEN = np.ones((3, 3), np.uint8)
-CLOSE = np.ones((3, 3), np.uint8)
+KERNEL = np.ones((3, 3), np.uint8)  # the morphology of the drawings: one cell each way
 MIN_CELLS = 8  # a face's shortest side must span this many cells of the drawing to be told apart by shape
 HIDDEN = 0.3  # a notch this much filled by something nearer the camera is a hidden part of one face
 TURNS_DEG = (-6.0, -4.0, -2.0, 2.0, 4.0, 6.0)
@@ -58,7 +57,7 @@ def label_top_faces(xy_mm: np.ndarray, cell_mm: float, min_side_mm: float, seam:
     rows, cols = cells[:, 1], cells[:, 0]
     level = np.zeros((h, w), np.uint8)
     level[rows, cols] = 1
-    level = cv2.morphologyEx(level, cv2.MORPH_CLOSE, CLOSE)  # cells no point fell in (an oblique view's gaps)
+    level = cv2.morphologyEx(level, cv2.MORPH_CLOSE, KERNEL)  # cells no point fell in (an oblique view's gaps)
     outlines, _ = cv2.findContours(level, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(level, outlines, -1, 1, cv2.FILLED)  # holes (missing depth, a noisy slope) are no shape
     if excess(level) < SQUARE * np.count_nonzero(level):  # one rectangle: the common case, and quick
@@ -67,7 +66,7 @@ def label_top_faces(xy_mm: np.ndarray, cell_mm: float, min_side_mm: float, seam:
     if seam is not None:
         seam_map = np.zeros((h, w), np.float32)
         seam_map[rows, cols] = seam  # a cell holds one of its points' values; the dilation takes the largest near
-        seam_map = cv2.dilate(seam_map, CLOSE)
+        seam_map = cv2.dilate(seam_map, KERNEL)
     hidden = None
     if hidden_xy_mm is not None and len(hidden_xy_mm):
         hc = np.floor((hidden_xy_mm - origin) / cell_mm).astype(np.intp)
@@ -237,7 +236,7 @@ def _cut(region: np.ndarray, corner: np.ndarray, direction: np.ndarray,
     line = np.zeros((h, w), np.uint8)
     cv2.line(line, (round(corner[0]), round(corner[1])), end, 1, 1, lineType=cv2.LINE_8)
     cut = region.astype(np.uint8) & (1 - line)
-    cut = cv2.morphologyEx(cut, cv2.MORPH_OPEN, OPEN)  # no one-pixel slivers along the cut
+    cut = cv2.morphologyEx(cut, cv2.MORPH_OPEN, KERNEL)  # no one-pixel slivers along the cut
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=4)
     if n < 3:
         return None
