@@ -54,3 +54,14 @@ def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
 def test_a_lone_parcel_stays_one_detection(view, family, size, yaw_deg):
     truth, found, pairs = detect([dict(size_class=size, family=family, yaw_deg=yaw_deg, y_mm=50.0)], view)
     assert len(truth) == len(found) == len(pairs) == 1
+
+
+@pytest.mark.parametrize("y_mm", [-150.0, 0.0, 150.0])
+def test_a_side_face_reaches_down_to_the_belt(y_mm):
+    """The side camera looks down at the belt: the bottom of a parcel's near face lies below
+    min_height_mm, where the parcel is grown down to the belt, and the box reaches it (a mark on
+    an upside-down parcel sits there). The box's lower edge is the truth's within two grid cells."""
+    truth, found, pairs = detect([dict(size_class="medium", x0_mm=0.0, y_mm=y_mm, yaw_deg=0.0)], View.SIDE)
+    assert len(pairs) == 1
+    (ti, di), = pairs
+    assert abs(found[di].box_xyxy[3] - truth[ti].box_xyxy[3]) <= 2 * Config().detect.scale

@@ -37,6 +37,8 @@ LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
 PLATEAU_MM = 18.0  # a parcel's top face: within this of its highest points (depth noise is a few mm)
 FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
 CONVEX = 0.95  # a region filling this share of its convex hull is convex
+SAMPLE = 500  # points enough for a face's plane and the percentiles of a parcel's extent
+FOOT_MM = 15.0  # a side face whose points reach this far above the low band stands on the belt in view
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
 SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
@@ -100,10 +102,11 @@ def _grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSet
     uu, vv = np.meshgrid((u - k.cx) / k.fx, (v - k.cy) / k.fy)
     rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ camera.rotation  # camera -> belt frame
     c = camera.centre_mm
-    # slab test: does the ray meet |y| <= W/2, min_h <= z <= max_h in front of the camera?
+    # slab test: does the ray meet |y| <= W/2, low band <= z <= max_h in front of the camera? (the
+    # low band, not min_height: a side face's bottom, which parcels are grown down to, lies below)
     lo = np.zeros(uu.shape)
     hi = np.full(uu.shape, np.inf)
-    for axis, a, b in ((1, -s.belt_width_mm / 2, s.belt_width_mm / 2), (2, s.min_height_mm, s.max_height_mm)):
+    for axis, a, b in ((1, -s.belt_width_mm / 2, s.belt_width_mm / 2), (2, LOW_BAND_MM, s.max_height_mm)):
         d = rays[..., axis]
         with np.errstate(divide="ignore", invalid="ignore"):
             t0, t1 = (a - c[axis]) / d, (b - c[axis]) / d
@@ -418,9 +421,30 @@ class BeltDetector:
         rect_area = cv2.contourArea(cv2.boxPoints(cv2.minAreaRect(outline.astype(np.float32))))
         rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
         confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
-        return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4),
+        mask = None
+        if points is not None and face_height is None:  # vertical faces: the rectangles they are
+            parcel = _sample(points, comp & valid)
+            outline = _vertical_outline(_sample(points, face), parcel, frame.camera, outline)
+            others = tuple(_vertical_outline(_sample(points, other), parcel, frame.camera, o) for o in others)
+            mask = self._full_mask(comp, offset, box)  # a rectangle may reach over a nearer parcel
+        return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4), mask=mask,
                          face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset),
                          other_faces_uv=others, extent_mm=extent)
+
+    def _full_mask(self, comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, int, int]) -> np.ndarray:
+        """The parcel's pixels at full resolution within its box (box-sized bool), grown by one
+        cell: a grid pixel stands for the s x s pixels around it, and its edge cells are half out."""
+        s = self.settings.scale
+        grown = cv2.dilate(comp.view(np.uint8), np.ones((3, 3), np.uint8))
+        up = cv2.resize(grown, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST)
+        x0, y0, x1, y1 = box
+        ox, oy = offset[0] * s, offset[1] * s  # the window's first cell starts there
+        out = np.zeros((y1 - y0, x1 - x0), bool)
+        sy0, sx0 = max(y0, oy), max(x0, ox)
+        sy1, sx1 = min(y1, oy + up.shape[0]), min(x1, ox + up.shape[1])
+        if sy1 > sy0 and sx1 > sx0:
+            out[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = up[sy0 - oy:sy1 - oy, sx0 - ox:sx1 - ox] > 0
+        return out
 
     def _truncated(self, face: np.ndarray, offset: tuple[int, int]) -> bool:
         """Does the face reach the edge of the image or of the region of interest?"""
@@ -570,6 +594,46 @@ def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) ->
     n, t = w @ normals, w @ to_cam
     cos = np.einsum("ij,ij->i", n, t) / (np.linalg.norm(n, axis=1) * np.linalg.norm(t, axis=1) + 1e-9)
     return np.where(selections.any(axis=1), np.maximum(cos, 0.0), 0.0)
+
+
+def _sample(points: np.ndarray, mask: np.ndarray, n: int = SAMPLE) -> np.ndarray:
+    """About `n` of the points (H x W x 3) under the mask, evenly taken, as an (N, 3) array."""
+    ys, xs = np.nonzero(mask)
+    step = max(1, len(ys) // n)
+    return points[ys[::step], xs[::step]]
+
+
+def _ends(values: np.ndarray) -> tuple[float, float]:
+    """The 1st and 99th percentiles (nearest rank) of a few hundred values: their extent, a few
+    strays left out."""
+    v = np.sort(values)
+    return float(v[int(0.01 * (len(v) - 1))]), float(v[int(0.99 * (len(v) - 1))])
+
+
+def _vertical_outline(face: np.ndarray, parcel: np.ndarray, camera: CameraModel, hull: np.ndarray) -> np.ndarray:
+    """A vertical face's outline in the image (4 x 2) as the rectangle it is in the belt frame,
+    from its points `face` and the parcel's `parcel` (N x 3): its plane is the line its points
+    make on the belt; along that line it spans what the parcel's points span (a box's points all
+    lie between the ends of each of its side faces), up to the parcel's top, and down to the belt
+    where the parcel's points reach the band above it (else to the face's lowest point: a
+    nearer parcel hides its foot). The convex hull of its pixels, `hull`, falls short of the
+    face's edges by the cells whose normals mix two surfaces; it is kept where the face is too
+    small to fit."""
+    if len(face) < 8:
+        return hull
+    on = face[:, :2].astype(np.float64)
+    x0, y0 = on.mean(axis=0)
+    _, evecs = np.linalg.eigh(np.cov(on.T))
+    vx, vy = evecs[:, 1]  # the direction of the largest spread: the face's horizontal edge
+    along = (parcel[:, 0] - x0) * vx + (parcel[:, 1] - y0) * vy
+    s0, s1 = _ends(along)
+    foot, z1 = _ends(parcel[:, 2])
+    z0 = 0.0 if foot <= LOW_BAND_MM + FOOT_MM else _ends(face[:, 2])[0]
+    corners = np.array([(x0 + a * vx, y0 + a * vy, z) for a, z in ((s0, z0), (s1, z0), (s1, z1), (s0, z1))])
+    uv, depth = camera.project(corners)
+    if not np.all(depth > 0) or not np.all(np.isfinite(uv)):
+        return hull
+    return uv
 
 
 def _largest_piece(mask: np.ndarray) -> np.ndarray | None:

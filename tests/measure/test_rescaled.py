@@ -1,0 +1,62 @@
+"""The resolution fit in front of the mark finder keeps directions and maps the tip back."""
+
+import numpy as np
+import pytest
+
+from conftest import sim_with
+from parcelorient.config import Config
+from parcelorient.detect.base import iou
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.measure.arrows import MarkArrows
+from parcelorient.measure.base import EveryFace, Rescaled, shrink
+from parcelorient.observe import CameraStage
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import load_scenario
+from parcelorient.types import ArrowDirection, View
+
+
+@pytest.mark.parametrize("yaw,direction", [(0.0, ArrowDirection.DOWN), (90.0, ArrowDirection.RIGHT)])
+def test_a_big_face_is_read_at_lower_resolution_with_the_same_answer(yaw, direction):
+    sim = sim_with({"family": "vertical", "size_class": "large", "yaw_deg": yaw})
+    frame, truth = sim.render(View.TOP, 0)
+    (d,) = BeltDetector().detect(frame)
+    full = MarkArrows().find(frame, d)
+    capped = Rescaled(MarkArrows(), max_side_px=200).find(frame, d)
+    assert full[0] is capped[0] is direction is truth.parcels[0].arrow_direction
+    assert abs(full[3][0] - capped[3][0]) < 12 and abs(full[3][1] - capped[3][1]) < 12  # tip in full-frame pixels
+
+
+def test_a_face_within_the_range_is_passed_through_untouched():
+    sim = sim_with({"family": "vertical", "size_class": "small", "yaw_deg": 90.0})
+    frame, _ = sim.render(View.TOP, 0)
+    (d,) = BeltDetector().detect(frame)
+    assert Rescaled(MarkArrows(), max_side_px=2000, min_side_px=0).find(frame, d) == MarkArrows().find(frame, d)
+
+
+@pytest.mark.parametrize("yaw,direction", [(0.0, ArrowDirection.DOWN), (90.0, ArrowDirection.RIGHT)])
+def test_a_small_face_is_read_at_higher_resolution_with_the_tip_mapped_back(yaw, direction):
+    sim = sim_with({"family": "vertical", "size_class": "small", "yaw_deg": yaw})
+    frame, truth = sim.render(View.TOP, 0)
+    (d,) = BeltDetector().detect(frame)
+    full = MarkArrows().find(frame, d)
+    span = float((np.ptp(np.asarray(d.outline_uv).reshape(-1, 2), axis=0)).min())
+    finder = Rescaled(MarkArrows(), max_side_px=2000, min_side_px=int(2.5 * span), max_up=2.5)
+    upscaled = finder.find(frame, d)
+    assert full[0] is upscaled[0] is direction is truth.parcels[0].arrow_direction
+    assert abs(full[3][0] - upscaled[3][0]) < 6 and abs(full[3][1] - upscaled[3][1]) < 6  # tip in full-frame pixels
+
+
+@pytest.mark.parametrize("scenario,index,parcel", [("field/size_small", 21, 2), ("field/size_small", 245, 7),
+                                                    ("field/orientation_z_horizontal", 252, 6)])
+def test_a_mark_too_small_to_read_at_its_own_resolution_is_read_scaled_up(scenario, index, parcel):
+    """Side views of small parcels, faces under 120 px across: at the face's own resolution the
+    finder misses their marks (shafts a pixel or two wide); at up to three times the pixels it
+    reads them, the way they point."""
+    config = Config()
+    frame, truth = ConveyorSim(load_scenario(scenario)).render(View.SIDE, index)
+    found = CameraStage.from_config(config, config.cameras[View.SIDE]).detector.detect(frame)
+    (t,) = [p for p in truth.parcels if p.parcel_id == parcel]
+    (d,) = [d for d in found if iou(d.box_xyxy, t.box_xyxy) >= 0.5]
+    assert t.arrow_direction is not ArrowDirection.NONE
+    assert EveryFace(Rescaled(MarkArrows(), min_side_px=0)).find(frame, d)[0] is ArrowDirection.NONE
+    assert EveryFace(Rescaled(MarkArrows())).find(frame, d)[0] is t.arrow_direction
