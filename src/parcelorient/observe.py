@@ -19,7 +19,7 @@ from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.angle import OutlineAngle
 from parcelorient.measure.angle_type import AngleTypes
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import AngleMeasure, Downscaled, EveryFace
+from parcelorient.measure.base import AngleMeasure, EveryFace, Rescaled
 from parcelorient.measure.memory import Answer, ArrowMemory
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
 from parcelorient.placement import arrow_in_belt, place, view_span_x
@@ -48,7 +48,7 @@ class CameraStage:
             arrows = ArrowMemory(ThesisArrows())  # the thesis reads every frame
         else:
             angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
-            arrows = ArrowMemory(EveryFace(Downscaled(MarkArrows())), config.measure.reread_every,
+            arrows = ArrowMemory(EveryFace(Rescaled(MarkArrows())), config.measure.reread_every,
                                  max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0)
         return cls(detector, angle if camera.measure_angle else None, arrows, camera, config.angle_types)
 

@@ -69,31 +69,52 @@ def shrink(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-class Downscaled:
-    """An ArrowFinder that looks at big faces at a lower resolution.
+class Rescaled:
+    """An ArrowFinder that reads each face at a resolution fit for its mark.
 
     A mark fills a fair share of its face (ISO 780 marks are typically 10 to 40% of the face's short
-    side), so a face larger than `max_side_px` across carries more pixels than finding the mark
-    needs; the crop around the detection is scaled down first and the tip scaled back.
+    side). A face larger than `max_side_px` across carries more pixels than finding the mark needs:
+    the crop around the detection is scaled down first (area-averaged, see `shrink`). A face smaller
+    than `min_side_px` puts its mark at 10 to 30 px, its shafts one or two pixels wide, below what
+    the finder's ink threshold, blob shapes and tolerances resolve: the crop is scaled up
+    (bicubic, at most `max_up` times), where the face is wholly in view (a face cut by the image's
+    edge, mostly a sliver coming into view, is what parcel records leave out; scaled up it would
+    cost the most). The tip is mapped back to the frame.
     """
 
-    def __init__(self, finder: ArrowFinder, max_side_px: int = 224) -> None:
+    def __init__(self, finder: ArrowFinder, max_side_px: int = 224, min_side_px: int = 120,
+                 max_up: float = 3.0) -> None:
+        if not 0 <= min_side_px <= max_side_px or max_up < 1.0:
+            raise ValueError("Rescaled needs 0 <= min_side_px <= max_side_px and max_up >= 1")
         self.finder = finder
-        self.max_side_px = max_side_px
+        self.max_side_px, self.min_side_px, self.max_up = max_side_px, min_side_px, max_up
 
     def find(self, frame: Frame, detection: Detection):
-        x0, y0, x1, y1 = detection.box_xyxy
+        h, w = frame.color.shape[:2]
+        bx0, by0, bx1, by1 = detection.box_xyxy
+        x0, y0, x1, y1 = max(0, bx0), max(0, by0), min(w, bx1), min(h, by1)
         outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
-        span = outline.max(axis=0) - outline.min(axis=0) if len(outline) else np.array([x1 - x0, y1 - y0])
-        scale = self.max_side_px / max(float(span.min()), 1.0)
-        if scale >= 1.0:
+        span = float((outline.max(axis=0) - outline.min(axis=0)).min() if len(outline) else min(x1 - x0, y1 - y0))
+        span = max(span, 1.0)
+        if span > self.max_side_px:
+            scale = self.max_side_px / span
+        elif span < self.min_side_px and not detection.truncated:
+            scale = min(self.max_up, self.min_side_px / span)
+        else:
             return self.finder.find(frame, detection)
-        w, h = max(1, round((x1 - x0) * scale)), max(1, round((y1 - y0) * scale))
-        small = shrink(frame.color[y0:y1, x0:x1], (w, h))
-        sx, sy = w / max(x1 - x0, 1), h / max(y1 - y0, 1)
-        moved = replace(detection, box_xyxy=(0, 0, w, h), mask=None, other_faces_uv=(),
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return self.finder.find(frame, detection)
+        size = max(1, round((x1 - x0) * scale)), max(1, round((y1 - y0) * scale))
+        crop = frame.color[y0:y1, x0:x1]
+        image = shrink(crop, size) if scale < 1.0 else cv2.resize(crop, size, interpolation=cv2.INTER_CUBIC)
+        sx, sy = size[0] / (x1 - x0), size[1] / (y1 - y0)
+        mask = None
+        if detection.mask is not None:
+            inside = detection.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0].view(np.uint8)
+            mask = cv2.resize(inside, size, interpolation=cv2.INTER_NEAREST) > 0
+        moved = replace(detection, box_xyxy=(0, 0, size[0], size[1]), mask=mask, other_faces_uv=(),
                         outline_uv=np.column_stack([(outline[:, 0] - x0) * sx, (outline[:, 1] - y0) * sy]))
-        direction, confidence, direction_deg, tip = self.finder.find(replace(frame, color=small, depth_mm=None, camera=None),
+        direction, confidence, direction_deg, tip = self.finder.find(replace(frame, color=image, depth_mm=None, camera=None),
                                                                      moved)
         if tip is not None:
             tip = (tip[0] / sx + x0, tip[1] / sy + y0)
