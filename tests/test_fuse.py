@@ -21,10 +21,10 @@ from parcelorient.types import (NO_ARROW, AngleType, ArrowDirection, ArrowPositi
 PLACE = BeltPlacement((0.0, 0.0, 250.0), (-200.0, -150.0, 245.0), (200.0, 150.0, 255.0), (400.0, 300.0, 250.0))
 
 
-def sighting(view: View, i: int, *, angle=30.0, arrow=NO_ARROW, usable=True) -> Sighting:
+def sighting(view: View, i: int, *, angle=30.0, arrow=NO_ARROW, usable=True, coverage=None) -> Sighting:
     o = ParcelObservation(1, (0, 0, 10, 10), 0.9, angle if view is View.TOP else None, AngleType.NONE, arrow,
                           belt=PLACE, truncated=not usable)
-    return Sighting(view, i, i / 30.0, o, usable)
+    return Sighting(view, i, i / 30.0, o, usable, coverage)
 
 
 def arrow(view: View, direction: ArrowDirection, up: BeltDirection) -> ArrowReading:
@@ -72,6 +72,21 @@ def test_no_mark_seen_by_cameras_that_saw_the_parcel_well_is_none_not_unknown():
     r = fuse(track(s), AngleTypes())
     assert r.orientation_type is OrientationType.NONE and r.up is UpDirection.UNKNOWN and r.upright is None
     assert r.unknown_reason == "up: no mark seen"
+
+
+def test_no_mark_seen_on_a_parcel_mostly_hidden_from_the_side_says_nothing():
+    """Side views of a tenth of the parcel (behind a nearer one) that find no mark do not make it
+    None: the side camera cannot tell. Views of 40% of it (most of its near face: Sighting.coverage
+    reads about 0.6 for a parcel seen whole) do; and a mark found in a hidden view counts."""
+    top = [sighting(View.TOP, i) for i in range(8)]
+    hidden = fuse(track(top + [sighting(View.SIDE, i, coverage=0.1) for i in range(8)]), AngleTypes())
+    assert hidden.orientation_type is OrientationType.UNKNOWN
+    assert "the side camera saw the parcel whole 0 times" in hidden.unknown_reason
+    seen = fuse(track(top + [sighting(View.SIDE, i, coverage=0.4) for i in range(8)]), AngleTypes())
+    assert seen.orientation_type is OrientationType.NONE
+    marked = [sighting(View.SIDE, i, coverage=0.1, arrow=arrow(View.SIDE, ArrowDirection.LEFT, BeltDirection.UPSTREAM))
+              for i in range(3)]
+    assert fuse(track(top + marked), AngleTypes()).orientation_type is OrientationType.HORIZONTAL_LEFT
 
 
 @pytest.mark.parametrize("sightings, reason", [

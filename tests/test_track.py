@@ -95,6 +95,30 @@ def test_a_track_no_top_face_ever_placed_is_no_parcel_where_top_faces_are_seen()
     assert len(done) == 1 and {s.view for s in done[0].sightings} == {View.SIDE}
 
 
+def test_views_before_the_top_camera_placed_the_parcel_get_their_coverage_too():
+    """The side camera looks upstream of the top camera and sees the parcel first, its lower part
+    hidden behind a parcel nearer to it: those views, taken before a whole top face placed the
+    parcel, cover 40% of it (100 of its 250 mm height), which is known once the track is handed out."""
+    speed, side_span, frames = 1000.0, (-1800.0, -200.0), []
+    for i in range(75):
+        t = i / FPS
+        x = -1700 + speed * t
+        if TOP_SPAN[0] < x - 200 and x + 200 < TOP_SPAN[1]:
+            frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
+        x = -1700 + speed * (t + 0.5 / FPS)
+        if side_span[0] < x - 200 and x + 200 < side_span[1]:
+            (lo, hi), hidden = side_box(x), 150.0
+            frames.append(frame(View.SIDE, i, [obs((lo[0], lo[1], hidden), hi, angle=None, size=False)],
+                                t_offset=0.5 / FPS, span=side_span, camera=(-1000.0, -1300.0, 450.0)))
+    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=speed)), frames)
+    assert len(done) == 1
+    side = [s for s in done[0].sightings if s.view is View.SIDE]
+    first_top = min(s.timestamp_s for s in done[0].sightings if s.view is View.TOP)
+    assert len(side) >= 20 and sum(s.timestamp_s < first_top for s in side) >= 10
+    assert all(s.coverage == pytest.approx(0.4, abs=0.01) for s in side)
+    assert all(s.coverage == 1.0 for s in done[0].sightings if s.view is View.TOP)
+
+
 def test_a_parcel_that_leaves_the_views_is_finished_at_once():
     tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
     done_at = None

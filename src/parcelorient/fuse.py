@@ -42,7 +42,11 @@ MARK_SHARE = 0.2
 MIN_MARK_READINGS = 2
 AGREEMENT = 0.75
 MIN_VIEWS = 2
-MIN_COVERAGE = 0.5  # as the truth's "in view": at least half of the parcel seen
+# a view of at least half the parcel (the truth's "in view") in terms of Sighting.coverage, which
+# compares the seen surface's box (the 8th to 92nd percentiles of its points) with the parcel's, so
+# that a parcel seen whole from the side reads about 0.6: on the simulator, 0.25 parts side views
+# of more and of less than half the parcel best (93% agree, 883 views of four scenarios)
+MIN_COVERAGE = 0.25
 
 
 @dataclass(frozen=True, slots=True)

@@ -85,9 +85,10 @@ class TrackSettings:
 class Sighting:
     """One observation of a tracked parcel. `usable`: it shows that parcel alone and whole enough
     to measure (not cut by the image edge, not merged with a touching parcel). `coverage`: the
-    share of the parcel's extent along the belt times its height that the view spans, once a whole
-    top face has placed the parcel (None before): a parcel mostly hidden behind another is seen
-    in part even where no image edge cuts it."""
+    share of the parcel's extent along the belt times its height that the view spans, worked out
+    when the track is handed out, against the box a whole top face placed (None where none ever
+    did): a parcel mostly hidden behind another is seen in part even where no image edge cuts it,
+    and so is one the side camera saw before the top camera placed it."""
 
     view: View
     frame_index: int
@@ -150,18 +151,17 @@ def _box(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
             np.asarray(p.open_low, dtype=bool), np.asarray(p.open_high, dtype=bool))
 
 
-def _coverage(track: _Track, obs: ParcelObservation) -> float | None:
-    """How much of the parcel's extent along the belt and of its height the observation spans."""
-    if not track.measured:
-        return None
+def _coverage(low: np.ndarray, high: np.ndarray, obs: ParcelObservation) -> float | None:
+    """How much of the parcel's extent along the belt and of its height (its box low..high at the
+    observation's time) the observation spans."""
     if obs.belt.size_mm is not None:
         return 1.0
     lo, hi = obs.belt.low_mm, obs.belt.high_mm
-    length = track.high[0] - track.low[0]
-    height = track.high[2]
+    length = high[0] - low[0]
+    height = high[2]
     if length <= 0 or height <= 0:
         return None
-    along = max(0.0, min(hi[0], track.high[0]) - max(lo[0], track.low[0])) / length
+    along = max(0.0, min(hi[0], high[0]) - max(lo[0], low[0])) / length
     up = max(0.0, min(hi[2], height) - max(lo[2], 0.0)) / height
     return round(min(1.0, along) * min(1.0, up), 3)
 
@@ -368,7 +368,7 @@ class Tracker:
             track.open_low |= o_open_low
             track.open_high |= o_open_high
         track.last_seen_s = max(track.last_seen_s, t)
-        track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable, _coverage(track, obs)))
+        track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable))
         self._speed_sample(track, frame.view, t, obs, usable)
 
     def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation, usable: bool) -> None:
@@ -418,4 +418,9 @@ class Tracker:
                 or (self.measuring and not track.measured)):
             self.flickers += 1
             return None
-        return FinishedTrack(track.id, tuple(track.sightings), dict(self._cameras), reason)
+        sightings = tuple(track.sightings)
+        if track.measured:  # every view against the box as the parcel's whole top face placed it
+            speed = self._speed() or 0.0
+            sightings = tuple(replace(s, coverage=_coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
+                                                             s.observation)) for s in sightings)
+        return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
