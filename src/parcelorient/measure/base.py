@@ -114,8 +114,8 @@ class Rescaled:
             mask = cv2.resize(inside, size, interpolation=cv2.INTER_NEAREST) > 0
         moved = replace(detection, box_xyxy=(0, 0, size[0], size[1]), mask=mask, other_faces_uv=(),
                         outline_uv=np.column_stack([(outline[:, 0] - x0) * sx, (outline[:, 1] - y0) * sy]))
-        direction, confidence, direction_deg, tip = self.finder.find(replace(frame, color=image, depth_mm=None, camera=None),
-                                                                     moved)
+        scaled = replace(frame, color=image, depth_mm=None, camera=None)
+        direction, confidence, direction_deg, tip = self.finder.find(scaled, moved)
         if tip is not None:
             tip = (tip[0] / sx + x0, tip[1] / sy + y0)
         return direction, confidence, direction_deg, tip
