@@ -11,7 +11,10 @@ camera sees joined by the taller one's side as a ramp of small steps), or at one
 no single rectangle makes (parcelorient.detect.split); each face found then seeds the region's
 watershed. Each parcel's faces are told apart by their surface normals; the outline is the face
 asked for (`face`: "horizontal" = the top face, for the top camera; "vertical" = the side face
-turned most towards the camera, for the side camera).
+turned most towards the camera, for the side camera). A vertical face is outlined as the
+rectangle it is in the belt frame, down to the belt where the parcel stands in view, and the
+detection then carries the parcel's pixels as its mask (the rectangle may reach over a nearer
+parcel, which the mask leaves out).
 
 Without depth (a plain video), a belt colour model learned from the first frame stands in:
 what differs from the belt's colour is a parcel. That path does care about colour and is the
