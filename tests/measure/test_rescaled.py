@@ -15,15 +15,21 @@ from parcelorient.sim.scenario import load_scenario
 from parcelorient.types import ArrowDirection, View
 
 
+@pytest.mark.parametrize("size,rescaled,tip_px", [
+    ("large", lambda span: Rescaled(MarkArrows(), max_side_px=200), 12),  # read at lower resolution
+    ("small", lambda span: Rescaled(MarkArrows(), max_side_px=2000, min_side_px=int(2.5 * span), max_up=2.5), 6),
+])
 @pytest.mark.parametrize("yaw,direction", [(0.0, ArrowDirection.DOWN), (90.0, ArrowDirection.RIGHT)])
-def test_a_big_face_is_read_at_lower_resolution_with_the_same_answer(yaw, direction):
-    sim = sim_with({"family": "vertical", "size_class": "large", "yaw_deg": yaw})
+def test_a_face_read_at_another_resolution_gives_the_same_answer_with_the_tip_mapped_back(size, rescaled, tip_px,
+                                                                                          yaw, direction):
+    sim = sim_with({"family": "vertical", "size_class": size, "yaw_deg": yaw})
     frame, truth = sim.render(View.TOP, 0)
     (d,) = BeltDetector().detect(frame)
     full = MarkArrows().find(frame, d)
-    capped = Rescaled(MarkArrows(), max_side_px=200).find(frame, d)
-    assert full[0] is capped[0] is direction is truth.parcels[0].arrow_direction
-    assert abs(full[3][0] - capped[3][0]) < 12 and abs(full[3][1] - capped[3][1]) < 12  # tip in full-frame pixels
+    span = float((np.ptp(np.asarray(d.outline_uv).reshape(-1, 2), axis=0)).min())
+    other = rescaled(span).find(frame, d)
+    assert full[0] is other[0] is direction is truth.parcels[0].arrow_direction
+    assert abs(full[3][0] - other[3][0]) < tip_px and abs(full[3][1] - other[3][1]) < tip_px  # full-frame pixels
 
 
 def test_a_face_within_the_range_is_passed_through_untouched():
@@ -31,19 +37,6 @@ def test_a_face_within_the_range_is_passed_through_untouched():
     frame, _ = sim.render(View.TOP, 0)
     (d,) = BeltDetector().detect(frame)
     assert Rescaled(MarkArrows(), max_side_px=2000, min_side_px=0).find(frame, d) == MarkArrows().find(frame, d)
-
-
-@pytest.mark.parametrize("yaw,direction", [(0.0, ArrowDirection.DOWN), (90.0, ArrowDirection.RIGHT)])
-def test_a_small_face_is_read_at_higher_resolution_with_the_tip_mapped_back(yaw, direction):
-    sim = sim_with({"family": "vertical", "size_class": "small", "yaw_deg": yaw})
-    frame, truth = sim.render(View.TOP, 0)
-    (d,) = BeltDetector().detect(frame)
-    full = MarkArrows().find(frame, d)
-    span = float((np.ptp(np.asarray(d.outline_uv).reshape(-1, 2), axis=0)).min())
-    finder = Rescaled(MarkArrows(), max_side_px=2000, min_side_px=int(2.5 * span), max_up=2.5)
-    upscaled = finder.find(frame, d)
-    assert full[0] is upscaled[0] is direction is truth.parcels[0].arrow_direction
-    assert abs(full[3][0] - upscaled[3][0]) < 6 and abs(full[3][1] - upscaled[3][1]) < 6  # tip in full-frame pixels
 
 
 @pytest.mark.parametrize("scenario,index,parcel", [("field/size_small", 21, 2), ("field/size_small", 245, 7),
