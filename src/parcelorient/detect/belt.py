@@ -426,7 +426,7 @@ class BeltDetector:
         confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
         mask = None
         if points is not None and face_height is None:  # vertical faces: the rectangles they are
-            parcel = _sample(points, comp & valid)
+            parcel = _sample(points, measured)
             outline = _vertical_outline(_sample(points, face), parcel, frame.camera, outline)
             others = tuple(_vertical_outline(_sample(points, other), parcel, frame.camera, o) for o in others)
             mask = self._full_mask(comp, offset, box)  # a rectangle may reach over a nearer parcel
