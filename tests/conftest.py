@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import pytest
+from hypothesis import settings
 
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import ParcelSpec, Scenario, SceneSpec
 from parcelorient.sim.scene import make_parcel
+
+# Property tests draw the same examples on every run, so that CI on a clean clone never fails on a
+# draw that no change caused; HYPOTHESIS_PROFILE=explore draws new ones each run, to look for cases.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 def quiet_scenario(**parcels) -> Scenario:
