@@ -3,15 +3,10 @@
 import numpy as np
 import pytest
 
-from conftest import sim_with
-from parcelorient.config import Config
-from parcelorient.detect.base import iou
+from conftest import scenario_view, sim_with
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import EveryFace, Rescaled, shrink
-from parcelorient.observe import CameraStage
-from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import load_scenario
+from parcelorient.measure.base import EveryFace, Rescaled
 from parcelorient.types import ArrowDirection, View
 
 
@@ -39,17 +34,13 @@ def test_a_face_within_the_range_is_passed_through_untouched():
     assert Rescaled(MarkArrows(), max_side_px=2000, min_side_px=0).find(frame, d) == MarkArrows().find(frame, d)
 
 
-@pytest.mark.parametrize("scenario,index,parcel", [("field/size_small", 21, 2), ("field/size_small", 245, 7),
+@pytest.mark.parametrize("scenario,index,parcel", [("field/size_small", 28, 2), ("field/size_small", 245, 7),
                                                     ("field/orientation_z_horizontal", 252, 6)])
 def test_a_mark_too_small_to_read_at_its_own_resolution_is_read_scaled_up(scenario, index, parcel):
     """Side views of small parcels, faces under 120 px across: at the face's own resolution the
     finder misses their marks (shafts a pixel or two wide); at up to three times the pixels it
     reads them, the way they point."""
-    config = Config()
-    frame, truth = ConveyorSim(load_scenario(scenario)).render(View.SIDE, index)
-    found = CameraStage.from_config(config, config.cameras[View.SIDE]).detector.detect(frame)
-    (t,) = [p for p in truth.parcels if p.parcel_id == parcel]
-    (d,) = [d for d in found if iou(d.box_xyxy, t.box_xyxy) >= 0.5]
+    frame, t, d = scenario_view(scenario, View.SIDE, index, parcel)
     assert t.arrow_direction is not ArrowDirection.NONE
     assert EveryFace(Rescaled(MarkArrows(), min_side_px=0)).find(frame, d)[0] is ArrowDirection.NONE
     assert EveryFace(Rescaled(MarkArrows())).find(frame, d)[0] is t.arrow_direction

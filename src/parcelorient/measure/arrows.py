@@ -21,6 +21,16 @@ little, so that box edges and the neighbouring faces are not searched):
      (stray). The bar adds to the score and may be missing. score = cover / (1 + 4 stray)
      * (1 - gap ink) * wings * paper-like gap * (0.6 + 0.4 bar), each factor in [0, 1]. Tape, labels,
      text, barcodes, a lone arrow, stains and box edges fail one of these.
+  4. Alignment. A small or obliquely seen mark is blurred beyond what ink masks hold: its shafts
+     are a pixel wide and the gap between them is grey, not paper. A fit that step 3 rejects is
+     aligned in grey levels instead: the mark's model, drawn anti-aliased and blurred as the
+     camera blurs, is fitted to the face's image by OpenCV's ECC (enhanced correlation coefficient)
+     affine alignment, starting from the fit; the mark is accepted when the correlation reaches
+     0.85 with the aligned model in the face and of about the fitted size and shape, and when it
+     correlates clearly better (by 0.05) than the model aligned from the fit turned a quarter or a
+     half turn: a blur that fits the mark pointing any way tells no direction and is no arrow.
+     Text, tape, barcodes and lone arrows do not correlate that well with the whole mark and its
+     paper.
 
 Convention: image vectors are (du right, dv down) in full-frame pixels; direction_deg follows
 parcelorient.types.ArrowReading (counter-clockwise from +u, image-up positive, in [0, 360)); the
@@ -56,6 +66,9 @@ _MAX_CHECKED = 5  # the most similar fits verified per polarity
 _MIN_ASPECT = 0.42  # a fit may squash the mark this much (a face seen 65 degrees off, or sheared)
 _LOCAL_RATIO = 0.35  # ink must reach this fraction of the strongest ink near it
 _SURE_SCORE = 0.9  # a verified mark this good ends the search (no refit, no further fits, no light ink)
+_ALIGN_ACCEPT = 0.85  # a fit the ink masks reject is a mark if its grey image correlates this well with the mark's
+_ALIGN_MARGIN = 0.05  # ... and this much better than aligned from the fit turned by a quarter or half turn
+_ALIGN_BLUR_PX = 0.8  # the camera's blur, as the standard deviation of a Gaussian, in pixels
 
 
 @dataclass(frozen=True, slots=True)
@@ -502,12 +515,12 @@ class MarkArrows:
         """The best verified mark in the face's grey image, dark or light ink, or None."""
         stroke_px = 0.3 * self._max_mark_frac * face.short_side  # the widest stroke of the largest mark
         dark, light = _ink(face, stroke_px, self._k_sigma, self._min_contrast, _LOCAL_RATIO)
-        found = self._search(dark, face)
+        found = self._search(dark, face, True)
         if found is not None and found.score >= _SURE_SCORE:
             return found  # dark ink is the common case: a sure mark there needs no look at light ink
-        return _better(found, self._search(light, face))
+        return _better(found, self._search(light, face, False))
 
-    def _search(self, ink: np.ndarray, face: _Face) -> _Found | None:
+    def _search(self, ink: np.ndarray, face: _Face, dark: bool) -> _Found | None:
         """The best verified mark in one polarity's ink, or None."""
         max_px = self._max_mark_frac * face.short_side
         if max_px < self._min_mark_px:
@@ -517,13 +530,14 @@ class MarkArrows:
         fits = sorted(self._hypotheses(ink, blobs), key=lambda f: f.similarity, reverse=True)
         best = None
         for fit in fits[:_MAX_CHECKED]:
-            best = _better(best, self._check(ink, face, fit, max_px))
+            best = _better(best, self._check(ink, face, fit, max_px, dark))
             if best is not None and best.score >= _SURE_SCORE:
                 break  # fits come most similar first: the rest would not do better than sure
         return best
 
-    def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float) -> _Found | None:
-        """The better of the fit and of its refit to all the ink on its model, verified."""
+    def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float, dark: bool) -> _Found | None:
+        """The better of the fit and of its refit to all the ink on its model, verified; where both
+        fail, the fit aligned in grey levels."""
         model = self._model(fit, ink, max_px)
         if model is None:
             return None
@@ -532,7 +546,58 @@ class MarkArrows:
             return first
         refit = self._refit(ink, model)
         second = self._model(refit, ink, max_px) if refit is not None else None
-        return _better(first, self._verify(ink, face, second) if second is not None else None)
+        best = _better(first, self._verify(ink, face, second) if second is not None else None)
+        if best is not None and best.score >= self._accept:
+            return best
+        return _better(best, self._align(face, fit, max_px, dark))
+
+    def _align(self, face: _Face, fit: _Fit, max_px: float, dark: bool) -> _Found | None:
+        """The mark's model aligned to the face's grey image from `fit` (see the module doc, step 4),
+        if it correlates well enough, lies in the face, keeps about the fitted size and shape, and
+        fits clearly better pointing its way than aligned from the fit turned by 90, 180 or 270
+        degrees (a blur of ink that any of them fits as well tells no direction)."""
+        sv = _singular_values(fit.a)
+        size = math.sqrt(sv[0] * sv[1])
+        scale = max(size, 24.0)  # template pixels per mark side: at least 24, so that its parts resolve
+        n = int(round(1.5 * scale)) | 1  # the mark (0.44 of its side from the centre) with paper around it
+        c = (n - 1) / 2
+        template = np.ones((n, n), np.float32)
+        cv2.fillPoly(template, [np.round((p * scale + c) * 16).astype(np.int32) for p in self._parts], 0.0,
+                     lineType=cv2.LINE_AA, shift=4)
+        template = cv2.GaussianBlur(template, (0, 0), _ALIGN_BLUR_PX * scale / size)
+        if not dark:
+            template = 1.0 - template
+        gray = face.gray.astype(np.float32)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-4)
+        aligned = []
+        for quarter in range(4):
+            a = fit.a @ _rotation(quarter * math.pi / 2)
+            # template pixel x -> template frame (x - c) / scale -> crop a p + b
+            warp = np.hstack([a / scale, (fit.b - a @ (c, c) / scale)[:, None]]).astype(np.float32)
+            try:
+                rho, warp = cv2.findTransformECC(template, gray, warp, cv2.MOTION_AFFINE, criteria, face.region, 1)
+            except cv2.error:  # the alignment diverged or left the image
+                rho = -1.0
+            aligned.append((float(rho), warp))
+            if quarter == 0 and rho < _ALIGN_ACCEPT:
+                return None
+        rho, warp = aligned[0]
+        if rho - max(r for r, _ in aligned[1:]) < _ALIGN_MARGIN:
+            return None
+        a = warp[:, :2].astype(np.float64) * scale
+        b = warp[:, :2].astype(np.float64) @ (c, c) + warp[:, 2]
+        sv2 = _singular_values(a)
+        size2 = math.sqrt(sv2[0] * sv2[1])
+        if not (0.7 * size <= size2 <= 1.5 * size and sv2[1] >= _MIN_ASPECT * sv2[0] and sv2[1] <= max_px):
+            return None
+        shape = _filled([p @ a.T + b for p in self._parts], np.zeros(2), face.region.shape)
+        if not shape.any() or np.count_nonzero(shape & (face.region > 0)) < 0.9 * np.count_nonzero(shape):
+            return None
+        d = a @ _UP
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        tip = a @ self._tip + b
+        score = self._accept + (1.0 - self._accept) * (rho - _ALIGN_ACCEPT) / (1.0 - _ALIGN_ACCEPT)
+        return _Found(float(score), (float(d[0]), float(d[1])), (float(tip[0]), float(tip[1])), (rho,))
 
     def _hypotheses(self, ink: np.ndarray, blobs: list[_Blob]) -> list[_Fit]:
         """Affine fits of the two arrows (with or without bar) to single blobs and to pairs of blobs.
