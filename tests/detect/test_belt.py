@@ -2,11 +2,12 @@
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from conftest import sim_with
 from parcelorient.config import Config
-from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.belt import BeltDetector, _vertical_outline
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.scene import make_parcel
 from parcelorient.types import View
@@ -65,3 +66,39 @@ def test_a_side_face_reaches_down_to_the_belt(y_mm):
     assert len(pairs) == 1
     (ti, di), = pairs
     assert abs(found[di].box_xyxy[3] - truth[ti].box_xyxy[3]) <= 2 * Config().detect.scale
+
+
+def _off_face(outline: np.ndarray, camera, x0: float, x1: float, y: float, z1: float) -> float:
+    """How far (pixels) the outline's corners are from those of the vertical rectangle x0..x1 at
+    y, from the belt up to z1, in the image: the largest distance of a corner to its nearest."""
+    uv, _ = camera.project(np.array([(x0, y, 0.0), (x1, y, 0.0), (x1, y, z1), (x0, y, z1)]))
+    return float(np.linalg.norm(outline[:, None, :] - uv[None, :, :], axis=-1).min(axis=1).max())
+
+
+@pytest.mark.parametrize("normal_deg", [0.0, 20.0])
+def test_a_side_face_is_outlined_along_the_line_its_points_make(normal_deg):
+    """A wide face (x -200..200 at y = 100): its points make a clear line on the belt, which
+    fixes the plane even where the mean of its normals is pulled 20 degrees off."""
+    camera = sim_with().cameras[View.SIDE]
+    rng = np.random.default_rng(1)
+    face = np.column_stack([rng.uniform(-200, 200, 400), 100 + rng.normal(0, 4, 400), rng.uniform(0, 250, 400)])
+    top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
+    t = np.radians(normal_deg)
+    outline = _vertical_outline(face, np.array([np.sin(t), -np.cos(t), 0.0]), np.vstack([face, top]), camera, None)
+    assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
+
+
+def test_a_side_face_seen_as_a_narrow_strip_is_turned_by_its_normal():
+    """Only a strip 30 mm wide of the face (y = 100) shows between two nearer parcels, and depth
+    noise (15 mm) spreads its points further across the face than along it: the line they make
+    says nothing, the face's normal (toward the camera, -y) does. The parcel's top (x -200..200)
+    gives its extent along the face."""
+    camera = sim_with().cameras[View.SIDE]
+    rng = np.random.default_rng(2)
+    face = np.column_stack([rng.uniform(-15, 15, 300), 100 + rng.normal(0, 15, 300), rng.uniform(0, 250, 300)])
+    top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
+    parcel = np.vstack([face, top])
+    outline = _vertical_outline(face, np.array([0.0, -1.0, 0.0]), parcel, camera, None)
+    assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
+    wrong = _vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
+    assert _off_face(wrong, camera, -196.0, 196.0, 100.0, 250.0) > 50.0

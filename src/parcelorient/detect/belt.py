@@ -26,6 +26,7 @@ is what makes it fast; outlines are mapped back to full-resolution pixels.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -42,6 +43,7 @@ FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies lev
 CONVEX = 0.95  # a region filling this share of its convex hull is convex
 SAMPLE = 500  # points enough for a face's plane and the percentiles of a parcel's extent
 FOOT_MM = 15.0  # a side face whose points reach this far above the low band stands on the belt in view
+LINE_SPREAD = 3.0  # a face's points spread less than this many times as far along it as across make no line
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
 SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
@@ -401,7 +403,7 @@ class BeltDetector:
                 return None
             pts = points[measured]
             centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)], SURFACE_PCT[s.face])
-            face, horizontal, other = self._face(measured, points, frame.camera)
+            face, horizontal, other, facing = self._face(measured, points, frame.camera)
             if face is None:
                 return None
             if horizontal:
@@ -427,8 +429,9 @@ class BeltDetector:
         mask = None
         if points is not None and face_height is None:  # vertical faces: the rectangles they are
             parcel = _sample(points, measured)
-            outline = _vertical_outline(_sample(points, face), parcel, frame.camera, outline)
-            others = tuple(_vertical_outline(_sample(points, other), parcel, frame.camera, o) for o in others)
+            outline = _vertical_outline(_sample(points, face), facing[0], parcel, frame.camera, outline)
+            others = tuple(_vertical_outline(_sample(points, other), facing[1], parcel, frame.camera, o)
+                           for o in others)
             mask = self._full_mask(comp, offset, box)  # a rectangle may reach over a nearer parcel
         return Detection(box_xyxy=box, outline_uv=outline, confidence=round(confidence, 4), mask=mask,
                          face_height_mm=face_height, centre_mm=centre, truncated=self._truncated(face, offset),
@@ -458,17 +461,18 @@ class BeltDetector:
             return True
         return bool(self._border[ys, xs].any())
 
-    def _face(self, c: np.ndarray, p: np.ndarray,
-              camera: CameraModel) -> tuple[np.ndarray | None, bool, np.ndarray | None]:
-        """The pixels of the outlined face within the parcel's window, whether it is horizontal, and
-        the pixels of the other visible vertical face (None if there is none, or for the top face)."""
+    def _face(self, c: np.ndarray, p: np.ndarray, camera: CameraModel
+              ) -> tuple[np.ndarray | None, bool, np.ndarray | None, tuple[np.ndarray | None, np.ndarray | None]]:
+        """The pixels of the outlined face within the parcel's window, whether it is horizontal, the
+        pixels of the other visible vertical face (None if there is none, or for the top face), and
+        the two vertical faces' mean normals (belt frame, unnormalised; None for none)."""
         z = p[..., 2]
         zc = z[c]
         top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
         # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
         horizontal = c & (z > top - PLATEAU_MM)
         if self.settings.face == "horizontal":
-            return _largest_piece(horizontal), True, None
+            return _largest_piece(horizontal), True, None, (None, None)
         normals = np.zeros(p.shape, np.float32)
         if p.shape[0] >= 5 and p.shape[1] >= 5:
             q = cv2.blur(np.ascontiguousarray(p), (3, 3))
@@ -487,6 +491,7 @@ class BeltDetector:
             f_top, f_best = _facings(n, to_cam, np.stack([top_sel, best]))
             if top_sel.sum() * f_top > best.sum() * f_best:
                 best, second, is_h = top_sel, None, True
+        facing = tuple(None if is_h or sel is None or not sel.any() else n[sel].sum(axis=0) for sel in (best, second))
 
         def image_of(sel: np.ndarray | None) -> np.ndarray | None:
             if sel is None or not sel.any():
@@ -495,7 +500,7 @@ class BeltDetector:
             mask[c] = sel
             return _largest_piece(mask)
 
-        return image_of(best), is_h, image_of(second)
+        return image_of(best), is_h, image_of(second), facing
 
     def _best_vertical(self, vertical: np.ndarray, normals: np.ndarray,
                        to_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -613,21 +618,28 @@ def _ends(values: np.ndarray) -> tuple[float, float]:
     return float(v[int(0.01 * (len(v) - 1))]), float(v[int(0.99 * (len(v) - 1))])
 
 
-def _vertical_outline(face: np.ndarray, parcel: np.ndarray, camera: CameraModel, hull: np.ndarray) -> np.ndarray:
+def _vertical_outline(face: np.ndarray, normal: np.ndarray | None, parcel: np.ndarray, camera: CameraModel,
+                      hull: np.ndarray) -> np.ndarray:
     """A vertical face's outline in the image (4 x 2) as the rectangle it is in the belt frame,
-    from its points `face` and the parcel's `parcel` (N x 3): its plane is the line its points
-    make on the belt; along that line it spans what the parcel's points span (a box's points all
-    lie between the ends of each of its side faces), up to the parcel's top, and down to the belt
-    where the parcel's points reach the band above it (else to the face's lowest point: a
-    nearer parcel hides its foot). The convex hull of its pixels, `hull`, falls short of the
-    face's edges by the cells whose normals mix two surfaces; it is kept where the face is too
-    small to fit."""
+    from its points `face`, its mean `normal` and the parcel's points `parcel` (N x 3, belt frame).
+    Its plane is the line its points make on the belt; where they make no clear line (a narrow
+    strip seen between nearer parcels, whose width the depth noise blurs), the line through them
+    across its normal (only there: the normals along its edges, which mix two surfaces, pull
+    their mean off by 10 to 30 degrees). Along the plane it spans what the parcel's points span
+    (a box's points all lie between the ends of each of its side faces), up to the parcel's top,
+    and down to the belt where the parcel's points reach the band above it (else to the face's
+    lowest point: a nearer parcel hides its foot). The convex hull of its pixels, `hull`, falls
+    short of the face's edges by the cells whose normals mix two surfaces; it is kept where the
+    face is too small to fit."""
     if len(face) < 8:
         return hull
     on = face[:, :2].astype(np.float64)
     x0, y0 = on.mean(axis=0)
-    _, evecs = np.linalg.eigh(np.cov(on.T))
+    spread, evecs = np.linalg.eigh(np.cov(on.T))
     vx, vy = evecs[:, 1]  # the direction of the largest spread: the face's horizontal edge
+    across = 0.0 if normal is None else math.hypot(float(normal[0]), float(normal[1]))
+    if spread[1] < LINE_SPREAD ** 2 * spread[0] and across > 1e-6:  # the points make no clear line
+        vx, vy = -float(normal[1]) / across, float(normal[0]) / across
     along = (parcel[:, 0] - x0) * vx + (parcel[:, 1] - y0) * vy
     s0, s1 = _ends(along)
     foot, z1 = _ends(parcel[:, 2])
