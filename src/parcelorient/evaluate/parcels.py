@@ -44,6 +44,9 @@ from parcelorient.track import Tracker
 from parcelorient.types import ArrowPosition, BeltDirection, OrientationType, ParcelRecord, UpDirection, View
 
 MIN_WHOLE = 0.5  # as the detection judging of parcelorient.evaluate.simrun: less is hardly in view
+# a record may name a belt direction for the parcel's up side when its up axis lies this near it:
+# the nearest, or either of two where the axis is within the angle's own tolerance of the diagonal
+UP_TOLERANCE_DEG = 45.0 + WITHIN_DEG
 DEFAULT_GROUPS = 4
 
 
@@ -76,6 +79,7 @@ class ParcelOutcome:
     up_physical: UpDirection = UpDirection.UNKNOWN  # where the parcel's up axis really points
 
     marked: bool = True  # the parcel bears a mark at all
+    up_near: frozenset[UpDirection] = frozenset()  # the up directions its up axis lies near (see up_directions)
 
     @property
     def type_right(self) -> bool:
@@ -88,8 +92,14 @@ class ParcelOutcome:
             return True
         if self.got in (OrientationType.NONE, OrientationType.UNKNOWN) or not self.marked:
             return False
-        vertical_up = self.up_physical in (UpDirection.UP, UpDirection.DOWN)
-        return self.up_got is self.up_physical and (self.got.family == "z-horizontal") == vertical_up
+        vertical_up = self.up_got in (UpDirection.UP, UpDirection.DOWN)
+        return self.up_right and (self.got.family == "z-horizontal") == vertical_up
+
+    @property
+    def up_right(self) -> bool:
+        """The record names where the parcel's up axis points: its nearest belt direction, or one
+        it lies near (a parcel turned 45 degrees on the belt, within 5 degrees, points both ways)."""
+        return self.up_got is self.up_physical or self.up_got in self.up_near
 
     @property
     def right(self) -> bool:
@@ -180,15 +190,26 @@ def run_passage(job: Passage, config: Config) -> PassageResult:
         mine = made_of.get(pid, [])
         record = records[mine[0]][0] if mine else None
         ids = ids_of.get(pid, [])
-        up_physical = UpDirection.of(BeltDirection.from_vector(np.asarray(truth.rotation)[:, 2]), side_y)
+        up_axis = np.asarray(truth.rotation)[:, 2]
+        up_physical = UpDirection.of(BeltDirection.from_vector(up_axis), side_y)
         up_expected = up_physical if expected not in (OrientationType.NONE, OrientationType.UNKNOWN) else UpDirection.UNKNOWN
         outcomes.append(ParcelOutcome(
             job.bucket, job.suite, records=len(mine), id_switches=sum(a != b for a, b in zip(ids, ids[1:])),
             expected=expected, got=None if record is None else record.orientation_type,
             angle_error_deg=_angle_error(record, truth), up_expected=up_expected, up_physical=up_physical,
+            up_near=up_directions(up_axis, side_y),
             up_got=None if record is None else record.up, size_error_mm=_size_error(record, truth),
             marked=bool(truth.marked_faces)))
     return PassageResult(tuple(outcomes), spurious, side_joined, side_right, job.bucket, job.suite)
+
+
+def up_directions(axis, side_camera_y_mm: float) -> frozenset[UpDirection]:
+    """The up directions within UP_TOLERANCE_DEG of a parcel's up axis (belt frame)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / max(float(np.linalg.norm(a)), 1e-12)
+    axes = np.vstack([np.eye(3), -np.eye(3)])  # the six belt directions
+    near = axes[axes @ a >= math.cos(math.radians(UP_TOLERANCE_DEG))]
+    return frozenset(UpDirection.of(BeltDirection.from_vector(e), side_camera_y_mm) for e in near)
 
 
 def _inside(t: ParcelViewTruth, width: int, height: int) -> bool:
@@ -260,7 +281,7 @@ def parcel_figures(results: list[PassageResult]) -> dict:
                                         for o in found), n),
         "up_accuracy": _ratio(sum(o.up_got is o.up_expected for o in marked), len(marked)),
         # of the records that say where up is, the share that point where the parcel's up axis does
-        "up_claims_right": _ratio(sum(o.up_got is o.up_physical for o in claims), len(claims)),
+        "up_claims_right": _ratio(sum(o.up_right for o in claims), len(claims)),
         "up_claims": len(claims),
         "unknown": _ratio(sum(o.got is OrientationType.UNKNOWN for o in found), n),
         "unknown_expected": _ratio(sum(o.expected is OrientationType.UNKNOWN for o in outcomes), n),
