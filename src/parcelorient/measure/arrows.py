@@ -22,15 +22,15 @@ little, so that box edges and the neighbouring faces are not searched):
      * (1 - gap ink) * wings * paper-like gap * (0.6 + 0.4 bar), each factor in [0, 1]. Tape, labels,
      text, barcodes, a lone arrow, stains and box edges fail one of these.
   4. Alignment. A small or obliquely seen mark is blurred beyond what ink masks hold: its shafts
-     are a pixel wide and the gap between them is grey, not paper. A fit that step 3 rejects is
-     aligned in grey levels instead: the mark's model, drawn anti-aliased and blurred as the
-     camera blurs, is fitted to the face's image by OpenCV's ECC (enhanced correlation coefficient)
-     affine alignment, starting from the fit; the mark is accepted when the correlation reaches
-     0.85 with the aligned model in the face and of about the fitted size and shape, and when it
-     correlates clearly better (by 0.05) than the model aligned from the fit turned a quarter or a
-     half turn: a blur that fits the mark pointing any way tells no direction and is no arrow.
-     Text, tape, barcodes and lone arrows do not correlate that well with the whole mark and its
-     paper.
+     are a pixel wide and the gap between them is grey, not paper. Where no fit verifies, the two
+     that came nearest (of marks up to 48 px across) are aligned in grey levels instead: the
+     mark's model, drawn anti-aliased and blurred as the camera blurs, is fitted to the face's
+     image by OpenCV's ECC (enhanced correlation coefficient) affine alignment, starting from the
+     fit. The mark is accepted when the correlation reaches 0.85, with the aligned model in the
+     face and of about the fitted size and shape, and when it correlates clearly better (by 0.05)
+     than the model aligned from the fit turned a quarter or a half turn: a blur that fits the
+     mark pointing any way tells no direction and is no arrow. Text, tape, barcodes and lone
+     arrows do not correlate that well with the whole mark and its paper.
 
 Convention: image vectors are (du right, dv down) in full-frame pixels; direction_deg follows
 parcelorient.types.ArrowReading (counter-clockwise from +u, image-up positive, in [0, 360)); the
@@ -68,6 +68,8 @@ _LOCAL_RATIO = 0.35  # ink must reach this fraction of the strongest ink near it
 _SURE_SCORE = 0.9  # a verified mark this good ends the search (no refit, no further fits, no light ink)
 _ALIGN_ACCEPT = 0.85  # a fit the ink masks reject is a mark if its grey image correlates this well with the mark's
 _ALIGN_MARGIN = 0.05  # ... and this much better than aligned from the fit turned by a quarter or half turn
+_ALIGNED = 2  # the fits aligned per polarity where none verifies: those that came nearest
+_ALIGN_MAX_PX = 48.0  # ... if no larger than this (mark side, pixels): larger marks' strokes resolve
 _ALIGN_BLUR_PX = 0.8  # the camera's blur, as the standard deviation of a Gaussian, in pixels
 
 
@@ -529,15 +531,24 @@ class MarkArrows:
         blobs = _blobs(ink, min_area, 0.6 * max_px ** 2, 2.5 * max_px)
         fits = sorted(self._hypotheses(ink, blobs), key=lambda f: f.similarity, reverse=True)
         best = None
+        rejected: list[tuple[float, _Fit]] = []
         for fit in fits[:_MAX_CHECKED]:
-            best = _better(best, self._check(ink, face, fit, max_px, dark))
+            found = self._check(ink, face, fit, max_px)
+            best = _better(best, found)
             if best is not None and best.score >= _SURE_SCORE:
-                break  # fits come most similar first: the rest would not do better than sure
+                return best  # fits come most similar first: the rest would not do better than sure
+            if found is not None:
+                rejected.append((found.score, fit))
+        if best is not None and best.score >= self._accept:
+            return best
+        for _, fit in sorted(rejected, key=lambda r: r[0], reverse=True)[:_ALIGNED]:  # the nearest misses
+            best = _better(best, self._align(face, fit, max_px, dark))
+            if best is not None and best.score >= self._accept:
+                break
         return best
 
-    def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float, dark: bool) -> _Found | None:
-        """The better of the fit and of its refit to all the ink on its model, verified; where both
-        fail, the fit aligned in grey levels."""
+    def _check(self, ink: np.ndarray, face: _Face, fit: _Fit, max_px: float) -> _Found | None:
+        """The better of the fit and of its refit to all the ink on its model, verified."""
         model = self._model(fit, ink, max_px)
         if model is None:
             return None
@@ -546,10 +557,7 @@ class MarkArrows:
             return first
         refit = self._refit(ink, model)
         second = self._model(refit, ink, max_px) if refit is not None else None
-        best = _better(first, self._verify(ink, face, second) if second is not None else None)
-        if best is not None and best.score >= self._accept:
-            return best
-        return _better(best, self._align(face, fit, max_px, dark))
+        return _better(first, self._verify(ink, face, second) if second is not None else None)
 
     def _align(self, face: _Face, fit: _Fit, max_px: float, dark: bool) -> _Found | None:
         """The mark's model aligned to the face's grey image from `fit` (see the module doc, step 4),
@@ -558,6 +566,8 @@ class MarkArrows:
         degrees (a blur of ink that any of them fits as well tells no direction)."""
         sv = _singular_values(fit.a)
         size = math.sqrt(sv[0] * sv[1])
+        if size > _ALIGN_MAX_PX:
+            return None
         scale = max(size, 24.0)  # template pixels per mark side: at least 24, so that its parts resolve
         n = int(round(1.5 * scale)) | 1  # the mark (0.44 of its side from the centre) with paper around it
         c = (n - 1) / 2
@@ -567,15 +577,24 @@ class MarkArrows:
         template = cv2.GaussianBlur(template, (0, 0), _ALIGN_BLUR_PX * scale / size)
         if not dark:
             template = 1.0 - template
-        gray = face.gray.astype(np.float32)
+        # the face around the mark's square, a mark's size wider each way (how far the alignment may move it)
+        corners = self._square @ fit.a.T + fit.b
+        h, w = face.gray.shape
+        x0, y0 = np.maximum(np.floor(corners.min(axis=0) - size).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(corners.max(axis=0) + size).astype(int) + 1, (w, h))
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        gray = face.gray[y0:y1, x0:x1].astype(np.float32)
+        region = np.ascontiguousarray(face.region[y0:y1, x0:x1])
+        origin = np.array([x0, y0], np.float64)
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-4)
         aligned = []
         for quarter in range(4):
             a = fit.a @ _rotation(quarter * math.pi / 2)
-            # template pixel x -> template frame (x - c) / scale -> crop a p + b
-            warp = np.hstack([a / scale, (fit.b - a @ (c, c) / scale)[:, None]]).astype(np.float32)
+            # template pixel x -> template frame (x - c) / scale -> window a p + b - origin
+            warp = np.hstack([a / scale, (fit.b - origin - a @ (c, c) / scale)[:, None]]).astype(np.float32)
             try:
-                rho, warp = cv2.findTransformECC(template, gray, warp, cv2.MOTION_AFFINE, criteria, face.region, 1)
+                rho, warp = cv2.findTransformECC(template, gray, warp, cv2.MOTION_AFFINE, criteria, region, 1)
             except cv2.error:  # the alignment diverged or left the image
                 rho = -1.0
             aligned.append((float(rho), warp))
@@ -585,7 +604,7 @@ class MarkArrows:
         if rho - max(r for r, _ in aligned[1:]) < _ALIGN_MARGIN:
             return None
         a = warp[:, :2].astype(np.float64) * scale
-        b = warp[:, :2].astype(np.float64) @ (c, c) + warp[:, 2]
+        b = warp[:, :2].astype(np.float64) @ (c, c) + warp[:, 2] + origin
         sv2 = _singular_values(a)
         size2 = math.sqrt(sv2[0] * sv2[1])
         if not (0.7 * size <= size2 <= 1.5 * size and sv2[1] >= _MIN_ASPECT * sv2[0] and sv2[1] <= max_px):
