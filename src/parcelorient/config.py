@@ -110,6 +110,15 @@ hsv_upper = [30, 255, 255]
 [queue]
 size = 64                 # observations waiting between a camera and the decision process
 policy = "drop-oldest"    # drop-oldest (count and show drops) | block
+
+[dashboard]               # the live web page of `parcelorient run` (docs/DASHBOARD.md)
+enabled = true
+host = "127.0.0.1"        # address it listens on; any other than loopback needs the access token
+port = 8000               # 0: any free port (printed at start)
+token = ""                # access token; "" = a new one is made at each start and printed
+frames_per_s = 5.0        # camera pictures per camera and second offered to the browser
+width = 640               # their width, pixels (JPEG)
+allowed_hosts = []        # host names (besides IP addresses and localhost) the page may be reached by
 """
 
 
@@ -208,6 +217,32 @@ class ThesisConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class DashboardConfig:
+    enabled: bool = True
+    host: str = "127.0.0.1"
+    port: int = 8000
+    token: str = ""
+    frames_per_s: float = 5.0
+    width: int = 640
+    allowed_hosts: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
+            raise ConfigError(f"dashboard.port = {self.port!r} must be an integer 0-65535 (0: any free port)")
+        if not self.host:
+            raise ConfigError('dashboard.host must be an address, e.g. "127.0.0.1" or "0.0.0.0"')
+        if not 0 < self.frames_per_s <= 30:
+            raise ConfigError(f"dashboard.frames_per_s = {self.frames_per_s} must be > 0 and <= 30")
+        if not isinstance(self.width, int) or not 160 <= self.width <= 1920:
+            raise ConfigError(f"dashboard.width = {self.width!r} must be an integer 160-1920")
+        if self.token and (len(self.token) < 8 or not self.token.isascii() or not self.token.isprintable()
+                           or " " in self.token):
+            raise ConfigError("dashboard.token must be at least 8 printable ASCII characters without spaces")
+        if not all(isinstance(h, str) and h for h in self.allowed_hosts):
+            raise ConfigError('dashboard.allowed_hosts must be a list of host names, e.g. ["line3.example"]')
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     source: str = "sim"
     method: Method = Method.DEFAULT
@@ -225,6 +260,7 @@ class Config:
     angle_types: AngleTypes = field(default_factory=AngleTypes)
     thesis: ThesisConfig = field(default_factory=ThesisConfig)
     queue: QueueConfig = field(default_factory=QueueConfig)
+    dashboard: DashboardConfig = field(default_factory=DashboardConfig)
     config_path: Path | None = None
 
     def __post_init__(self) -> None:
@@ -367,6 +403,8 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
             kwargs["thesis"] = _build(ThesisConfig, "thesis", value, base.thesis)
         elif key == "queue":
             kwargs["queue"] = _build(QueueConfig, "queue", value, base.queue)
+        elif key == "dashboard":
+            kwargs["dashboard"] = _build(DashboardConfig, "dashboard", value, base.dashboard)
         elif key == "method":
             kwargs["method"] = parse_method(value)
         elif key in ("history", "parcels"):
@@ -405,6 +443,22 @@ def load_config(path: str | Path | None) -> Config:
 def write_pose(path: Path, view: View, eye_mm, rotation, intrinsics: tuple[float, ...] | None = None) -> None:
     """Set a camera's pose (and intrinsics, for recordings) in a config file, keeping the rest of
     the file and its comments as they are; the file is created if missing."""
+    values = {"eye_mm": [round(float(c), 2) for c in eye_mm], "target_mm": [],
+              "rotation": [[round(float(c), 6) for c in row] for row in np.asarray(rotation)]}
+    if intrinsics is not None:
+        values["intrinsics"] = [round(float(c), 3) for c in intrinsics]
+    update_camera(path, view, values)
+
+
+def write_roi(path: Path, view: View, roi_uv) -> None:
+    """Set a camera's region of interest ([[u, v], ...] pixels, [] for none) in a config file, as
+    write_pose does."""
+    update_camera(path, view, {"roi": [[round(float(u), 1), round(float(v), 1)] for u, v in roi_uv]})
+
+
+def update_camera(path: Path, view: View, values: dict[str, Any]) -> None:
+    """Set keys of [cameras.<view>] in a config file, keeping the rest of the file and its comments
+    as they are (the file is created if missing); a file that would not load is never written."""
     import tomlkit
 
     try:
@@ -415,12 +469,9 @@ def write_pose(path: Path, view: View, eye_mm, rotation, intrinsics: tuple[float
         raise ConfigError(f"config file {path} is not valid TOML: {e}") from None
     cameras = doc.setdefault("cameras", tomlkit.table(is_super_table=True))
     camera = cameras.setdefault(view.value, tomlkit.table())
-    camera["eye_mm"] = [round(float(c), 2) for c in eye_mm]
-    camera["target_mm"] = []
-    camera["rotation"] = [[round(float(c), 6) for c in row] for row in np.asarray(rotation)]
-    if intrinsics is not None:
-        camera["intrinsics"] = [round(float(c), 3) for c in intrinsics]
-    config_from_dict(tomlkit.loads(tomlkit.dumps(doc)).unwrap(), path)  # never write a file that would not load
+    for key, value in values.items():
+        camera[key] = value
+    config_from_dict(tomlkit.loads(tomlkit.dumps(doc)).unwrap(), path)
     try:
         path.write_text(tomlkit.dumps(doc), encoding="utf-8")
     except OSError as e:
