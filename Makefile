@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
 
-.PHONY: run test bench evaluate snapshot setup setup-dev system-deps clean
+.PHONY: run test bench evaluate snapshot dashboard-screenshot setup setup-dev system-deps clean
 
 run: setup
 	$(BIN)/parcelorient run $(ARGS)
@@ -23,6 +23,10 @@ evaluate: setup-dev
 snapshot: setup
 	$(BIN)/parcelorient sim snapshot --scenario default --frame 335 --out docs/snapshot
 
+# the README's picture of the dashboard: the browser tests' screenshot, kept in docs/
+dashboard-screenshot: setup-dev
+	PARCELORIENT_ARTIFACTS=docs $(BIN)/python -m pytest -q tests/dashboard/test_browser.py
+
 setup: $(VENV)/.installed
 
 setup-dev: $(VENV)/.installed-dev
@@ -34,6 +38,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # pyrealsense2 needs Debian's libusb-1.0-0; without it the RealSense tests skip (they say why).
+# The dashboard's browser tests drive Debian's chromium through Playwright (never a downloaded browser).
 $(VENV)/.installed-dev: $(VENV)/.installed
 	$(MAKE) --no-print-directory system-deps
 	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval,train]'
@@ -44,6 +49,12 @@ system-deps:
 	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || echo "warning: could not install libusb-1.0-0"; \
 	  else echo "warning: libusb-1.0-0 is missing (apt-get install libusb-1.0-0); RealSense tests will skip"; fi; \
+	fi
+	@if ! command -v chromium >/dev/null 2>&1; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null \
+	      || echo "warning: could not install chromium"; \
+	  else echo "warning: chromium is missing (apt-get install chromium); the dashboard's browser tests will skip"; fi; \
 	fi
 
 clean:

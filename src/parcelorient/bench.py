@@ -9,6 +9,10 @@ camera worker. Figures go to the console and, with --json, to a file:
      "detectors": {"shipped": {...}, "yolov3_416": {...}, "speedup_shipped_over_yolov3": F},
      "tracking": {"scenario": S, "camera_frames": N, "parcels_per_frame": F, "ms_per_frame": {...}}}
 The learned detectors are timed alone (detection only) on the first `model_frames` frames of each camera.
+The dashboard's cost is what it adds to the default method's camera worker and decision process
+per camera frame (a JPEG picture at dashboard.frames_per_s of a 30 fps camera, and every frame's
+tracked parcels sent on), timed on the same frames right after the frame's own work:
+    "dashboard": {"ms_per_frame": {...}, "fps_without": F, "fps_with": F, "cost_pct": F}
 Tracking (the decision process's tracker and per-parcel fusion) is timed alone on the observations
 of both cameras over one passage of `tracking/parcels_10` (10 parcels travelling together at 2 m/s).
 """
@@ -75,9 +79,56 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
             all_ms.extend(ms)
         result["methods"][method.value] = {"fps_per_camera": round(1000.0 / float(np.mean(all_ms)), 1),
                                            "latency_ms": _pcts(all_ms), "per_view": per_view}
+    result["dashboard"] = dashboard_cost(config, rendered, progress)
     result["detectors"] = detector_costs(config, rendered, model_frames, progress)
     result["tracking"] = tracking_cost(config, progress)
     return result
+
+
+def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
+    """What the dashboard adds per camera frame to the default method (module docstring): each
+    frame's stage is timed, then the dashboard's work on it, so that the VM's drift cancels."""
+    import queue as queue_mod
+    import threading
+
+    from parcelorient.dashboard.feed import PicturePublisher, send, tracked
+
+    cfg = replace(config, method=Method.DEFAULT)
+    out = queue_mod.Queue(maxsize=64)
+    done = threading.Event()
+
+    def drain() -> None:
+        while not done.is_set():
+            try:
+                out.get(timeout=0.05)
+            except queue_mod.Empty:
+                pass
+
+    drainer = threading.Thread(target=drain, daemon=True)
+    drainer.start()
+    stage_ms, board_ms = [], []
+    for view in View:
+        stage = CameraStage.from_config(cfg, cfg.cameras[view])
+        pictures = PicturePublisher(out, cfg.dashboard.frames_per_s, cfg.dashboard.width)
+        stage.process(rendered[view][0])
+        for k, frame in enumerate(rendered[view]):
+            t0 = time.perf_counter()
+            obs, _ = stage.process(frame)
+            t1 = time.perf_counter()
+            pictures.offer(frame, (), now=k / 30.0)  # as a 30 fps camera would offer them
+            send(out, tracked(obs))
+            t2 = time.perf_counter()
+            stage_ms.append((t1 - t0) * 1000)
+            board_ms.append((t2 - t1) * 1000)
+            if progress:
+                progress(f"dashboard {view.value}", k + 1, len(rendered[view]))
+    done.set()
+    drainer.join(timeout=1)
+    without = float(np.mean(stage_ms))
+    added = float(np.mean(board_ms))
+    return {"ms_per_frame": _pcts(board_ms), "fps_without": round(1000.0 / without, 1),
+            "fps_with": round(1000.0 / (without + added), 1), "cost_pct": round(100.0 * added / (without + added), 2),
+            "frames_per_s": cfg.dashboard.frames_per_s, "width": cfg.dashboard.width}
 
 
 def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:

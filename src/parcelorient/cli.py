@@ -45,6 +45,12 @@ def add_run_parser(sub) -> None:
     add_detector_arguments(p)
     p.add_argument("--no-realtime", action="store_true", help="sim: render as fast as possible instead of at 30 fps")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--dashboard-port", type=int, metavar="N",
+                   help="serve the live dashboard on port N (default 8000; 0: any free one)")
+    p.add_argument("--dashboard-host", metavar="ADDR",
+                   help="address the dashboard listens on (default 127.0.0.1; any other needs the access token)")
+    p.add_argument("--dashboard-token", metavar="TOKEN", help="the dashboard's access token (default: a new one, printed)")
+    p.add_argument("--no-dashboard", action="store_true", help="do not serve the dashboard")
 
 
 def add_sim_parser(sub) -> None:
@@ -193,11 +199,16 @@ def _run_config(args) -> Config:
             if path:
                 cams[view] = replace(cams[view], path=path)
         config = config.with_overrides(cameras=cams)
+    from dataclasses import replace
+
+    dashboard = replace(config.dashboard, **{k: v for k, v in (
+        ("enabled", False if args.no_dashboard else None), ("port", args.dashboard_port),
+        ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None})
     return config.with_detector(args.detector, args.model, args.weights).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
         parcels=Path(args.parcels) if args.parcels else None,
-        realtime=False if args.no_realtime else None)
+        realtime=False if args.no_realtime else None, dashboard=dashboard)
 
 
 def cmd_run(args) -> int:
@@ -212,11 +223,16 @@ def cmd_run(args) -> int:
     if config.source == "sim" and config.duration_s > 0:
         total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))
     log.info("parcelorient %s: source %s, method %s, history %s", __version__, config.source, config.method.value, config.history)
-    if args.quiet:
-        summary = run(config)
-    else:
-        with LiveStatus(total) as live:
-            summary = run(config, live.update)
+    board, server = _dashboard(config)
+    try:
+        if args.quiet:
+            summary = run(config, live=board)
+        else:
+            with LiveStatus(total) as status:
+                summary = run(config, status.update, live=board)
+    finally:
+        if server is not None:
+            server.stop()
     s = summary.status
     speed = "" if s.belt_speed_mm_s is None else f"; belt speed {s.belt_speed_mm_s / 1000.0:.2f} m/s"
     print(f"{s.parcels} parcel records written to {config.parcels}{speed}", file=sys.stderr)
@@ -226,6 +242,28 @@ def cmd_run(args) -> int:
         print(f"parcelorient: {summary.error}", file=sys.stderr)
         return 2
     return 0
+
+
+def _dashboard(config: Config):
+    """(LiveState, DashboardServer) serving the dashboard, its address printed; (None, None) without one."""
+    if not config.dashboard.enabled:
+        return None, None
+    from parcelorient.dashboard.access import Access
+    from parcelorient.dashboard.live import LiveState
+    from parcelorient.dashboard.server import DashboardServer
+
+    d = config.dashboard
+    access = Access.for_server(d.host, d.token, d.allowed_hosts)
+    board = LiveState(config)
+    server = DashboardServer(board, d.host, d.port, access, config.history, config.parcels)
+    try:
+        server.start()
+    except RuntimeError as e:  # the line matters more than its dashboard: it runs on without one
+        print(f"parcelorient: warning: {e}; running without the dashboard", file=sys.stderr, flush=True)
+        return None, None
+    where = "" if access.loopback else " (reachable from other computers: keep the token secret)"
+    print(f"dashboard: {server.url}{where}", file=sys.stderr, flush=True)
+    return board, server
 
 
 def cmd_sim(args) -> int:
@@ -278,6 +316,10 @@ def cmd_bench(args) -> int:
     for name, m in result["methods"].items():
         print(f"{name:8s}: {m['fps_per_camera']} frames/s per camera on one thread, latency p50 {m['latency_ms']['p50']} ms, "
               f"p99 {m['latency_ms']['p99']} ms")
+    b = result["dashboard"]
+    print(f"dashboard ({b['frames_per_s']:g} pictures/s per camera, {b['width']} px): adds {b['ms_per_frame']['mean']} ms "
+          f"per camera frame to the default method: {b['fps_without']} -> {b['fps_with']} frames/s per camera "
+          f"({b['cost_pct']}% of its frame rate)")
     detectors = result["detectors"]
     for key, d in detectors.items():
         if isinstance(d, dict):

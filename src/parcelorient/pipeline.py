@@ -11,6 +11,11 @@ block on a single get with a timeout. When it is full a worker applies the confi
 End of a source is an explicit EndOfStream; Ctrl-C, SIGTERM and --duration set a stop event that
 every process honours, and the decision process writes every observation it received before it
 exits.
+
+With the live dashboard (parcelorient.dashboard), camera workers also offer it a few pictures a
+second and take new regions of interest from it, and the decision process sends it every frame's
+tracked parcels, the rows and the records; all of it through bounded queues that are never
+waited on, so the dashboard can drop what it cannot take but never slow the line.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import queue
 import signal
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from parcelorient.config import Config
@@ -30,7 +35,7 @@ from parcelorient.fuse import fuse
 from parcelorient.sinks.csv import HistoryCsv, HistoryError, ParcelsCsv
 from parcelorient.track import FinishedTrack, Tracker
 from parcelorient.sources.base import SourceError
-from parcelorient.types import EndOfStream, FrameObservations, View, WorkerFailed
+from parcelorient.types import EndOfStream, FrameObservations, ParcelRecord, View, WorkerFailed
 
 log = logging.getLogger(__name__)
 STALL_S = 1.0  # a camera silent this long is treated as stalled: the other's frames are decided alone
@@ -53,6 +58,8 @@ class Status:
     parcels: int = 0  # parcel records written
     last_parcel: str = ""
     belt_speed_mm_s: float | None = None  # as the tracks show it
+    latency_ms: dict[str, float] = field(default_factory=dict)  # capture to decision, per camera
+    frame_age_s: dict[str, float] = field(default_factory=dict)  # since each camera's last frame came
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,10 +100,13 @@ def _put(q, item, policy: str) -> int:
                 q.put(oldest)
 
 
-def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = None) -> None:
-    """Capture, detect and measure one camera until the source ends or `stop` is set."""
+def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = None, picture_q=None,
+                  control_q=None) -> None:
+    """Capture, detect and measure one camera until the source ends or `stop` is set. With a
+    dashboard, offer it pictures on `picture_q` and take new regions of interest from `control_q`."""
     import cv2
 
+    from parcelorient.dashboard.feed import PicturePublisher
     from parcelorient.observe import CameraStage
     from parcelorient.sources.factory import open_source
 
@@ -107,24 +117,46 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
     reason = "end of source"
     try:
         stage = CameraStage.from_config(config, config.cameras[view])
+        roi = tuple(tuple(p) for p in config.cameras[view].roi)
+        pictures = None if picture_q is None else PicturePublisher(picture_q, config.dashboard.frames_per_s,
+                                                                      config.dashboard.width)
         with open_source(config, view, serial) as source:
             out_q.put(Hello(view, source.description, source.length), timeout=10)
             while True:
                 if stop.is_set():
                     reason = "stopped"
                     break
+                if control_q is not None and not control_q.empty():
+                    roi, stage = _new_roi(config, view, control_q, roi, stage)
                 frame = source.read()
                 if frame is None:
                     break
+                captured = time.monotonic()
                 obs, _ = stage.process(frame)
                 frames += 1
-                dropped += _put(out_q, (obs, dropped), config.queue.policy)
+                dropped += _put(out_q, (obs, dropped, captured), config.queue.policy)
+                if pictures is not None:
+                    pictures.offer(frame, roi)
         out_q.put(EndOfStream(view, frames, reason), timeout=10)
     except SourceError as e:
         out_q.put(WorkerFailed(view, str(e)), timeout=10)
     except Exception as e:  # a bug: report it in one line, keep the traceback in the log
         log.exception("camera worker %s failed", view.value)
         out_q.put(WorkerFailed(view, f"{view.value} camera worker failed: {e!r}"), timeout=10)
+
+
+def _new_roi(config: Config, view: View, control_q, roi, stage):
+    """The latest region of interest on `control_q` and a camera stage that applies it."""
+    from parcelorient.observe import CameraStage
+
+    while True:
+        try:
+            roi = control_q.get_nowait().roi_uv
+        except queue.Empty:
+            break
+    camera = replace(config.cameras[view], roi=roi)
+    log.info("%s camera: region of interest %s", view.value, list(roi) or "none (the belt area)")
+    return roi, CameraStage.from_config(config, camera)
 
 
 class _Pairing:
@@ -162,8 +194,11 @@ class _Pairing:
         return out
 
 
-def decision_worker(config: Config, in_q, status_q, stop) -> None:
-    """Merge both cameras' observations, write the history, report status; see module docstring."""
+def decision_worker(config: Config, in_q, status_q, stop, events_q=None) -> None:
+    """Merge both cameras' observations, write the history, report status; see module docstring.
+    With a dashboard, send it every frame's tracked parcels, the rows and the records on `events_q`."""
+    from parcelorient.dashboard.feed import Decided, send, tracked
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         history = HistoryCsv(config.history)
@@ -177,6 +212,7 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
     frames = {v: 0 for v in View}
     dropped = {v: 0 for v in View}
     ms = {v: 0.0 for v in View}
+    latency = {v: 0.0 for v in View}
     sources: dict[str, str] = {}
     recent: dict[View, deque[float]] = {v: deque(maxlen=30) for v in View}
     state = {"in_view": 0, "last": "", "parcel": ""}
@@ -188,17 +224,22 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
         for v in View:
             r = recent[v]
             fps[v.value] = round((len(r) - 1) / (r[-1] - r[0]), 1) if len(r) > 1 and r[-1] > r[0] else 0.0
+        now = time.monotonic()
         return Status({v.value: n for v, n in frames.items()}, fps, {v.value: n for v, n in dropped.items()},
                       {v.value: round(x, 2) for v, x in ms.items()}, state["in_view"], history.rows, state["last"],
                       dict(sources), tuple(v.value for v in ended), done, records.rows, state["parcel"],
-                      tracker.estimated_speed_mm_s)
+                      tracker.estimated_speed_mm_s, {v.value: round(x, 1) for v, x in latency.items()},
+                      {v.value: round(now - recent[v][-1], 2) for v in View if recent[v]})
 
-    def record(finished: list[FinishedTrack]) -> None:
+    def record(finished: list[FinishedTrack]) -> list[ParcelRecord]:
+        out = []
         for track in finished:
             r = fuse(track, config.angle_types)
             records.write_record(r)
+            out.append(r)
             angle = "-" if r.rotate_angle_deg is None else f"{r.rotate_angle_deg:.1f} deg"
             state["parcel"] = f"#{r.parcel_id} {r.orientation_type.value} {angle} up {r.up.value}"
+        return out
 
     def decide(pairs) -> None:
         for top, side in pairs:
@@ -211,7 +252,13 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
                 finished += done
             decisions = decide_frame(top, side, config.angle_types)
             history.write(decisions)
-            record(finished)
+            written = record(finished)
+            if events_q is not None:
+                for obs in (top, side):
+                    if obs is not None:
+                        send(events_q, tracked(obs))
+                if decisions or written:
+                    send(events_q, Decided(tuple(decisions), tuple(written)))
             state["in_view"] = max(len(top.parcels) if top else 0, len(side.parcels) if side else 0)
             if decisions:
                 d = decisions[0]
@@ -238,18 +285,21 @@ def decision_worker(config: Config, in_q, status_q, stop) -> None:
                 ended.add(msg.view)
                 stop.set()
             else:
-                obs, dropped_so_far = msg
+                obs, dropped_so_far, captured = msg
                 frames[obs.view] += 1
                 dropped[obs.view] = dropped_so_far
                 ms[obs.view] = obs.process_ms
                 recent[obs.view].append(time.monotonic())
+                latency[obs.view] = (time.monotonic() - captured) * 1000.0
                 decide(pairing.add(obs, ended))
             now = time.monotonic()
             if now - last_report > 0.2:
                 _put(status_q, status(), "drop-oldest")
                 last_report = now
         decide(pairing.flush(set(View)))
-        record(tracker.finish())
+        last = record(tracker.finish())
+        if events_q is not None and last:
+            send(events_q, Decided((), tuple(last)))
     finally:
         history.close()
         records.close()
@@ -280,8 +330,10 @@ def preflight(config: Config) -> dict[View, str | None]:
     return serials
 
 
-def run(config: Config, on_status: Callable[[Status], None] | None = None) -> RunSummary:
-    """Run the pipeline until the sources end, --duration passes, or Ctrl-C / SIGTERM."""
+def run(config: Config, on_status: Callable[[Status], None] | None = None, live=None) -> RunSummary:
+    """Run the pipeline until the sources end, --duration passes, or Ctrl-C / SIGTERM. `live`: a
+    parcelorient.dashboard.live.LiveState to feed (pictures, tracked parcels, rows, records,
+    status) and to take regions of interest from."""
     serials = preflight(config)
     HistoryCsv(config.history).close()  # fail before starting anything if a CSV file is unusable
     ParcelsCsv(config.parcels).close()
@@ -289,9 +341,13 @@ def run(config: Config, on_status: Callable[[Status], None] | None = None) -> Ru
     stop = ctx.Event()
     obs_q = ctx.Queue(maxsize=config.queue.size)
     status_q = ctx.Queue(maxsize=32)
-    workers = [ctx.Process(target=camera_worker, args=(config, v, obs_q, stop, serials[v]), name=f"camera-{v.value}",
-                           daemon=True) for v in View]
-    decider = ctx.Process(target=decision_worker, args=(config, obs_q, status_q, stop), name="decision", daemon=True)
+    picture_q = ctx.Queue(maxsize=8) if live is not None else None
+    events_q = ctx.Queue(maxsize=1024) if live is not None else None
+    control = {v: ctx.Queue(maxsize=8) for v in View} if live is not None else {v: None for v in View}
+    workers = [ctx.Process(target=camera_worker, args=(config, v, obs_q, stop, serials[v], picture_q, control[v]),
+                           name=f"camera-{v.value}", daemon=True) for v in View]
+    decider = ctx.Process(target=decision_worker, args=(config, obs_q, status_q, stop, events_q), name="decision",
+                          daemon=True)
     stopped_by = {"why": "end of source"}
 
     def on_signal(signum, _frame) -> None:
@@ -309,16 +365,25 @@ def run(config: Config, on_status: Callable[[Status], None] | None = None) -> Ru
             w.start()
         while True:
             try:
-                msg = status_q.get(timeout=0.2)
+                msg = status_q.get(timeout=0.2 if live is None else 0.05)
             except queue.Empty:
                 msg = None
+            if live is not None:
+                try:
+                    _feed(live, picture_q, events_q, control)
+                except Exception:  # a fault of the dashboard's must never stop the line
+                    log.exception("dashboard feed failed; the pipeline goes on")
             if isinstance(msg, WorkerFailed):
                 error = error or msg.message
                 stop.set()
+                if live is not None:
+                    live.on_error(msg.message)
             elif isinstance(msg, Status):
                 last = msg
                 if on_status:
                     on_status(msg)
+                if live is not None:
+                    live.on_status(msg, _depth(obs_q))
                 if msg.done:
                     break
             if wall_limit is not None and time.monotonic() - start >= wall_limit and not stop.is_set():
@@ -338,3 +403,31 @@ def run(config: Config, on_status: Callable[[Status], None] | None = None) -> Ru
         for s, handler in old.items():
             signal.signal(s, handler)
     return RunSummary(last, error, time.monotonic() - start, stopped_by["why"])
+
+
+def _depth(q) -> int:
+    try:
+        return q.qsize()
+    except NotImplementedError:  # macOS
+        return -1
+
+
+def _feed(live, picture_q, events_q, control) -> None:
+    """Pass what the workers sent on to the dashboard, and its regions of interest to the cameras."""
+    from parcelorient.dashboard.feed import Decided, Picture, Tracked, send
+
+    for q in (picture_q, events_q):
+        for _ in range(256):
+            try:
+                item = q.get_nowait()
+            except queue.Empty:
+                break
+            if isinstance(item, Picture):
+                live.on_picture(item)
+            elif isinstance(item, Tracked):
+                live.on_tracked(item)
+            elif isinstance(item, Decided):
+                live.on_decided(item)
+    while live.roi_changes:
+        change = live.roi_changes.popleft()
+        send(control[change.view], change)

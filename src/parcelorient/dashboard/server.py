@@ -1,0 +1,171 @@
+"""The dashboard's web server: FastAPI on uvicorn, in a thread of the main process.
+
+    GET  /                      the page (static/index.html, app.js, style.css)
+    GET  /api/state             everything the page shows (LiveState.snapshot), JSON
+    WS   /ws                    the same, pushed UPDATE_S apart
+    GET  /api/frame/{view}      the camera's picture as JPEG (?i=frame index: that one, if still kept)
+    GET  /api/history.csv       the history file, and /api/parcels.csv the parcel records, as downloads
+    POST /api/roi/{view}        {"points": [[u, v], ...]} sets that camera's region of interest ([] clears it)
+
+Every request passes parcelorient.dashboard.access first. The page asks for a camera's next
+picture only when it has drawn the last one, so a slow browser gets fewer pictures, and the
+server only ever reads LiveState: nothing here waits on the pipeline.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from importlib import resources
+from pathlib import Path
+
+import uvicorn
+from fastapi import FastAPI, Request, WebSocket
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
+from starlette.middleware.base import BaseHTTPMiddleware
+from starlette.websockets import WebSocketDisconnect
+
+from parcelorient.dashboard.access import COOKIE, Access
+from parcelorient.dashboard.live import LiveState
+from parcelorient.types import View
+
+log = logging.getLogger(__name__)
+UPDATE_S = 0.25
+
+
+def create_app(live: LiveState, access: Access, history: Path, parcels: Path) -> FastAPI:
+    app = FastAPI(title="parcelorient dashboard", docs_url=None, redoc_url=None, openapi_url=None)
+    static = resources.files("parcelorient.dashboard") / "static"
+
+    class Guard(BaseHTTPMiddleware):
+        async def dispatch(self, request: Request, call_next):
+            given = request.query_params.get("token")
+            refused = access.refusal(request.headers, given, changes=request.method not in ("GET", "HEAD"),
+                                     cookie_token=request.cookies.get(COOKIE))
+            if refused is not None:
+                return JSONResponse({"error": refused[1]}, status_code=refused[0])
+            response = await call_next(request)
+            if given and access.token_ok(None, given):  # the page's own requests carry it from here on
+                response.set_cookie(COOKIE, access.token, httponly=True, samesite="strict")
+            response.headers["X-Content-Type-Options"] = "nosniff"
+            response.headers["X-Frame-Options"] = "DENY"
+            response.headers["Referrer-Policy"] = "no-referrer"
+            return response
+
+    app.add_middleware(Guard)
+
+    @app.get("/")
+    def page():
+        return FileResponse(str(static / "index.html"), headers={"Cache-Control": "no-store"})
+
+    app.mount("/static", StaticFiles(directory=str(static)), name="static")
+
+    @app.get("/api/state")
+    def state(rows: int = 100, records: int = 100):
+        return live.snapshot(min(max(rows, 0), 300), min(max(records, 0), 300))
+
+    def view_of(name: str):
+        try:
+            return View(name)
+        except ValueError:
+            return None
+
+    @app.get("/api/frame/{name}")
+    def frame(name: str, i: int | None = None):
+        view = view_of(name)
+        picture = None if view is None else live.picture(view, i)
+        if picture is None:
+            return JSONResponse({"error": f"no picture from camera {name!r} yet"}, status_code=404)
+        return Response(picture.jpeg, media_type="image/jpeg",
+                        headers={"Cache-Control": "no-store", "X-Frame-Index": str(picture.frame_index)})
+
+    def download(path: Path, name: str):
+        if not path.exists():
+            return JSONResponse({"error": f"{path} does not exist yet"}, status_code=404)
+        # a snapshot of the file as it is now: it is appended to while the line runs
+        return Response(path.read_bytes(), media_type="text/csv",
+                        headers={"Content-Disposition": f'attachment; filename="{name}"', "Cache-Control": "no-store"})
+
+    @app.get("/api/history.csv")
+    def history_csv():
+        return download(history, history.name)
+
+    @app.get("/api/parcels.csv")
+    def parcels_csv():
+        return download(parcels, parcels.name)
+
+    @app.post("/api/roi/{name}")
+    async def roi(name: str, request: Request):
+        view = view_of(name)
+        if view is None:
+            return JSONResponse({"error": f"no camera {name!r}: top or side"}, status_code=404)
+        try:
+            body = await request.json()
+        except ValueError:
+            return JSONResponse({"error": 'send JSON: {"points": [[u, v], ...]}'}, status_code=400)
+        try:
+            return live.set_roi(view, body.get("points") if isinstance(body, dict) else None)
+        except ValueError as e:
+            return JSONResponse({"error": str(e)}, status_code=422)
+
+    @app.websocket("/ws")
+    async def ws(socket: WebSocket):
+        refused = access.refusal(socket.headers, socket.query_params.get("token"),
+                                 cookie_token=socket.cookies.get(COOKIE))
+        if refused is not None:
+            await socket.close(code=1008, reason=refused[1][:120])
+            return
+        await socket.accept()
+        try:
+            while True:
+                await socket.send_json(live.snapshot())
+                await asyncio.sleep(UPDATE_S)
+        except (WebSocketDisconnect, RuntimeError):
+            return
+
+    return app
+
+
+class DashboardServer:
+    """uvicorn serving the app in a daemon thread; `url` is the address to open (with the token)."""
+
+    def __init__(self, live: LiveState, host: str, port: int, access: Access, history: Path, parcels: Path) -> None:
+        self.access = access
+        self.host = host
+        config = uvicorn.Config(create_app(live, access, history, parcels), host=host, port=port,
+                                log_level="warning", access_log=False, ws_ping_interval=20)
+        self._server = uvicorn.Server(config)
+        self._thread = threading.Thread(target=self._server.run, name="dashboard", daemon=True)
+
+    def start(self, timeout_s: float = 10.0) -> None:
+        """Start serving; RuntimeError with the reason when it cannot (e.g. the port is taken)."""
+        self._thread.start()
+        deadline = time.monotonic() + timeout_s
+        while not self._server.started:
+            if not self._thread.is_alive():
+                raise RuntimeError(f"the dashboard could not listen on {self.host}:{self._server.config.port} "
+                                   "(in use? choose another with --dashboard-port, or --no-dashboard)")
+            if time.monotonic() > deadline:
+                raise RuntimeError("the dashboard did not start in time")
+            time.sleep(0.02)
+
+    @property
+    def port(self) -> int:
+        servers = getattr(self._server, "servers", [])
+        for s in servers:
+            for sock in s.sockets:
+                return int(sock.getsockname()[1])
+        return int(self._server.config.port)
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        host = f"[{host}]" if ":" in host else host
+        return f"http://{host}:{self.port}/?token={self.access.token}"
+
+    def stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(timeout=5)
