@@ -15,7 +15,7 @@ server only ever reads LiveState: nothing here waits on the pipeline.
 from __future__ import annotations
 
 import asyncio
-import logging
+import socket
 import threading
 import time
 from importlib import resources
@@ -32,7 +32,6 @@ from parcelorient.dashboard.access import COOKIE, Access
 from parcelorient.dashboard.live import LiveState
 from parcelorient.types import View
 
-log = logging.getLogger(__name__)
 UPDATE_S = 0.25
 
 
@@ -130,35 +129,43 @@ def create_app(live: LiveState, access: Access, history: Path, parcels: Path) ->
 
 
 class DashboardServer:
-    """uvicorn serving the app in a daemon thread; `url` is the address to open (with the token)."""
+    """uvicorn serving the app in a daemon thread; `url` is the address to open (with the token).
+    The listening socket is bound here, in the caller's thread, so that a port in use is a clear
+    error before anything starts."""
 
     def __init__(self, live: LiveState, host: str, port: int, access: Access, history: Path, parcels: Path) -> None:
         self.access = access
-        self.host = host
-        config = uvicorn.Config(create_app(live, access, history, parcels), host=host, port=port,
-                                log_level="warning", access_log=False, ws_ping_interval=20)
+        self.host, self._port = host, port
+        config = uvicorn.Config(create_app(live, access, history, parcels), log_level="warning", access_log=False,
+                                ws_ping_interval=20)
         self._server = uvicorn.Server(config)
-        self._thread = threading.Thread(target=self._server.run, name="dashboard", daemon=True)
+        self._socket: socket.socket | None = None
+        self._thread: threading.Thread | None = None
 
     def start(self, timeout_s: float = 10.0) -> None:
-        """Start serving; RuntimeError with the reason when it cannot (e.g. the port is taken)."""
+        """Listen and serve; RuntimeError with the reason when it cannot (e.g. the port is taken)."""
+        sock = socket.socket(socket.AF_INET6 if ":" in self.host else socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((self.host, self._port))
+            sock.listen(64)
+        except OSError as e:
+            sock.close()
+            raise RuntimeError(f"the dashboard cannot listen on {self.host}:{self._port}: {e.strerror or e} "
+                               "(choose another port with --dashboard-port, or --no-dashboard)") from None
+        self._socket = sock
+        self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [sock]}, name="dashboard",
+                                        daemon=True)
         self._thread.start()
         deadline = time.monotonic() + timeout_s
         while not self._server.started:
-            if not self._thread.is_alive():
-                raise RuntimeError(f"the dashboard could not listen on {self.host}:{self._server.config.port} "
-                                   "(in use? choose another with --dashboard-port, or --no-dashboard)")
-            if time.monotonic() > deadline:
-                raise RuntimeError("the dashboard did not start in time")
+            if not self._thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError("the dashboard's server did not start")
             time.sleep(0.02)
 
     @property
     def port(self) -> int:
-        servers = getattr(self._server, "servers", [])
-        for s in servers:
-            for sock in s.sockets:
-                return int(sock.getsockname()[1])
-        return int(self._server.config.port)
+        return int(self._socket.getsockname()[1]) if self._socket is not None else self._port
 
     @property
     def url(self) -> str:
@@ -168,4 +175,7 @@ class DashboardServer:
 
     def stop(self) -> None:
         self._server.should_exit = True
-        self._thread.join(timeout=5)
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        if self._socket is not None:
+            self._socket.close()
