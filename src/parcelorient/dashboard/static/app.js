@@ -9,8 +9,15 @@ const VIEWS = ["top", "side"];
 const STALLED_S = 1.0;
 let state = null;
 const views = {};
-for (const v of VIEWS) {
-  views[v] = { canvas: document.getElementById("canvas-" + v), image: null, shown: null, loading: false,
+for (const v of VIEWS) {  // a figure per camera from the page's template
+  const figure = document.getElementById("view-template").content.firstElementChild.cloneNode(true);
+  figure.dataset.view = v;
+  figure.querySelector(".name").textContent = v;
+  figure.querySelector("canvas").id = "canvas-" + v;
+  figure.querySelector(".meta").id = "meta-" + v;
+  figure.querySelector(".roi-help").id = "help-" + v;
+  document.getElementById("views").appendChild(figure);
+  views[v] = { canvas: figure.querySelector("canvas"), image: null, shown: null, loading: false,
                parcels: [], roi: [], size: null, mode: null, points: [], drag: null };
 }
 const $ = (id) => document.getElementById(id);
