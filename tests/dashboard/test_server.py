@@ -54,6 +54,8 @@ def test_a_picture_whose_parcels_never_come_is_shown_without_them(live, monkeypa
     live.on_tracked(Tracked(View.SIDE, 3, 0.1, (PARCEL,)))  # any message lets it go
     side = live.snapshot()["views"]["side"]
     assert side["frame_index"] == 9 and side["parcels"] == []
+    live.on_tracked(Tracked(View.SIDE, 9, 0.3, (PARCEL,)))  # late: drawn on the picture shown
+    assert [p["id"] for p in live.snapshot()["views"]["side"]["parcels"]] == [7]
 
 
 def test_rows_records_and_counts(live):

@@ -83,6 +83,8 @@ class LiveState:
         with self._lock:
             v = self._views[t.view]
             v.tracked[t.frame_index] = t
+            if v.shown is not None and v.shown.frame_index == t.frame_index:  # shown before its parcels came
+                v.parcels = t.parcels
             if len(v.tracked) > 120:
                 for k in sorted(v.tracked)[:-60]:
                     del v.tracked[k]

@@ -100,6 +100,12 @@ function renderRows(rows) {
 // ---- camera pictures and their overlays -----------------------------------------------------
 function nextPicture(v, info) {
   const view = views[v];
+  if (info.frame_index !== null && info.frame_index === view.shown && info.parcels.length !== view.parcels.length) {
+    view.parcels = info.parcels;  // the frame's parcels came after its picture was shown
+    view.canvas.dataset.parcels = String(info.parcels.length);
+    caption(v, info);
+    draw(v);
+  }
   if (view.loading || info.frame_index === null || info.frame_index === view.shown) {
     if (info.frame_index === null) $("meta-" + v).textContent = "no picture yet";
     return;
@@ -116,12 +122,16 @@ function nextPicture(v, info) {
     view.canvas.dataset.frame = String(info.frame_index);
     view.canvas.dataset.parcels = String(info.parcels.length);
     view.canvas.dataset.roi = JSON.stringify(info.roi);
-    $("meta-" + v).textContent = `frame ${info.frame_index}, t = ${info.timestamp_s.toFixed(2)} s, ` +
-      `${info.parcels.length} parcel${info.parcels.length === 1 ? "" : "s"}`;
+    caption(v, info);
     draw(v);
   };
   image.onerror = () => { view.loading = false; };
   image.src = withToken(`/api/frame/${v}?i=${info.frame_index}`);
+}
+
+function caption(v, info) {
+  $("meta-" + v).textContent = `frame ${info.frame_index}, t = ${info.timestamp_s.toFixed(2)} s, ` +
+    `${info.parcels.length} parcel${info.parcels.length === 1 ? "" : "s"}`;
 }
 
 function draw(v) {
