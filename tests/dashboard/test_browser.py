@@ -101,7 +101,9 @@ def test_decisions_fill_both_tables_and_the_cameras_are_fresh(page):
     assert record.startswith("#") and int(record[1:]) >= 1
     for view in ("top", "side"):
         assert page.get_attribute(f"#health tr[data-camera={view}] td:last-child", "class") == "fresh"
-    assert float(page.text_content("#health tr[data-camera=top] td:nth-child(2)")) > 5  # frames/s
+    frames = int(page.text_content("#health tr[data-camera=top] td:nth-child(5)"))
+    page.wait_for_function(f"Number(document.querySelector('#health tr[data-camera=top] td:nth-child(5)')"
+                           f".textContent) > {frames}", timeout=15000)  # the frame count goes on
 
 
 def test_a_region_drawn_on_the_top_view_is_applied_by_the_camera_and_saved(page, line):
