@@ -119,30 +119,6 @@ def test_views_before_the_top_camera_placed_the_parcel_get_their_coverage_too():
     assert all(s.coverage == 1.0 for s in done[0].sightings if s.view is View.TOP)
 
 
-def test_views_that_reach_beyond_the_parcel_hold_a_touching_one_and_are_not_used():
-    """The side camera sees the parcel first, and its views up to frame 10 run on over a touching
-    parcel downstream (300 mm more: a detection of both). Once a whole top face has placed the
-    parcel, those views are known to reach 300 mm beyond it, more than 30% of its 400 mm, and are
-    not used to read it; its own views are."""
-    speed, side_span, frames = 1000.0, (-1800.0, -200.0), []
-    for i in range(75):
-        t = i / FPS
-        x = -1700 + speed * t
-        if TOP_SPAN[0] < x - 200 and x + 200 < TOP_SPAN[1]:
-            frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
-        x = -1700 + speed * (t + 0.5 / FPS)
-        if side_span[0] < x - 200 and x + 500 < side_span[1]:
-            lo, hi = side_box(x)
-            reach = 300.0 if i < 10 else 0.0
-            frames.append(frame(View.SIDE, i, [obs(lo, (hi[0] + reach, hi[1], hi[2]), angle=None, size=False)],
-                                t_offset=0.5 / FPS, span=side_span, camera=(-1000.0, -1300.0, 450.0)))
-    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=speed)), frames)
-    assert len(done) == 1
-    side = sorted((s for s in done[0].sightings if s.view is View.SIDE), key=lambda s: s.frame_index)
-    assert [s.usable for s in side] == [s.frame_index >= 10 for s in side]
-    assert sum(not s.usable for s in side) >= 5 and sum(s.usable for s in side) >= 10
-
-
 def test_a_parcel_that_leaves_the_views_is_finished_at_once():
     tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
     done_at = None

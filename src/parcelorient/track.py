@@ -33,12 +33,8 @@ it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at
 `min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
 not a parcel), and, on a line where a camera places parcels by their whole top faces, if one
 placed it (a parcel crosses that camera's view; a track no top face ever placed is a part of a
-parcel hidden behind others, or of two seen as one, not a parcel of its own). At hand-out every
-view is set against the box the whole top face placed: how much of the parcel it covers, and
-whether it reaches along the belt beyond it by more than SPILL_SHARE of its length (on a side the
-image did not cut), which makes it a view of two touching parcels, not usable to read this one.
-Observations without a placement (an uncalibrated camera) are not tracked and keep the thesis's
-per-frame number.
+parcel hidden behind others, or of two seen as one, not a parcel of its own). Observations without a placement (an uncalibrated camera) are not tracked and
+keep the thesis's per-frame number.
 """
 
 from __future__ import annotations
@@ -57,7 +53,6 @@ MIN_SPEED_SAMPLES = 5
 SPEED_BASELINE_S = 0.1
 SAME_FACE_MM = 15.0  # a whole top face this close in length and width to an earlier one is the same face
 WHOLE_KEPT = 64
-SPILL_SHARE = 0.3  # a view reaching this share of a parcel's length beyond it holds another parcel too
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,20 +164,6 @@ def _coverage(low: np.ndarray, high: np.ndarray, obs: ParcelObservation) -> floa
     along = max(0.0, min(hi[0], high[0]) - max(lo[0], low[0])) / length
     up = max(0.0, min(hi[2], height) - max(lo[2], 0.0)) / height
     return round(min(1.0, along) * min(1.0, up), 3)
-
-
-def _spills(low: np.ndarray, high: np.ndarray, obs: ParcelObservation, tolerance_mm: float) -> bool:
-    """Does the observation reach along the belt beyond the parcel's box (low..high at its time) by
-    more than SPILL_SHARE of the parcel's length (and `tolerance_mm`), on a side the image did not
-    cut? Then it holds a touching parcel too: seen before the top camera placed this one, it was
-    not recognised as two when it came."""
-    if obs.belt.size_mm is not None:
-        return False
-    lo, hi = obs.belt.low_mm, obs.belt.high_mm
-    limit = max(tolerance_mm, SPILL_SHARE * float(high[0] - low[0]))
-    before = 0.0 if obs.belt.open_low[0] else float(low[0] - lo[0])
-    after = 0.0 if obs.belt.open_high[0] else float(hi[0] - high[0])
-    return max(before, after) > limit
 
 
 class Tracker:
@@ -440,10 +421,6 @@ class Tracker:
         sightings = tuple(track.sightings)
         if track.measured:  # every view against the box as the parcel's whole top face placed it
             speed = self._speed() or 0.0
-            out = []
-            for s in sightings:
-                low, high = track.shifted(speed * (s.timestamp_s - track.t_s))
-                merged = _spills(low, high, s.observation, self.settings.tolerance_mm)
-                out.append(replace(s, coverage=_coverage(low, high, s.observation), usable=s.usable and not merged))
-            sightings = tuple(out)
+            sightings = tuple(replace(s, coverage=_coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
+                                                             s.observation)) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
