@@ -49,6 +49,15 @@ def test_values_are_read():
     ({"track": {"min_observations": 0}}, "min_observations"),
     ({"track": {"max_speed_mm_s": 1.0}}, "unknown key track.max_speed_mm_s"),
     ({"colour": "red"}, "unknown key"),
+    ({"dashboard": {"port": 70000}}, "dashboard.port"),
+    ({"dashboard": {"port": "8000"}}, "dashboard.port"),
+    ({"dashboard": {"token": "short"}}, "dashboard.token"),
+    ({"dashboard": {"token": "with a space"}}, "dashboard.token"),
+    ({"dashboard": {"frames_per_s": 0.0}}, "dashboard.frames_per_s"),
+    ({"dashboard": {"width": 100}}, "dashboard.width"),
+    ({"dashboard": {"host": ""}}, "dashboard.host"),
+    ({"dashboard": {"allowed_hosts": "line3"}}, "dashboard.allowed_hosts"),
+    ({"dashboard": {"tls": True}}, "unknown key dashboard.tls"),
 ])
 def test_bad_values_are_refused_with_the_key(data, words):
     with pytest.raises(ConfigError, match=words):
