@@ -3,7 +3,8 @@ on the simulated conveyor, bound to all addresses with an access token. The page
 cameras' pictures as they change, with parcels drawn on them, fill both tables, take a region of
 interest drawn with the mouse (applied by the camera, saved to the config file), and give the CSV
 history as a download; a request without the token is refused. A screenshot is kept in
-test-artifacts/ (or $PARCELORIENT_ARTIFACTS)."""
+test-artifacts/ (or $PARCELORIENT_ARTIFACTS). And a dashboard fed by hand shows a stalled camera
+in red."""
 
 from __future__ import annotations
 
@@ -66,16 +67,22 @@ def line(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def page(line):
+def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
-        context = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
-        page = context.new_page()
-        page.goto(line.url)
-        yield page
+        yield browser
         browser.close()
+
+
+@pytest.fixture(scope="module")
+def page(line, browser):
+    context = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+    page = context.new_page()
+    page.goto(line.url)
+    yield page
+    context.close()
 
 
 def shown_frame(page, view: str) -> int | None:
@@ -162,3 +169,28 @@ def test_a_screenshot_is_kept(page):
     path = ARTIFACTS / "dashboard.png"
     page.screenshot(path=str(path), full_page=True)
     assert path.stat().st_size > 20000
+
+
+def test_a_stalled_camera_shows_red(browser, tmp_path):
+    """A dashboard fed by hand: the side camera's last frame came 3 s ago, the top camera's just now."""
+    from parcelorient.config import Config
+    from parcelorient.dashboard.access import Access
+    from parcelorient.dashboard.live import LiveState
+    from parcelorient.dashboard.server import DashboardServer
+    from parcelorient.pipeline import Status
+
+    live = LiveState(Config(config_path=tmp_path / "line.toml"))
+    live.on_status(Status(frames={"top": 90, "side": 40}, fps={"top": 30.0, "side": 0.0},
+                          frame_age_s={"top": 0.03, "side": 3.0}), queue_depth=0)
+    server = DashboardServer(live, "127.0.0.1", 0, Access.for_server("127.0.0.1"), tmp_path / "h.csv",
+                             tmp_path / "p.csv")
+    server.start()
+    page = browser.new_page()
+    try:
+        page.goto(server.url)
+        page.wait_for_selector("#health tr[data-camera=side] td.stalled", timeout=15000)
+        assert page.get_attribute("#health tr[data-camera=top] td:last-child", "class") == "fresh"
+        assert page.text_content("#health tr[data-camera=side] td:last-child") == "3.0 s ago"
+    finally:
+        page.close()
+        server.stop()
