@@ -14,7 +14,6 @@ import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -169,7 +168,7 @@ class LiveState:
             }
 
     # -- changed from the page ---------------------------------------------------------------------
-    def set_roi(self, view: View, points, save: Callable[[Path, View, list], None] = write_roi) -> dict:
+    def set_roi(self, view: View, points) -> dict:
         """Check a region of interest drawn on the page, save it to the config file and queue it
         for the camera; ValueError with the reason when it is not a region of this camera's image."""
         with self._lock:
@@ -177,7 +176,7 @@ class LiveState:
             size = None if p is None else p.size
         roi = _checked_roi(points, size)
         try:
-            save(self.config_file, view, [list(q) for q in roi])
+            write_roi(self.config_file, view, roi)
         except ConfigError as e:
             raise ValueError(str(e)) from None
         with self._lock:
