@@ -1,18 +1,27 @@
 # Two commands do all the set-up on a fresh machine:
 #   make run    install, then run the main job on the simulated conveyor (Ctrl-C to stop)
-#   make test   install with the test extras, then run every test
+#   make test   install with the test extras, then run every test (but the training smoke test)
+# Training needs PyTorch and Ultralytics (about 6 GB): `make test-train` installs them into a
+# venv of their own, .venv-train, and runs the training smoke test there.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+TRAIN_VENV ?= .venv-train
+TRAIN_BIN := $(TRAIN_VENV)/bin
 ARGS ?=
 
-.PHONY: run test bench evaluate snapshot dashboard-screenshot setup setup-dev system-deps clean
+.PHONY: run test test-train bench evaluate snapshot dashboard-screenshot setup setup-dev setup-train system-deps clean
 
 run: setup
 	$(BIN)/parcelorient run $(ARGS)
 
 test: setup-dev
 	$(BIN)/python -m pytest -q $(ARGS)
+
+# the training smoke test, in its own venv (opencv-python-headless only: Ultralytics is installed
+# without its dependencies, which would add the GUI build opencv-python over it)
+test-train: setup-train
+	$(TRAIN_BIN)/python -m pytest -q tests/test_train.py $(ARGS)
 
 bench: setup
 	$(BIN)/parcelorient bench --json docs/bench.json
@@ -41,7 +50,16 @@ $(VENV)/.installed: pyproject.toml
 # The dashboard's browser tests drive Debian's chromium through Playwright (never a downloaded browser).
 $(VENV)/.installed-dev: $(VENV)/.installed
 	$(MAKE) --no-print-directory system-deps
-	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval,train]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,realsense,eval]'
+	touch $@
+
+setup-train: $(TRAIN_VENV)/.installed
+
+$(TRAIN_VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(TRAIN_VENV)
+	$(TRAIN_BIN)/python -m pip install --quiet --upgrade pip
+	$(TRAIN_BIN)/python -m pip install --quiet -e '.[dev,train]'
+	$(TRAIN_BIN)/python -m pip install --quiet --no-deps 'ultralytics>=8.3,<8.5'
 	touch $@
 
 system-deps:
@@ -58,4 +76,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) $(TRAIN_VENV) .pytest_cache .hypothesis

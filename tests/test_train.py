@@ -12,7 +12,7 @@ from parcelorient.cli import main
 from parcelorient.datasets.export import export
 from parcelorient.detect.yolo import Layout, YoloDetector
 
-pytest.importorskip("ultralytics", reason="needs the train extra (make test installs it)")
+pytest.importorskip("ultralytics", reason="needs the train extra: make test-train runs this test in .venv-train")
 
 
 def test_a_smoke_run_trains_offline_and_exports_onnx(tmp_path):

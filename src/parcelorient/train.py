@@ -1,7 +1,7 @@
 """`parcelorient train`: a YOLO model trained offline on a dataset (e.g. `dataset export`), exported to ONNX.
 
 Needs the `train` extra (Ultralytics with PyTorch); the runtime never imports it. Everything is
-kept off the network (measured in ../shared/NOTES-deps.md): Ultralytics' settings live in a
+kept off the network (measured on this project's build machine): Ultralytics' settings live in a
 folder of the run (`YOLO_CONFIG_DIR`) with sync and every integration off, `YOLO_OFFLINE` is set,
 the font it looks for is a copy of matplotlib's DejaVu Sans, and the model is built from its
 YAML (`--model yolo11n-obb`: from scratch) or loaded from a local checkpoint (`--model FILE.pt`),
@@ -18,6 +18,8 @@ from pathlib import Path
 
 from parcelorient.datasets import DatasetError
 
+# Ultralytics without its dependencies: it asks for opencv-python, which would overwrite opencv-python-headless
+INSTALL = "pip install 'parcelorient[train]' && pip install --no-deps 'ultralytics>=8.3,<8.5' (make setup-train does both)"
 ARCHITECTURES = ("yolo11n-obb", "yolo11s-obb", "yolo11n", "yolo11s", "yolov8n-obb", "yolov8n")
 
 
@@ -47,7 +49,7 @@ def _offline(config_dir: Path) -> None:
         try:
             import matplotlib
         except ModuleNotFoundError:
-            raise TrainingError("the train extra is incomplete (matplotlib); pip install 'parcelorient[train]'") from None
+            raise TrainingError(f"the train extra is incomplete (matplotlib); {INSTALL}") from None
         shutil.copy(Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf", font)
 
 
@@ -57,7 +59,7 @@ def _import_ultralytics(config_dir: Path):
         import ultralytics
         from ultralytics.utils import SETTINGS, torch_utils
     except ModuleNotFoundError as e:
-        raise TrainingError(f"training needs the train extra ({e.name} is missing): pip install 'parcelorient[train]'") from None
+        raise TrainingError(f"training needs the train extra ({e.name} is missing): {INSTALL}") from None
     off = {k: False for k in ("sync", "clearml", "comet", "dvc", "mlflow", "raytune", "tensorboard", "wandb", "neptune",
                               "vscode_msg", "openvino_msg") if k in SETTINGS}
     SETTINGS.update({**off, "datasets_dir": str(config_dir / "datasets"), "weights_dir": str(config_dir / "weights"),

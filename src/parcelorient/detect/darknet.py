@@ -1,6 +1,6 @@
 """The thesis's detector: a darknet YOLOv3 (or -tiny) `.cfg` + `.weights`, converted to ONNX here.
 
-OpenCV 5 dropped its darknet importer (../shared/NOTES-deps.md), and pinning OpenCV 4 for one
+OpenCV 5 dropped its darknet importer, and pinning OpenCV 4 for one
 detector would hold the whole project back; so the network is rebuilt as an ONNX graph and run
 by the same ONNX Runtime path as every other model (docs/MODEL.md). Supported layers, with
 darknet's semantics: convolutional (batch norm folded in: darknet divides by sqrt(var) + 1e-6;
