@@ -7,6 +7,7 @@ import math
 import cv2
 import numpy as np
 
+from parcelorient.line.angle_type import AngleTypes
 from parcelorient.types import FrameObservations
 
 GREEN = (60, 220, 60)
@@ -14,8 +15,10 @@ RED = (40, 40, 230)
 YELLOW = (0, 220, 255)
 
 
-def annotate(color: np.ndarray, obs: FrameObservations, roi_uv: np.ndarray | None = None) -> np.ndarray:
-    """A copy of the frame with every observed parcel drawn on it."""
+def annotate(color: np.ndarray, obs: FrameObservations, roi_uv: np.ndarray | None = None,
+             angle_types: AngleTypes | None = None) -> np.ndarray:
+    """A copy of the frame with every observed parcel drawn on it, angles named by `angle_types`."""
+    names = angle_types or AngleTypes()
     img = color.copy()
     if roi_uv is not None and len(roi_uv) >= 3:
         cv2.polylines(img, [np.round(roi_uv).astype(np.int32)], True, (255, 160, 0), 1, cv2.LINE_AA)
@@ -26,7 +29,7 @@ def annotate(color: np.ndarray, obs: FrameObservations, roi_uv: np.ndarray | Non
             cv2.polylines(img, [np.round(np.array(p.outline_uv)).astype(np.int32)], True, RED, 2, cv2.LINE_AA)
         label = f"#{p.box_number} {p.confidence * 100:.0f}%"
         if p.angle_deg is not None:
-            label += f" {p.angle_deg:.1f}deg {p.angle_type.value}"
+            label += f" {p.angle_deg:.1f}deg {names.classify(p.angle_deg).value}"
         if p.arrow.found:
             label += f" arrow {p.arrow.position.value}-{p.arrow.direction.value}"
         _text(img, label, (x0 + 4, max(18, y0 - 6)))

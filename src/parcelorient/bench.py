@@ -13,8 +13,9 @@ The dashboard's cost is what it adds to the default method's camera worker and d
 per camera frame (a JPEG picture at dashboard.frames_per_s of a 30 fps camera, and every frame's
 tracked parcels sent on), timed on the same frames right after the frame's own work:
     "dashboard": {"ms_per_frame": {...}, "fps_without": F, "fps_with": F, "cost_pct": F}
-Tracking (the decision process's tracker and per-parcel fusion) is timed alone on the observations
-of both cameras over one passage of `tracking/parcels_10` (10 parcels travelling together at 2 m/s).
+Tracking (the decision process's Line: pairing, tracking, decision and per-parcel fusion) is timed
+alone on the observations of both cameras over one passage of `tracking/parcels_10` (10 parcels
+travelling together at 2 m/s).
 """
 
 from __future__ import annotations
@@ -91,7 +92,8 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
     import queue as queue_mod
     import threading
 
-    from parcelorient.dashboard.feed import PicturePublisher, send, tracked
+    from parcelorient.line import Step
+    from parcelorient.sinks.dashboard import DashboardSink, PicturePublisher
 
     cfg = replace(config, method=Method.DEFAULT)
     out = queue_mod.Queue(maxsize=64)
@@ -107,6 +109,7 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
     drainer = threading.Thread(target=drain, daemon=True)
     drainer.start()
     stage_ms, board_ms = [], []
+    sink = DashboardSink(out, cfg.angle_types)
     for view in View:
         stage = CameraStage.from_config(cfg, cfg.cameras[view])
         pictures = PicturePublisher(out, cfg.dashboard.frames_per_s, cfg.dashboard.width)
@@ -116,7 +119,7 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
             obs, _ = stage.process(frame)
             t1 = time.perf_counter()
             pictures.offer(frame, (), now=k / 30.0)  # as a 30 fps camera would offer them
-            send(out, tracked(obs))
+            sink.write(Step(obs, None) if view is View.TOP else Step(None, obs))
             t2 = time.perf_counter()
             stage_ms.append((t1 - t0) * 1000)
             board_ms.append((t2 - t1) * 1000)
@@ -132,12 +135,12 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
 
 
 def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
-    """Milliseconds the tracker and the fusion of finished parcels add per camera frame, on the
-    observations of one passage of 10 parcels at 2 m/s (measured once, replayed `repeats` times)."""
-    from parcelorient.evaluate.parcels import passages
-    from parcelorient.fuse import fuse
+    """Milliseconds the decision side (parcelorient.line.Line: pairing, tracking, the per-frame
+    decision and the fusion of finished parcels) adds per camera frame, on the observations of one
+    passage of 10 parcels at 2 m/s (measured once, replayed `repeats` times)."""
+    from parcelorient.evaluate.simrun import passages
+    from parcelorient.line import Line
     from parcelorient.sim.scenario import load_scenario
-    from parcelorient.track import Tracker
 
     scenario = load_scenario("tracking/parcels_10")
     job = passages(scenario, 1)[0]
@@ -152,13 +155,12 @@ def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
             progress("tracking: measuring", i - job.start + 1, job.stop - job.start)
     ms, counts = [], []
     for _ in range(repeats):
-        tracker = Tracker(cfg.tracking)
+        line = Line.from_config(cfg)
         for f in frames:
             t0 = time.perf_counter()
-            for track in tracker.update(f)[1]:
-                fuse(track, cfg.angle_types)
+            line.push(f)
             ms.append((time.perf_counter() - t0) * 1000)
-            counts.append(len(f.parcels) + tracker.active)
+            counts.append(len(f.parcels) + line.tracks)
     by_load: dict[int, list[float]] = {}
     for n, t in zip(counts, ms):
         by_load.setdefault(n, []).append(t)

@@ -89,11 +89,10 @@ def add_evaluate_parser(sub) -> None:
     p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
     p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
-    p.add_argument("--frames", type=int, default=None, help="frames per scenario (default 200, one every 250 mm of belt)")
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
-                   help="belt travel between judged frames (default 250; 0: every frame, as a camera sees them)")
+                   help="belt travel between frames judged one by one (default 250; 0: every frame)")
     p.add_argument("--groups", type=int, default=None, metavar="N",
-                   help="per-parcel run: passages (groups of parcels) per scenario, every frame (default 4; 0: none)")
+                   help="passages (groups of parcels) per scenario, every frame through the line (default 8)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per CPU)")
     add_detector_arguments(p)
     p.add_argument("--config", help="TOML config file")
@@ -218,7 +217,7 @@ def cmd_run(args) -> int:
     config = _run_config(args)
     if config.source == "sim":
         load_scenario(config.scenario)  # a bad scenario fails here, before any process starts
-    preflight(config)  # so does a missing camera or recording
+    serials = preflight(config)  # so does a missing camera, recording or model, or an unusable CSV file
     total = None
     if config.source == "sim" and config.duration_s > 0:
         total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))
@@ -226,18 +225,19 @@ def cmd_run(args) -> int:
     board, server = _dashboard(config)
     try:
         if args.quiet:
-            summary = run(config, live=board)
+            summary = run(config, live=board, serials=serials)
         else:
             with LiveStatus(total) as status:
-                summary = run(config, status.update, live=board)
+                summary = run(config, status.update, live=board, serials=serials)
     finally:
         if server is not None:
             server.stop()
-    s = summary.status
-    speed = "" if s.belt_speed_mm_s is None else f"; belt speed {s.belt_speed_mm_s / 1000.0:.2f} m/s"
-    print(f"{s.parcels} parcel records written to {config.parcels}{speed}", file=sys.stderr)
-    print(f"{s.rows} history rows written to {config.history}; frames top {s.frames.get('top', 0)}, side {s.frames.get('side', 0)}; "
-          f"{summary.elapsed_s:.1f} s ({summary.stopped_by})", file=sys.stderr)
+    line, cameras = summary.status.line, summary.status.cameras
+    speed = "" if line.belt_speed_mm_s is None else f"; belt speed {line.belt_speed_mm_s / 1000.0:.2f} m/s"
+    print(f"{line.records} parcel records written to {config.parcels or '(no parcels file)'}{speed}", file=sys.stderr)
+    print(f"{line.decisions} history rows written to {config.history or '(no history file)'}; frames top "
+          f"{cameras[View.TOP].frames}, side {cameras[View.SIDE].frames}; {summary.elapsed_s:.1f} s ({summary.stopped_by})",
+          file=sys.stderr)
     if summary.error:
         print(f"parcelorient: {summary.error}", file=sys.stderr)
         return 2
@@ -337,9 +337,33 @@ def cmd_bench(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from parcelorient.evaluate.command import evaluate
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    return evaluate(args, load_config(args.config).with_detector(args.detector, args.model, args.weights))
+    from parcelorient.evaluate.command import EvaluationRequest, evaluate, print_summary
+    from parcelorient.evaluate.frames import STEP_MM
+    from parcelorient.evaluate.simrun import DEFAULT_GROUPS
+    from parcelorient.sim.suites import Suite
+    from parcelorient.types import Method
+
+    suite = args.suite or (None if args.scenario or args.dataset else "all")
+    request = EvaluationRequest(
+        suite=None if suite is None else Suite(suite), scenarios=tuple(args.scenario),
+        dataset=Path(args.dataset) if args.dataset else None,
+        methods=tuple(Method) if args.method == "both" else (Method(args.method),), seed=args.seed,
+        step_mm=STEP_MM if args.step_mm is None else args.step_mm,
+        groups=DEFAULT_GROUPS if args.groups is None else args.groups, workers=args.workers,
+        json_path=Path(args.json) if args.json else None, report_dir=Path(args.report) if args.report else None)
+    config = load_config(args.config).with_detector(args.detector, args.model, args.weights)
+    console = Console(stderr=True)
+    with Progress(TextColumn("simulated frames"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("frames", total=None)
+        result = evaluate(request, config, progress=lambda done, total: bar.update(task, completed=done, total=total))
+    print_summary(result, console=Console())
+    if "report" in result:
+        console.print(f"report written to {result['report']}")
+    return 0
 
 
 def cmd_config(args) -> int:

@@ -16,21 +16,21 @@ import numpy as np
 
 from parcelorient.detect.belt import BeltDetectorSettings
 from parcelorient.detect.yolo import YoloSettings
-from parcelorient.measure.angle_type import THESIS_RANGES, AngleTypes
-from parcelorient.track import TrackSettings
+from parcelorient.line.angle_type import THESIS_RANGES, AngleTypes
+from parcelorient.line.track import TrackSettings
+from parcelorient.messages import QueuePolicy
 from parcelorient.types import AngleType, ArrowPosition, Method, View
 
 SOURCES = ("sim", "realsense", "video")
 DETECTORS = ("belt", "model", "onnx", "darknet")
-QUEUE_POLICIES = ("drop-oldest", "block")
 
 DEFAULT_TOML = """\
 # parcelorient configuration. Every key is optional; these are the defaults.
 source = "sim"            # sim | realsense | video (video: set cameras.<view>.path)
 method = "default"        # default (ours) | thesis (the thesis's own algorithms)
 scenario = "default"      # simulator scenario: a built-in name or a path to a .toml file
-history = "history.csv"   # CSV history (thesis Table 4.3); appended to, created with its header
-parcels = "parcels.csv"   # one row per parcel, written as it leaves the views; appended to likewise
+history = "history.csv"   # CSV history (thesis Table 4.3); appended to, created with its header ("": none)
+parcels = "parcels.csv"   # one row per parcel, written as it leaves the views; appended to likewise ("": none)
 duration_s = 0            # stop after this many seconds (0: run until the source ends or Ctrl-C)
 realtime = true           # sim: pace frames to the wall clock like a live camera
 pair_tolerance_s = 0.05   # top and side frames closer in time than this are merged
@@ -183,13 +183,11 @@ def _default_camera(view: View) -> CameraConfig:
 @dataclass(frozen=True, slots=True)
 class QueueConfig:
     size: int = 64
-    policy: str = "drop-oldest"
+    policy: QueuePolicy = QueuePolicy.DROP_OLDEST
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, int) or self.size < 1:
             raise ConfigError(f"queue.size = {self.size!r} must be an integer >= 1")
-        if self.policy not in QUEUE_POLICIES:
-            raise ConfigError(f"queue.policy = {self.policy!r} must be one of {', '.join(QUEUE_POLICIES)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -247,8 +245,8 @@ class Config:
     source: str = "sim"
     method: Method = Method.DEFAULT
     scenario: str = "default"
-    history: Path = Path("history.csv")
-    parcels: Path = Path("parcels.csv")
+    history: Path | None = Path("history.csv")  # None: no history sink
+    parcels: Path | None = Path("parcels.csv")  # None: no parcels sink
     duration_s: float = 0.0
     realtime: bool = True
     pair_tolerance_s: float = 0.05
@@ -408,7 +406,8 @@ def config_from_dict(data: dict, path: Path | None = None) -> Config:
         elif key == "method":
             kwargs["method"] = parse_method(value)
         elif key in ("history", "parcels"):
-            kwargs[key] = Path(_typed(key, value, ""))
+            name = _typed(key, value, "")
+            kwargs[key] = Path(name) if name else None
         elif key in ("source", "scenario", "duration_s", "realtime", "pair_tolerance_s"):
             kwargs[key] = _typed(key, value, getattr(base, key))
         else:

@@ -5,24 +5,36 @@ from __future__ import annotations
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from parcelorient.pipeline import Status
+from parcelorient.messages import Status
+from parcelorient.types import Decision, ParcelRecord
+
+
+def _angle(deg: float | None) -> str:
+    return "-" if deg is None else f"{deg:.1f} deg"
+
+
+def decision_text(d: Decision) -> str:
+    return f"#{d.box_number} {d.orientation_type.value} {_angle(d.rotate_angle_deg)}"
+
+
+def record_text(r: ParcelRecord) -> str:
+    return f"#{r.parcel_id} {r.orientation_type.value} {_angle(r.rotate_angle_deg)} up {r.up.value}"
 
 
 def status_line(s: Status) -> str:
     parts = []
-    for view in ("top", "side"):
-        fps = s.fps.get(view, 0.0)
-        dropped = s.dropped.get(view, 0)
-        parts.append(f"{view} {fps:4.1f} fps {s.process_ms.get(view, 0.0):4.1f} ms" + (f" ({dropped} dropped)" if dropped else ""))
-    parts.append(f"in view {s.in_view}")
-    parts.append(f"rows {s.rows}")
-    parts.append(f"parcels {s.parcels}")
-    if s.belt_speed_mm_s is not None:
-        parts.append(f"belt {s.belt_speed_mm_s / 1000.0:.2f} m/s")
-    if s.last_parcel:
-        parts.append(f"last parcel {s.last_parcel}")
-    elif s.last_decision:
-        parts.append(f"last {s.last_decision}")
+    for view, c in s.cameras.items():
+        parts.append(f"{view.value} {c.fps:4.1f} fps {c.process_ms:4.1f} ms" + (f" ({c.dropped} dropped)" if c.dropped else ""))
+    line = s.line
+    parts.append(f"in view {line.in_view}")
+    parts.append(f"rows {line.decisions}")
+    parts.append(f"parcels {line.records}")
+    if line.belt_speed_mm_s is not None:
+        parts.append(f"belt {line.belt_speed_mm_s / 1000.0:.2f} m/s")
+    if line.last_record is not None:
+        parts.append(f"last parcel {record_text(line.last_record)}")
+    elif line.last_decision is not None:
+        parts.append(f"last {decision_text(line.last_decision)}")
     return " | ".join(parts)
 
 
@@ -43,7 +55,7 @@ class LiveStatus:
         return self
 
     def update(self, s: Status) -> None:
-        done = min(s.frames.values()) if s.frames else 0
+        done = min(c.frames for c in s.cameras.values())
         self._progress.update(self._task, description=status_line(s), completed=done)
 
     def __exit__(self, *exc: object) -> None:

@@ -17,7 +17,6 @@ from parcelorient.config import CameraConfig, Config
 from parcelorient.detect.base import Detector
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.measure.angle import OutlineAngle
-from parcelorient.measure.angle_type import AngleTypes
 from parcelorient.measure.arrows import MarkArrows
 from parcelorient.measure.base import AngleMeasure, EveryFace, Rescaled
 from parcelorient.measure.memory import Answer, ArrowMemory
@@ -31,12 +30,10 @@ class CameraStage:
     """Detect, order by position along the belt (downstream first, as the thesis numbers its
     boxes), then measure each parcel."""
 
-    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowMemory, camera: CameraConfig,
-                 angle_types: AngleTypes) -> None:
+    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowMemory, camera: CameraConfig) -> None:
         self.detector, self.angle = detector, angle
         self.arrows = arrows
         self.camera = camera
-        self.angle_types = angle_types
         self._view: tuple | None = None
 
     @classmethod
@@ -50,7 +47,7 @@ class CameraStage:
             angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
             arrows = ArrowMemory(EveryFace(Rescaled(MarkArrows())), config.measure.reread_every,
                                  max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0)
-        return cls(detector, angle if camera.measure_angle else None, arrows, camera, config.angle_types)
+        return cls(detector, angle if camera.measure_angle else None, arrows, camera)
 
     def process(self, frame: Frame) -> tuple[FrameObservations, list[Detection]]:
         start = time.perf_counter()
@@ -84,8 +81,7 @@ class CameraStage:
         outline = tuple((round(float(u), 1), round(float(v), 1)) for u, v in np.asarray(detection.outline_uv).reshape(-1, 2))
         return ParcelObservation(
             box_number=number, box_xyxy=detection.box_xyxy, confidence=detection.confidence,
-            angle_deg=None if angle is None else round(float(angle), 2) % 180.0,
-            angle_type=self.angle_types.classify(angle), arrow=arrow, outline_uv=outline,
+            angle_deg=None if angle is None else round(float(angle), 2) % 180.0, arrow=arrow, outline_uv=outline,
             belt=place(frame, detection), truncated=detection.truncated,
         )
 

@@ -265,14 +265,14 @@ class ParcelObservation:
         counter-clockwise from the belt's running direction (+x towards +y), in [0, 180).
         0 means the parcel lies lengthwise along the belt, 90 across it. Because a rectangle looks
         the same turned by 180 degrees, 0 and 180 are the same reading; for a square face 0 and 90
-        are too. None where the camera does not measure it (the side camera) or could not.
+        are too. None where the camera does not measure it (the side camera) or could not. The
+        angle's name (its type, thesis Table 4.4) is the decision's (parcelorient.line.angle_type).
     """
 
     box_number: int
     box_xyxy: tuple[int, int, int, int]
     confidence: float
     angle_deg: float | None
-    angle_type: AngleType
     arrow: ArrowReading
     outline_uv: tuple[tuple[float, float], ...] = ()
     belt: BeltPlacement | None = None
@@ -301,23 +301,6 @@ class FrameObservations:
     process_ms: float = 0.0
     camera_mm: Point3 | None = None
     view_x_mm: tuple[float, float] | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class EndOfStream:
-    """Sent by a camera worker when its source has no more frames (or it was told to stop)."""
-
-    view: View
-    frames: int
-    reason: str = "end of source"
-
-
-@dataclass(frozen=True, slots=True)
-class WorkerFailed:
-    """Sent by a worker that cannot go on, with a message a user can act on."""
-
-    view: View | None
-    message: str
 
 
 @dataclass(frozen=True, slots=True)

@@ -177,11 +177,12 @@ def test_a_stalled_camera_shows_red(browser, tmp_path):
     from parcelorient.dashboard.access import Access
     from parcelorient.dashboard.live import LiveState
     from parcelorient.dashboard.server import DashboardServer
-    from parcelorient.pipeline import Status
+    from parcelorient.messages import CameraHealth, Status
+    from parcelorient.types import View
 
     live = LiveState(Config(config_path=tmp_path / "line.toml"))
-    live.on_status(Status(frames={"top": 90, "side": 40}, fps={"top": 30.0, "side": 0.0},
-                          frame_age_s={"top": 0.03, "side": 3.0}), queue_depth=0)
+    live.on_status(Status({View.TOP: CameraHealth(frames=90, fps=30.0, frame_age_s=0.03),
+                           View.SIDE: CameraHealth(frames=40, fps=0.0, frame_age_s=3.0)}), queue_depth=0)
     server = DashboardServer(live, "127.0.0.1", 0, Access.for_server("127.0.0.1"), tmp_path / "h.csv",
                              tmp_path / "p.csv")
     server.start()

@@ -10,7 +10,8 @@ from starlette.websockets import WebSocketDisconnect
 import parcelorient.dashboard.live as live_mod
 from parcelorient.config import Config, load_config
 from parcelorient.dashboard.access import Access
-from parcelorient.dashboard.feed import Decided, Picture, PicturePublisher, Tracked
+from parcelorient.messages import Decided, Picture, Tracked
+from parcelorient.sinks.dashboard import PicturePublisher
 from parcelorient.dashboard.live import LiveState
 from parcelorient.dashboard.server import create_app
 from parcelorient.sinks.csv import COLUMNS

@@ -9,7 +9,8 @@ import pytest
 from conftest import sim_with
 from parcelorient.cli import main
 from parcelorient.evaluate.dataset import polygon_angle_deg
-from parcelorient.evaluate.simrun import frame_indices, suite_scenarios
+from parcelorient.evaluate.frames import frame_indices
+from parcelorient.sim.suites import Suite, suite_scenarios
 from parcelorient.sim.scenario import load_scenario
 from parcelorient.types import View
 
@@ -23,14 +24,14 @@ seed = 7
 @pytest.fixture
 def tiny_scenario(tmp_path):
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY.format(base=str(suite_scenarios("lab")[0].parent / "base.toml")))
+    path.write_text(TINY.format(base=str(suite_scenarios(Suite.LAB)[0].parent / "base.toml")))
     return path
 
 
 def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenario, capsys):
     out = tmp_path / "e.json"
     report = tmp_path / "report"
-    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "12", "--workers", "1", "--groups", "2",
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--workers", "1", "--groups", "2",
                  "--json", str(out), "--report", str(report)]) == 0
     result = json.loads(out.read_text())
     assert set(result["per_method"]) == {"default", "thesis"}
@@ -50,8 +51,10 @@ def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenar
     d = result["per_method"]["default"]
     assert d["detection"]["recall"] == 1.0 and d["detection"]["precision"] == 1.0
     assert d["angle"]["within_5deg"] == 1.0
-    assert result["run"]["frames_per_scenario"] == 12 and result["run"]["buckets"] == ["parcels=1"]
-    assert d["association"]["accuracy"] == 1.0 and result["per_method"]["thesis"]["association"]["n"] > 0
+    assert result["run"]["passages"] == 2 and result["run"]["buckets"] == ["parcels=1"]
+    assert result["run"]["judged_frames"] > 0
+    # both methods are tracked as in a run: the thesis's detections are joined across cameras too
+    assert d["association"]["accuracy"] == 1.0 and result["per_method"]["thesis"]["association"]["accuracy"] == 1.0
     # per parcel: two parcels passing one at a time, each one record, both cameras joined on it
     p = result["per_parcel"]["default"]
     assert p["parcels"] == 2 and p["missed"] == 0 and p["duplicated"] == 0 and p["spurious"] == 0
@@ -60,7 +63,8 @@ def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenar
     text = (report / "report.md").read_text()
     assert "parcels=1" in text and "Table 7.1" in text
     pngs = sorted(p.name for p in report.glob("*.png"))
-    assert "accuracy.png" in pngs and "mine_confusion.png" in pngs and "parcels.png" in pngs
+    assert "accuracy.png" in pngs and "mine_confusion.png" in pngs and "parcels_default.png" in pngs
+    assert set(result["per_parcel"]) == {"default", "thesis"} and result["per_parcel"]["thesis"]["parcels"] == 2
     assert "## Per parcel" in text and "| **mine** | 2 | 0 | 0 | 0 | 0 | 100.0 |" in text
     assert all(cv2.imread(str(report / p)) is not None for p in pngs)
     assert "parcel detection" in capsys.readouterr().out
@@ -75,13 +79,13 @@ def test_frames_are_sampled_by_belt_travel():
 
 
 def test_suites_hold_the_thesis_tables():
-    lab = {load_scenario(p).bucket for p in suite_scenarios("lab")}
-    field = {load_scenario(p).bucket for p in suite_scenarios("field")}
-    tracking = {load_scenario(p).bucket for p in suite_scenarios("tracking")}
+    lab = {load_scenario(p).bucket for p in suite_scenarios(Suite.LAB)}
+    field = {load_scenario(p).bucket for p in suite_scenarios(Suite.FIELD)}
+    tracking = {load_scenario(p).bucket for p in suite_scenarios(Suite.TRACKING)}
     assert {"in_view=1", "in_view=5", "in_view=10", "attached, in_view=10", "speed=2.5 m/s, in_view=10"} == tracking
-    assert all(load_scenario(p).belt.speed_mm_s >= 2000.0 for p in suite_scenarios("tracking"))
-    assert suite_scenarios("thesis") == suite_scenarios("lab") + suite_scenarios("field")
-    assert suite_scenarios("all") == suite_scenarios("thesis") + suite_scenarios("tracking")
+    assert all(load_scenario(p).belt.speed_mm_s >= 2000.0 for p in suite_scenarios(Suite.TRACKING))
+    assert suite_scenarios(Suite.THESIS) == suite_scenarios(Suite.LAB) + suite_scenarios(Suite.FIELD)
+    assert suite_scenarios(Suite.ALL) == suite_scenarios(Suite.THESIS) + suite_scenarios(Suite.TRACKING)
     assert {"parcels=1", "parcels=2", "parcels=3", "noise=clean", "noise=medium", "noise=hard", "colour=own",
             "colour=different", "distance=below_50cm", "distance=above_50cm", "size=small", "size=medium",
             "size=large", "light=bright", "light=normal"} == lab
@@ -91,7 +95,7 @@ def test_suites_hold_the_thesis_tables():
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--frames", "0"], "--frames"),
+    (["--groups", "0"], "--groups"),
     (["--step-mm", "-5"], "--step-mm"),
     (["--scenario", "no/such/scenario.toml"], "not found"),
     (["--dataset", "/no/such/folder"], "not a folder"),
@@ -183,10 +187,10 @@ def test_a_broken_arrows_csv_is_refused(tmp_path, capsys):
 def test_output_paths_are_checked_before_any_work(tmp_path, tiny_scenario, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "1", "--json", str(blocker / "e.json")]) == 2
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--groups", "1", "--json", str(blocker / "e.json")]) == 2
     assert "--json" in capsys.readouterr().err
     nested = tmp_path / "new" / "folder" / "e.json"  # a folder that does not exist yet is made
-    assert main(["evaluate", "--scenario", str(tiny_scenario), "--frames", "1", "--workers", "1",
+    assert main(["evaluate", "--scenario", str(tiny_scenario), "--groups", "1", "--workers", "1",
                  "--method", "default", "--json", str(nested)]) == 0
     assert json.loads(nested.read_text())["per_method"]["default"]["detection"]["tp"] >= 0
 

@@ -2,6 +2,7 @@ import csv
 
 import pytest
 
+from parcelorient.line import Step
 from parcelorient.sinks.csv import COLUMNS, HistoryCsv, HistoryError, decision_row
 from parcelorient.types import AngleType, ArrowDirection, ArrowPosition, Decision, OrientationType
 
@@ -28,7 +29,7 @@ def test_header_is_exactly_the_thesis_columns(tmp_path):
 
 def test_rows_are_flushed_as_written_and_formatted_like_the_thesis(tmp_path):
     h = HistoryCsv(tmp_path / "h.csv")
-    h.write([decision()])
+    h.write(Step(decisions=(decision(),)))
     r = rows(tmp_path / "h.csv")  # read while still open: the row is already on disk
     assert r[1][:9] == ["1", "81.0", "Top", "Right", "Vertical-Right", "93.12%", "98.91%", "1", "Acute"]
     assert r[1][9].count(":") == 2 and "T" in r[1][9]
@@ -38,10 +39,10 @@ def test_rows_are_flushed_as_written_and_formatted_like_the_thesis(tmp_path):
 def test_appends_to_an_existing_history(tmp_path):
     p = tmp_path / "h.csv"
     h = HistoryCsv(p)
-    h.write([decision(1)])
+    h.write(Step(decisions=(decision(1),)))
     h.close()
     h = HistoryCsv(p)
-    h.write([decision(2), decision(3)])
+    h.write(Step(decisions=(decision(2), decision(3))))
     h.close()
     r = rows(p)
     assert r[0] == list(COLUMNS) and [x[0] for x in r[1:]] == ["1", "2", "3"]
@@ -76,7 +77,7 @@ def test_parcels_csv_has_one_documented_row_per_record_and_refuses_a_history(tmp
                           OrientationType.Z_HORIZONTAL_UP, UpDirection.UP, True, (401.2, 299.6, 250.4), 0.91, 0.88, 0.7,
                           "", "left the views")
     out = ParcelsCsv(tmp_path / "p.csv")
-    out.write_record(record)
+    out.write(Step(records=(record,)))
     out.close()
     header, row = rows(tmp_path / "p.csv")
     assert tuple(header) == PARCEL_COLUMNS

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from parcelorient.config import Config, ConfigError, write_roi
-from parcelorient.dashboard.feed import Decided, Picture, RoiChange, Tracked
+from parcelorient.messages import Decided, Picture, RoiChange, Status, Tracked
 from parcelorient.sinks.csv import COLUMNS, PARCEL_COLUMNS, decision_row, record_row
 from parcelorient.types import View
 
@@ -62,7 +62,7 @@ class LiveState:
         self.roi_changes: deque[RoiChange] = deque()  # for the main loop to pass on to the workers
 
     # -- fed by the pipeline (main process loop) ---------------------------------------------------
-    def on_status(self, status, queue_depth: int) -> None:
+    def on_status(self, status: Status, queue_depth: int) -> None:
         with self._lock:
             self._status, self._queue_depth = status, queue_depth
             self._state = "finished" if status.done else "running"
@@ -142,24 +142,25 @@ class LiveState:
                 }
             health = {}
             for view in View:
-                k = view.value
-                health[k] = {
-                    "fps": None if s is None else s.fps.get(k), "process_ms": None if s is None else s.process_ms.get(k),
-                    "latency_ms": None if s is None else s.latency_ms.get(k),
-                    "frames": None if s is None else s.frames.get(k), "dropped": None if s is None else s.dropped.get(k),
-                    "last_frame_age_s": None if s is None else s.frame_age_s.get(k),
+                c = None if s is None else s.cameras[view]
+                health[view.value] = {
+                    "fps": None if c is None else c.fps, "process_ms": None if c is None else c.process_ms,
+                    "latency_ms": None if c is None else c.latency_ms, "frames": None if c is None else c.frames,
+                    "dropped": None if c is None else c.dropped,
+                    "last_frame_age_s": None if c is None else c.frame_age_s,
                 }
             return {
                 "header": {"line": self.line, "source": self.source, "state": self._state, "error": self._error,
                            "cameras": {view.value: {"serial": self.serials[view.value],
-                                                    "source": "" if s is None else s.sources.get(view.value, "")}
+                                                    "source": "" if s is None else s.cameras[view].source}
                                        for view in View},
-                           "belt_speed_m_s": None if s is None or s.belt_speed_mm_s is None
-                           else round(s.belt_speed_mm_s / 1000.0, 2),
+                           "belt_speed_m_s": None if s is None or s.line.belt_speed_mm_s is None
+                           else round(s.line.belt_speed_mm_s / 1000.0, 2),
                            "config_file": str(self.config_file)},
                 "health": {"cameras": health, "queue_depth": self._queue_depth,
-                           "in_view": None if s is None else s.in_view,
-                           "rows": None if s is None else s.rows, "parcels": None if s is None else s.parcels,
+                           "in_view": None if s is None else s.line.in_view,
+                           "rows": None if s is None else s.line.decisions,
+                           "parcels": None if s is None else s.line.records,
                            "parcels_per_min": last_minute,  # records in the last 60 s
                            "types": dict(self._types)},
                 "views": views,

@@ -35,7 +35,7 @@ from parcelorient.types import View
 UPDATE_S = 0.25
 
 
-def create_app(live: LiveState, access: Access, history: Path, parcels: Path) -> FastAPI:
+def create_app(live: LiveState, access: Access, history: Path | None, parcels: Path | None) -> FastAPI:
     app = FastAPI(title="parcelorient dashboard", docs_url=None, redoc_url=None, openapi_url=None)
     static = resources.files("parcelorient.dashboard") / "static"
 
@@ -81,20 +81,22 @@ def create_app(live: LiveState, access: Access, history: Path, parcels: Path) ->
         return Response(picture.jpeg, media_type="image/jpeg",
                         headers={"Cache-Control": "no-store", "X-Frame-Index": str(picture.frame_index)})
 
-    def download(path: Path, name: str):
+    def download(path: Path | None, what: str):
+        if path is None:
+            return JSONResponse({"error": f"this run writes no {what} file"}, status_code=404)
         if not path.exists():
             return JSONResponse({"error": f"{path} does not exist yet"}, status_code=404)
         # a snapshot of the file as it is now: it is appended to while the line runs
         return Response(path.read_bytes(), media_type="text/csv",
-                        headers={"Content-Disposition": f'attachment; filename="{name}"', "Cache-Control": "no-store"})
+                        headers={"Content-Disposition": f'attachment; filename="{path.name}"', "Cache-Control": "no-store"})
 
     @app.get("/api/history.csv")
     def history_csv():
-        return download(history, history.name)
+        return download(history, "history")
 
     @app.get("/api/parcels.csv")
     def parcels_csv():
-        return download(parcels, parcels.name)
+        return download(parcels, "parcels")
 
     @app.post("/api/roi/{name}")
     async def roi(name: str, request: Request):
@@ -133,7 +135,8 @@ class DashboardServer:
     The listening socket is bound here, in the caller's thread, so that a port in use is a clear
     error before anything starts."""
 
-    def __init__(self, live: LiveState, host: str, port: int, access: Access, history: Path, parcels: Path) -> None:
+    def __init__(self, live: LiveState, host: str, port: int, access: Access, history: Path | None,
+                 parcels: Path | None) -> None:
         self.access = access
         self.host, self._port = host, port
         config = uvicorn.Config(create_app(live, access, history, parcels), log_level="warning", access_log=False,

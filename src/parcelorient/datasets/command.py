@@ -7,7 +7,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from parcelorient.evaluate.simrun import load, suite_scenarios
+from parcelorient.sim.suites import Suite, load, suite_scenarios
 
 
 def dataset(args) -> int:
@@ -34,7 +34,7 @@ def _print(summary) -> None:
 def _export(args) -> int:
     from parcelorient.datasets.export import export
 
-    paths = list(args.scenario) or [str(p) for p in suite_scenarios(args.suite or "all")]
+    paths = list(args.scenario) or [str(p) for p in suite_scenarios(Suite(args.suite or "all"))]
     scenarios = [load(p, args.seed) for p in paths]  # every file checked before anything is written
     if args.all_colours:
         from parcelorient.datasets.export import with_all_colours

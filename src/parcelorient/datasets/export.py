@@ -26,7 +26,7 @@ import numpy as np
 
 from parcelorient.camera import CameraModel
 from parcelorient.datasets import DatasetError, DatasetSummary
-from parcelorient.evaluate.simrun import MIN_VISIBLE, frame_indices
+from parcelorient.evaluate.frames import MIN_VISIBLE, frame_indices
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import COLOURS, Scenario
 from parcelorient.sim.truth import ParcelViewTruth

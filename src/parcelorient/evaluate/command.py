@@ -1,94 +1,97 @@
-"""`parcelorient evaluate`: run the chosen scenarios (and dataset), print the summary, write JSON and report."""
+"""The evaluation as one call: the chosen scenarios (and dataset), their figures, the JSON and the report; the summary."""
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from parcelorient.config import Config
 from parcelorient.evaluate import EvaluationError
-from parcelorient.evaluate.parcels import DEFAULT_GROUPS
-from parcelorient.evaluate.samples import summarise
-from parcelorient.evaluate.simrun import DEFAULT_FRAMES, STEP_MM, load, run_scenarios, suite_scenarios
+from parcelorient.evaluate.frames import STEP_MM
+from parcelorient.evaluate.parcels import summarise_parcels
+from parcelorient.evaluate.samples import DetectionSample, summarise
+from parcelorient.evaluate.simrun import DEFAULT_GROUPS, run_scenarios
 from parcelorient.evaluate.thesis import PUBLISHED, TABLE_7_1
-from parcelorient.types import Method
+from parcelorient.sim.suites import Suite, load, suite_scenarios
+from parcelorient.types import Method, View
 
-SCHEMA_VERSION = 1
-
-
-def _methods(name: str) -> tuple[Method, ...]:
-    return (Method.DEFAULT, Method.THESIS) if name == "both" else (Method(name),)
+SCHEMA_VERSION = 2  # 2: per-frame figures judged on the passages' frames, through the line; per_parcel per method
 
 
-def evaluate(args, config: Config) -> int:
-    frames = DEFAULT_FRAMES if args.frames is None else args.frames
-    if frames < 1:
-        raise EvaluationError(f"--frames {frames} must be at least 1")
-    step_mm = STEP_MM if args.step_mm is None else args.step_mm
-    if step_mm < 0:
-        raise EvaluationError(f"--step-mm {step_mm:g} must be >= 0 (0: every frame)")
-    groups = DEFAULT_GROUPS if args.groups is None else args.groups
-    if groups < 0:
-        raise EvaluationError(f"--groups {groups} must be >= 0 (0: no per-parcel run)")
-    if args.workers is not None and args.workers < 1:
-        raise EvaluationError(f"--workers {args.workers} must be at least 1")
-    # everything that could fail at the end is checked now, so that no result is lost to it
-    json_path = _writable(Path(args.json), "--json") if args.json else None
+@dataclass(frozen=True, slots=True)
+class EvaluationRequest:
+    """What to evaluate: built-in `suite` scenarios and `scenarios` files (or built-in names), each
+    with `groups` passages judged per frame every `step_mm` of belt; labelled real images in
+    `dataset`; by `methods`; figures to `json_path` and a report into `report_dir` (both checked
+    writable before any work starts, so that no result is lost to them)."""
+
+    suite: Suite | None = Suite.ALL
+    scenarios: tuple[str, ...] = ()
+    dataset: Path | None = None
+    methods: tuple[Method, ...] = (Method.DEFAULT, Method.THESIS)
+    seed: int | None = None
+    step_mm: float = STEP_MM
+    groups: int = DEFAULT_GROUPS
+    workers: int | None = None
+    json_path: Path | None = None
+    report_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.step_mm < 0:
+            raise EvaluationError(f"--step-mm {self.step_mm:g} must be >= 0 (0: every frame)")
+        if self.groups < 1:
+            raise EvaluationError(f"--groups {self.groups} must be at least 1")
+        if self.workers is not None and self.workers < 1:
+            raise EvaluationError(f"--workers {self.workers} must be at least 1")
+        if not self.methods:
+            raise EvaluationError("no method to evaluate")
+
+
+def evaluate(request: EvaluationRequest, config: Config, progress: Callable[[int, int], None] | None = None) -> dict:
+    """Every figure of the request (keys in docs/EVALUATION.md), written to its JSON file and report."""
+    r = request
+    json_path = _writable(r.json_path, "--json") if r.json_path else None
     report_dir = None
-    if args.report:
+    if r.report_dir:
         from parcelorient.evaluate.report import require_matplotlib
 
         require_matplotlib()
-        report_dir = _writable(Path(args.report) / "report.md", "--report").parent
-    if args.dataset and not Path(args.dataset).is_dir():
-        raise EvaluationError(f"--dataset {args.dataset} is not a folder")
-    suite = args.suite or (None if args.scenario or args.dataset else "all")
-    paths = ([str(p) for p in suite_scenarios(suite)] if suite else []) + list(args.scenario)
-    scenarios = [load(p, args.seed) for p in paths]  # every file checked before any work starts
-    methods = _methods(args.method)
-    console = Console(stderr=True)
+        report_dir = _writable(r.report_dir / "report.md", "--report").parent
+    if r.dataset and not r.dataset.is_dir():
+        raise EvaluationError(f"--dataset {r.dataset} is not a folder")
+    paths = ([str(p) for p in suite_scenarios(r.suite)] if r.suite else []) + list(r.scenarios)
+    scenarios = [load(p, r.seed) for p in paths]  # every file checked before any work starts
     started = time.perf_counter()
     result: dict = {"schema_version": SCHEMA_VERSION}
     if scenarios:
-        with Progress(TextColumn("simulated frames"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                      TimeRemainingColumn(), console=console, transient=True) as bar:
-            task = bar.add_task("frames", total=None)
-            samples = run_scenarios(scenarios, frames, methods, config, args.workers,
-                                    progress=lambda done, total: bar.update(task, completed=done, total=total), step_mm=step_mm)
-        result |= summarise(samples)
-        result["run"] = {"suite": suite, "scenarios": [s.name for s in scenarios],
-                         "buckets": sorted({s.bucket or s.name for s in scenarios}), "frames_per_scenario": frames,
-                         "step_mm": step_mm, "seed": args.seed, "methods": [m.value for m in methods],
-                         "groups_per_scenario": groups}
-        if groups and Method.DEFAULT in methods:
-            from parcelorient.evaluate.parcels import run_passages, summarise_parcels
-
-            with Progress(TextColumn("per-parcel passages"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                          TimeRemainingColumn(), console=console, transient=True) as bar:
-                task = bar.add_task("frames", total=None)
-                passed = run_passages(scenarios, groups, replace(config, method=Method.DEFAULT), args.workers,
-                                      progress=lambda done, total: bar.update(task, completed=done, total=total))
-            result["per_parcel"] = {Method.DEFAULT.value: summarise_parcels(passed)}
-    if args.dataset:
+        runs = run_scenarios(scenarios, r.groups, r.methods, config, r.workers, progress=progress, step_mm=r.step_mm)
+        result |= summarise([s for run in runs for s in run.samples])
+        result["per_parcel"] = {m.value: summarise_parcels([run.parcels[m] for run in runs]) for m in r.methods}
+        result["run"] = {"suite": None if r.suite is None else r.suite.value, "scenarios": [s.name for s in scenarios],
+                         "buckets": sorted({s.bucket or s.name for s in scenarios}), "groups_per_scenario": r.groups,
+                         "step_mm": r.step_mm, "seed": r.seed, "methods": [m.value for m in r.methods],
+                         "judged_frames": sum(1 for run in runs for s in run.samples
+                                              if isinstance(s, DetectionSample) and s.view is View.TOP) // len(r.methods),
+                         "passages": len(runs)}
+    if r.dataset:
         from parcelorient.evaluate.dataset import evaluate_dataset
 
-        result["dataset"] = evaluate_dataset(Path(args.dataset), methods, config)
+        result["dataset"] = evaluate_dataset(r.dataset, r.methods, config)
     result.setdefault("run", {})["elapsed_s"] = round(time.perf_counter() - started, 1)
     result["thesis"] = PUBLISHED
-    print_summary(result, console=Console())
     if json_path:
         json_path.write_text(json.dumps(result, indent=1) + "\n")
     if report_dir:
         from parcelorient.evaluate.report import write_report
 
-        console.print(f"report written to {write_report(result, report_dir)}")
-    return 0
+        result["report"] = str(write_report(result, report_dir))
+    return result
 
 
 def _writable(path: Path, option: str) -> Path:
@@ -110,9 +113,10 @@ def print_summary(result: dict, console: Console) -> None:
     """The stage accuracies of each method beside the thesis's Table 7.1, then the worst buckets."""
     per_method = result.get("per_method", {})
     if per_method:
-        table = Table(caption="thesis: its algorithms on these frames; Table 7.1: as published",
-                      title=f"simulated conveyor: {len(result['run']['scenarios'])} scenarios, "
-                            f"{result['run']['frames_per_scenario']} frames each")
+        run = result["run"]
+        table = Table(caption="thesis: its algorithms on these frames, tracked as in a run; Table 7.1: as published",
+                      title=f"simulated conveyor: {len(run['scenarios'])} scenarios, {run['passages']} passages, "
+                            f"{run['judged_frames']} pairs of frames judged")
         table.add_column("")
         for m in per_method:
             table.add_column(m, justify="right")
@@ -121,7 +125,7 @@ def print_summary(result: dict, console: Console) -> None:
                 ("angle within 5 deg", lambda f: f["stages"]["angle"], "angle"),
                 ("arrow position + direction", lambda f: f["stages"]["arrow"], "arrow"),
                 ("overall (mean of the three)", lambda f: f["overall"], "overall"),
-                ("top/side association", lambda f: f["association"]["accuracy"], None),
+                ("top/side association (tracked)", lambda f: f["association"]["accuracy"], None),
                 ("good (end to end)", lambda f: f["good"], None),
                 ("medium", lambda f: f["medium"], None), ("bad", lambda f: f["bad"], None)]
         for label, get, key in rows:

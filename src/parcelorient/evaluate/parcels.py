@@ -1,9 +1,7 @@
-"""Per-parcel figures: the tracker and the fused records against the simulator's truth.
+"""Per-parcel figures: the line's tracking and fused records against the simulator's truth.
 
-Each job is one passage: one group of parcels of a scenario, from the frame its front enters the
-widest view to the frame its back has left it, every frame of both cameras (tracking needs
-consecutive frames; the next group is more than a view's width behind, so a passage holds only
-its own parcels). Both cameras' observations go through the pipeline's tracker and fusion.
+A passage (parcelorient.evaluate.simrun) runs every frame of one group of parcels through the
+line; its steps are collected here (ParcelLedger) and judged when it is over.
 
 Judged (for every parcel whose top face was wholly in the top camera's view at least once):
   missed       no record is mostly made of its observations;
@@ -15,10 +13,11 @@ Judged (for every parcel whose top face was wholly in the top camera's view at l
   record right its record's orientation type is the one the truth gives (or it names where the
                parcel's up side is, rightly: see ParcelOutcome.type_right) and its angle is within
                5 degrees of the truth (a missed parcel counts wrong).
-The truth of the orientation type follows the fusion's own rule (parcelorient.fuse) on what each
-camera could really read in each frame (parcelorient.sim.truth) over the frames where the parcel
-was in view (not cut by the image's edge, and at least half of it seen or its mark readable):
-where a perfect reader could not tell, the right answer is Unknown.
+The truth of the orientation type is the truth's own table (parcelorient.sim.truth.true_type) on
+the marks each camera could really read in each frame, over the frames where the parcel was in
+view (not cut by the image's edge, and at least half of it seen or its mark readable), voted by
+the fusion's rule of how many views tell a mark (parcelorient.line.fuse.arrow_vote): where a
+perfect reader could not tell, the right answer is Unknown.
 """
 
 from __future__ import annotations
@@ -26,40 +25,22 @@ from __future__ import annotations
 import math
 from collections import Counter, defaultdict
 from dataclasses import dataclass
-from typing import Callable
 
-import cv2
 import numpy as np
 
-from parcelorient.config import Config
+from parcelorient.camera import Intrinsics
 from parcelorient.evaluate.metrics import WITHIN_DEG, angle_error_deg, match
-from parcelorient.evaluate.pool import run_jobs
-from parcelorient.fuse import arrow_vote, decide_orientation, fuse
-from parcelorient.observe import CameraStage
-from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import Scenario
-from parcelorient.sim.scene import view_span_x_mm
-from parcelorient.sim.truth import ParcelViewTruth
-from parcelorient.track import Tracker
-from parcelorient.types import ArrowPosition, BeltDirection, OrientationType, ParcelRecord, UpDirection, View
+from parcelorient.line import Step
+from parcelorient.line.fuse import arrow_vote
+from parcelorient.line.sightings import FinishedTrack
+from parcelorient.sim.truth import FrameTruth, ParcelViewTruth, true_type
+from parcelorient.types import (ArrowDirection, ArrowPosition, BeltDirection, FrameObservations, OrientationType,
+                                ParcelRecord, UpDirection, View)
 
-MIN_WHOLE = 0.5  # as the detection judging of parcelorient.evaluate.simrun: less is hardly in view
+MIN_WHOLE = 0.5  # as the detection judging of parcelorient.evaluate.frames: less is hardly in view
 # a record may name a belt direction for the parcel's up side when its up axis lies this near it:
 # the nearest, or either of two where the axis is within the angle's own tolerance of the diagonal
 UP_TOLERANCE_DEG = 45.0 + WITHIN_DEG
-DEFAULT_GROUPS = 4
-
-
-@dataclass(frozen=True, slots=True)
-class Passage:
-    """One group of a scenario crossing the views: frames [start, stop) of both cameras."""
-
-    scenario: Scenario
-    bucket: str
-    suite: str
-    group: int
-    start: int
-    stop: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,91 +97,77 @@ class PassageResult:
     suite: str
 
 
-def passages(scenario: Scenario, groups: int = DEFAULT_GROUPS) -> list[Passage]:
-    """The first `groups` passages of a scenario."""
-    from parcelorient.sim.scene import ParcelStream
+class ParcelLedger:
+    """What one method's line made of one passage, collected step by step, then judged
+    (`result`; see the module docstring)."""
 
-    speed, fps = scenario.belt.speed_mm_s, scenario.cameras.fps
-    span = view_span_x_mm(scenario)
-    bucket = scenario.bucket or scenario.name
-    suite = scenario.name.split("/")[0] if "/" in scenario.name else "custom"
-    out = []
-    for g, group in enumerate(ParcelStream(scenario).groups(groups)):
-        front = max(p.x0_mm + p.half_extents_belt[0] for p in group)
-        back = min(p.x0_mm - p.half_extents_belt[0] for p in group)
-        start = max(0, math.floor((-span - front) / speed * fps))
-        stop = math.ceil((span - back) / speed * fps) + 2
-        out.append(Passage(scenario, bucket, suite, g, start, stop))
-    return out
+    def __init__(self, bucket: str, suite: str, top_intrinsics: Intrinsics, side_camera_y_mm: float) -> None:
+        self.bucket, self.suite = bucket, suite
+        self._k = top_intrinsics
+        self._side_y = side_camera_y_mm
+        self._owner: dict[tuple[View, int, int], int] = {}  # (camera, frame, parcel id) -> truth parcel
+        self._ids_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> parcel ids on its top observations
+        self._views: dict[tuple[View, int], list[ParcelViewTruth]] = defaultdict(list)  # (camera, truth) -> views
+        self._truths: dict[int, ParcelViewTruth] = {}
+        self._top_whole: set[int] = set()
+        self._records: dict[int, tuple[ParcelRecord, FinishedTrack]] = {}
 
+    def add(self, step: Step, truths: dict[tuple[View, int], FrameTruth]) -> None:
+        """One step of the line, with the truth of its frames (by camera and frame index)."""
+        for obs in step.frames:
+            self._frame(obs, truths[(obs.view, obs.frame_index)])
+        for record, track in zip(step.records, step.tracks, strict=True):
+            self._records[record.parcel_id] = (record, track)
 
-def run_passage(job: Passage, config: Config) -> PassageResult:
-    """Render and measure every frame of the passage, track, fuse, and judge (module docstring)."""
-    cv2.setNumThreads(1)
-    sim = ConveyorSim(job.scenario)
-    stages = {v: CameraStage.from_config(config, config.cameras[v]) for v in View}
-    tracker = Tracker(config.tracking)
-    finished = []
-    owner: dict[tuple[View, int, int], int] = {}  # (camera, frame, parcel id) -> truth parcel
-    ids_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> parcel ids on its top observations
-    views: dict[tuple[View, int], list[ParcelViewTruth]] = defaultdict(list)  # (camera, truth) -> whole views
-    truths: dict[int, ParcelViewTruth] = {}
-    top_whole: set[int] = set()
-    k = sim.cameras[View.TOP].intrinsics
-    for i in range(job.start, job.stop):
-        for view in View:
-            frame, truth = sim.render(view, i)
-            obs, done = tracker.update(stages[view].process(frame)[0])
-            finished.extend(done)
-            judged = [t for t in truth.parcels if t.box_xyxy is not None]
-            m = match([t.box_xyxy for t in judged], [p.box_xyxy for p in obs.parcels])
-            for ti, di in m.pairs:
-                pid = judged[ti].parcel_id
-                owner[(view, i, obs.parcels[di].box_number)] = pid
-                if view is View.TOP:
-                    ids_of[pid].append(obs.parcels[di].box_number)
-            for t in judged:
-                truths.setdefault(t.parcel_id, t)
-                if _in_view(t, k.width, k.height):
-                    views[(view, t.parcel_id)].append(t)
-                if view is View.TOP and _whole(t, k.width, k.height):
-                    top_whole.add(t.parcel_id)
-    finished.extend(tracker.finish())
-    records = {f.parcel_id: (fuse(f, config.angle_types), f) for f in finished}
-    made_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> its records
-    spurious = side_joined = side_right = 0
-    for rid, (_, track) in records.items():
-        parts = Counter(owner[(s.view, s.frame_index, rid)] for s in track.sightings
-                        if (s.view, s.frame_index, rid) in owner)
-        if not parts:
-            spurious += 1
-            continue
-        pid = parts.most_common(1)[0][0]
-        made_of[pid].append(rid)
-        for s in track.sightings:
-            who = owner.get((s.view, s.frame_index, rid))
-            if s.view is View.SIDE and who is not None:
-                side_joined += 1
-                side_right += who == pid
-    side_y = float(sim.cameras[View.SIDE].centre_mm[1])
-    outcomes = []
-    for pid in sorted(top_whole):
-        expected = _expected(views, pid)
-        truth = truths[pid]
-        mine = made_of.get(pid, [])
-        record = records[mine[0]][0] if mine else None
-        ids = ids_of.get(pid, [])
+    def _frame(self, obs: FrameObservations, truth: FrameTruth) -> None:
+        k, view = self._k, obs.view
+        judged = [t for t in truth.parcels if t.box_xyxy is not None]
+        m = match([t.box_xyxy for t in judged], [p.box_xyxy for p in obs.parcels])
+        for ti, di in m.pairs:
+            pid = judged[ti].parcel_id
+            self._owner[(view, obs.frame_index, obs.parcels[di].box_number)] = pid
+            if view is View.TOP:
+                self._ids_of[pid].append(obs.parcels[di].box_number)
+        for t in judged:
+            self._truths.setdefault(t.parcel_id, t)
+            if _in_view(t, k.width, k.height):
+                self._views[(view, t.parcel_id)].append(t)
+            if view is View.TOP and _whole(t, k.width, k.height):
+                self._top_whole.add(t.parcel_id)
+
+    def result(self) -> PassageResult:
+        made_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> its records
+        spurious = side_joined = side_right = 0
+        for rid, (_, track) in self._records.items():
+            parts = Counter(self._owner[key] for s in track.sightings if (key := (s.view, s.frame_index, rid)) in self._owner)
+            if not parts:
+                spurious += 1
+                continue
+            pid = parts.most_common(1)[0][0]
+            made_of[pid].append(rid)
+            for s in track.sightings:
+                who = self._owner.get((s.view, s.frame_index, rid))
+                if s.view is View.SIDE and who is not None:
+                    side_joined += 1
+                    side_right += who == pid
+        outcomes = tuple(self._outcome(pid, made_of.get(pid, [])) for pid in sorted(self._top_whole))
+        return PassageResult(outcomes, spurious, side_joined, side_right, self.bucket, self.suite)
+
+    def _outcome(self, pid: int, mine: list[int]) -> ParcelOutcome:
+        expected = _expected(self._views, pid)
+        truth = self._truths[pid]
+        record = self._records[mine[0]][0] if mine else None
+        ids = self._ids_of.get(pid, [])
         up_axis = np.asarray(truth.rotation)[:, 2]
-        up_physical = UpDirection.of(BeltDirection.from_vector(up_axis), side_y)
-        up_expected = up_physical if expected not in (OrientationType.NONE, OrientationType.UNKNOWN) else UpDirection.UNKNOWN
-        outcomes.append(ParcelOutcome(
-            job.bucket, job.suite, records=len(mine), id_switches=sum(a != b for a, b in zip(ids, ids[1:])),
+        up_physical = UpDirection.of(BeltDirection.from_vector(up_axis), self._side_y)
+        marked_type = expected not in (OrientationType.NONE, OrientationType.UNKNOWN)
+        return ParcelOutcome(
+            self.bucket, self.suite, records=len(mine), id_switches=sum(a != b for a, b in zip(ids, ids[1:])),
             expected=expected, got=None if record is None else record.orientation_type,
-            angle_error_deg=_angle_error(record, truth), up_expected=up_expected, up_physical=up_physical,
-            up_near=up_directions(up_axis, side_y),
+            angle_error_deg=_angle_error(record, truth), up_expected=up_physical if marked_type else UpDirection.UNKNOWN,
+            up_physical=up_physical, up_near=up_directions(up_axis, self._side_y),
             up_got=None if record is None else record.up, size_error_mm=_size_error(record, truth),
-            marked=bool(truth.marked_faces)))
-    return PassageResult(tuple(outcomes), spurious, side_joined, side_right, job.bucket, job.suite)
+            marked=bool(truth.marked_faces))
 
 
 def up_directions(axis, side_camera_y_mm: float) -> frozenset[UpDirection]:
@@ -230,9 +197,15 @@ def _in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
 
 
 def _expected(views: dict[tuple[View, int], list[ParcelViewTruth]], pid: int) -> OrientationType:
-    """What the fusion's rule makes of what each camera could really read of the parcel."""
+    """The type the truth's own table gives (parcelorient.sim.truth.true_type) for the marks each
+    camera could really read of the parcel, voted over its views by the fusion's rule (how many
+    views it takes to tell a mark, or no mark); Unknown where the camera the type rests on could
+    not tell."""
     arrows = {v: arrow_vote([(t.arrow_direction, BeltDirection.NONE) for t in views.get((v, pid), [])], v) for v in View}
-    return decide_orientation(arrows)[0]
+    top, side = arrows[View.TOP], arrows[View.SIDE]
+    if top.direction is None or (top.direction is ArrowDirection.NONE and side.direction is None):
+        return OrientationType.UNKNOWN
+    return true_type((ArrowPosition.TOP, top.direction), (ArrowPosition.SIDE, side.direction or ArrowDirection.NONE))[0]
 
 
 def _angle_error(record: ParcelRecord | None, truth: ParcelViewTruth) -> float | None:
@@ -303,11 +276,3 @@ def summarise_parcels(results: list[PassageResult]) -> dict:
     for r in results:
         suites[r.suite].append(r)
     return with_buckets(results) | {"per_suite": {s: with_buckets(suites[s]) for s in sorted(suites)}}
-
-
-
-def run_passages(scenarios: list[Scenario], groups: int, config: Config, workers: int | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> list[PassageResult]:
-    """Every passage of every scenario, computed by `workers` processes; `progress(done, total)` in frames."""
-    jobs = [j for s in scenarios for j in passages(s, groups)]
-    return run_jobs(run_passage, jobs, lambda j: j.stop - j.start, config, workers, progress)

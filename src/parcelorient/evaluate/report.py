@@ -70,9 +70,11 @@ def write_report(result: dict, out: Path) -> Path:
     lines = ["# parcelorient evaluation report", ""]
     run = result.get("run", {})
     if per_method:
-        lines += [f"Simulated conveyor: {len(run['scenarios'])} scenarios, {run['frames_per_scenario']} frames each "
-                  f"(one every {run['step_mm']:.0f} mm of belt), seed {run['seed'] if run['seed'] is not None else 'of each scenario'}, "
-                  f"methods {', '.join(run['methods'])}; {run['elapsed_s']} s.", ""]
+        seed = run["seed"] if run["seed"] is not None else "of each scenario"
+        lines += [f"Simulated conveyor: {len(run['scenarios'])} scenarios, {run['groups_per_scenario']} passages each "
+                  f"({run['passages']} in all), every frame through the line of each method (tracked), "
+                  f"{run['judged_frames']} pairs of frames judged (one every {run['step_mm']:.0f} mm of belt), "
+                  f"seed {seed}, methods {', '.join(run['methods'])}; {run['elapsed_s']} s.", ""]
         lines += _summary_table(per_method)
         _accuracy_plot(plt, per_method, out / "accuracy.png")
         lines += ["![accuracy summary beside the thesis's Table 7.1](accuracy.png)", ""]
@@ -342,6 +344,6 @@ def _parcel_section(plt, method: str, f: dict, groups: int | None, out: Path) ->
     _bucket_axis(ax, [b for b, _ in buckets])
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "parcels.png", dpi=110)
+    fig.savefig(out / f"parcels_{method}.png", dpi=110)
     plt.close(fig)
-    return lines + ["", "![per-parcel records right per bucket](parcels.png)", ""]
+    return lines + ["", f"![per-parcel records right per bucket](parcels_{method}.png)", ""]

@@ -1,179 +1,131 @@
-"""Scenarios on the simulator: both methods on the very same frames, judged against the exact truth.
+"""Scenarios on the simulator, through the line as it runs: every method on the very same frames.
 
-Frames are sampled every `step_mm` of belt travel (250 mm: every 8th frame at 1 m/s, every 25th
-at 0.3 m/s, every 4th at 2 m/s), so every scenario sees about the same length of belt, and so
-about as many parcels, whatever its speed; a parcel is then judged in 3 to 6 frames, in different
-places under the cameras, rather than in 30 nearly identical ones. Each scenario's frames are cut
-into chunks that worker processes render and measure independently (the simulator renders any
-frame of its stream on its own), and the samples come back to the parent.
+Each job is one passage: one group of parcels of a scenario, from the frame its front enters the
+widest view to the frame its back has left it (the next group is more than a view's width behind,
+so a passage holds only its own parcels). Every frame of both cameras is rendered once, and for
+each method goes through that method's camera stages and its own Line (parcelorient.line), the
+very objects `parcelorient run` runs: pairing by time, tracking, the per-frame decision and the
+fused records. So the thesis method is tracked here as it is in a run.
 
-Who is judged on what:
-  detection   every parcel with at least MIN_VISIBLE of its visible faces in a camera's image
-              must be detected there (IoU >= 0.5); a parcel less in view is ignored, and so is a
-              detection matched to it or lying mostly (half its box) on it: neither a hit nor a
-              false positive, as in the COCO protocol's ignore regions.
-  final       every parcel whose top face lies entirely inside the top camera's image and is
-              MIN_TOP_VISIBLE unoccluded: the decision of the box number its top detection got
-              (box numbers of the two cameras are paired: the thesis numbers boxes by their
-              order in each frame, ours by the parcel the tracker places them on), against the
-              truth of both cameras for that parcel, merged by the same rule.
-  association every parcel both cameras detected: were its two detections given one number?
+From the line's steps come both kinds of figure: every frame one `step_mm` of belt travel apart
+is judged as a merged pair (parcelorient.evaluate.frames), and every parcel of the passage by its
+record (parcelorient.evaluate.parcels). Passages are shared out to worker processes and their
+results come back to the parent.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from pathlib import Path
-from typing import Callable
 
 import cv2
 
-from parcelorient.camera import Intrinsics
 from parcelorient.config import Config
-from parcelorient.decide import decide_frame, orientation_type
-from parcelorient.evaluate import EvaluationError
-from parcelorient.evaluate.metrics import covered, match
+from parcelorient.evaluate.frames import STEP_MM, frame_stride, judge_frame
+from parcelorient.evaluate.parcels import ParcelLedger, PassageResult
 from parcelorient.evaluate.pool import run_jobs
-from parcelorient.evaluate.samples import ArrowSample, AssociationSample, DetectionSample, ParcelSample, Sample
+from parcelorient.evaluate.samples import Sample
+from parcelorient.line import Line, Step
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import BUILTIN_DIR, Scenario, load_scenario
-from parcelorient.sim.truth import FrameTruth, ParcelViewTruth
-from parcelorient.track import Tracker
-from parcelorient.types import ArrowDirection, ArrowPosition, FrameObservations, Method, View
+from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.scene import ParcelStream, view_span_x_mm
+from parcelorient.sim.truth import FrameTruth
+from parcelorient.types import FrameObservations, Method, View
 
-MIN_VISIBLE = 0.5
-MIN_TOP_VISIBLE = 0.9
-STEP_MM = 250.0
-DEFAULT_FRAMES = 200
-CHUNK_FRAMES = 20
-SUITES = ("lab", "field", "tracking")
-
-
-def suite_scenarios(suite: str) -> list[Path]:
-    """The scenario files of a built-in suite (thesis Table 6.2 for "lab", 6.3 for "field", parcels
-    close together at speed for "tracking"), without the base they vary; "thesis" is lab and
-    field, "all" every suite."""
-    names = {"all": SUITES, "thesis": ("lab", "field")}.get(suite, (suite,))
-    if any(n not in SUITES for n in names):
-        raise EvaluationError(f"--suite {suite!r} must be lab, field, tracking, thesis (lab and field) or all")
-    return [p for n in names for p in sorted((BUILTIN_DIR / n).glob("*.toml")) if p.stem != "base"]
-
-
-def frame_indices(scenario: Scenario, frames: int, step_mm: float = STEP_MM) -> list[int]:
-    """`frames` frame indices, one every `step_mm` of belt travel (0: every frame)."""
-    mm_per_frame = scenario.belt.speed_mm_s / scenario.cameras.fps
-    stride = max(1, round(step_mm / mm_per_frame))
-    return [i * stride for i in range(frames)]
+DEFAULT_GROUPS = 8
 
 
 @dataclass(frozen=True, slots=True)
-class Job:
-    """A chunk of one scenario's frames, for one worker."""
+class Passage:
+    """One group of a scenario crossing the views: frames [start, stop) of both cameras, judged
+    per frame every `stride` frames, for each of `methods`."""
 
     scenario: Scenario
     bucket: str
     suite: str
-    indices: tuple[int, ...]
+    group: int
+    start: int
+    stop: int
+    stride: int
     methods: tuple[Method, ...]
 
 
-def jobs_for(scenario: Scenario, frames: int, methods: tuple[Method, ...], chunk: int = CHUNK_FRAMES,
-             step_mm: float = STEP_MM) -> list[Job]:
+@dataclass(frozen=True, slots=True)
+class PassageRun:
+    """What one passage gave: per-frame samples of every method, and per-parcel results by method."""
+
+    samples: tuple[Sample, ...]
+    parcels: dict[Method, PassageResult]
+
+
+def passages(scenario: Scenario, groups: int, methods: tuple[Method, ...] = (Method.DEFAULT,),
+             step_mm: float = STEP_MM) -> list[Passage]:
+    """The first `groups` passages of a scenario."""
+    speed, fps = scenario.belt.speed_mm_s, scenario.cameras.fps
+    span = view_span_x_mm(scenario)
     bucket = scenario.bucket or scenario.name
     suite = scenario.name.split("/")[0] if "/" in scenario.name else "custom"
-    idx = frame_indices(scenario, frames, step_mm)
-    return [Job(scenario, bucket, suite, tuple(idx[k:k + chunk]), methods) for k in range(0, len(idx), chunk)]
+    stride = frame_stride(scenario, step_mm)
+    out = []
+    for g, group in enumerate(ParcelStream(scenario).groups(groups)):
+        front = max(p.x0_mm + p.half_extents_belt[0] for p in group)
+        back = min(p.x0_mm - p.half_extents_belt[0] for p in group)
+        start = max(0, math.floor((-span - front) / speed * fps))
+        stop = math.ceil((span - back) / speed * fps) + 2
+        out.append(Passage(scenario, bucket, suite, g, start, stop, stride, methods))
+    return out
 
 
-def load(path: str | Path, seed: int | None) -> Scenario:
-    s = load_scenario(path)
-    return s if seed is None else s.with_seed(seed)
+class _MethodRun:
+    """One method on one passage: its camera stages, its line, and what is judged of its steps."""
+
+    def __init__(self, job: Passage, config: Config, method: Method, sim: ConveyorSim) -> None:
+        cfg = replace(config, method=method)
+        self.job, self.name = job, method.value
+        self.stages = {v: CameraStage.from_config(cfg, cfg.cameras[v]) for v in View}
+        self.line = Line.from_config(cfg)
+        self.k = sim.cameras[View.TOP].intrinsics
+        self.ledger = ParcelLedger(job.bucket, job.suite, self.k, float(sim.cameras[View.SIDE].centre_mm[1]))
+        self.samples: list[Sample] = []
+
+    def push(self, rendered: dict, truths: dict[tuple[View, int], FrameTruth]) -> None:
+        for view in View:
+            self.take(self.line.push(self.stages[view].process(rendered[view])[0]), truths)
+
+    def take(self, steps: tuple[Step, ...], truths: dict[tuple[View, int], FrameTruth]) -> None:
+        for step in steps:
+            self.ledger.add(step, truths)
+            frames = step.frames
+            if frames and frames[0].frame_index % self.job.stride == 0:
+                i, t = frames[0].frame_index, frames[0].timestamp_s
+                obs = {v: step.frame(v) or FrameObservations(v, i, t, ()) for v in View}
+                self.samples += judge_frame(self.name, self.job.bucket, self.job.suite, obs, step.decisions,
+                                            {v: truths[(v, i)] for v in View}, self.k)
 
 
-def run_job(job: Job, config: Config) -> list[Sample]:
-    """Render the job's frames of both cameras once and judge every method on them."""
+def run_passage(job: Passage, config: Config) -> PassageRun:
+    """Render every frame of the passage once, run each method's stages and line on it, judge."""
     cv2.setNumThreads(1)
     sim = ConveyorSim(job.scenario)
-    stages = {m: {v: CameraStage.from_config(replace(config, method=m), config.cameras[v]) for v in View}
-              for m in job.methods}
-    out: list[Sample] = []
-    for i in job.indices:
-        rendered = {v: sim.render(v, i) for v in View}
-        truths = {v: rendered[v][1] for v in View}
-        for method, by_view in stages.items():
-            obs = {v: by_view[v].process(rendered[v][0])[0] for v in View}
-            if method is Method.DEFAULT:  # ours joins the cameras by belt position; the thesis by box number
-                obs = associated(obs, config)
-            out.extend(judge_frame(method.value, job.bucket, job.suite, obs, truths, config,
-                                   sim.cameras[View.TOP].intrinsics))
-    return out
+    runs = [_MethodRun(job, config, m, sim) for m in job.methods]
+    truths: dict[tuple[View, int], FrameTruth] = {}
+    for i in range(job.start, job.stop):
+        rendered = {}
+        for view in View:
+            rendered[view], truths[(view, i)] = sim.render(view, i)
+        for run in runs:
+            run.push(rendered, truths)
+    for run in runs:
+        run.take(run.line.finish(), truths)
+    return PassageRun(tuple(s for r in runs for s in r.samples), {m: r.ledger.result() for m, r in zip(job.methods, runs)})
 
 
-def associated(obs: dict[View, FrameObservations], config: Config) -> dict[View, FrameObservations]:
-    """Both cameras' observations of one moment numbered by parcel, as the pipeline's tracker
-    numbers them when it meets them first."""
-    tracker = Tracker(config.tracking)
-    return {v: tracker.update(obs[v])[0] for v in View}
-
-
-def _arrow(t: ParcelViewTruth | None) -> tuple[ArrowPosition, ArrowDirection]:
-    return (t.arrow_position, t.arrow_direction) if t is not None else (ArrowPosition.NONE, ArrowDirection.NONE)
-
-
-def _top_face_in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
-    return t.visible_fraction >= MIN_TOP_VISIBLE and all(0 <= u < width and 0 <= v < height for u, v in t.top_face_uv)
-
-
-def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObservations], truths: dict[View, FrameTruth],
-                config: Config, top_intrinsics: Intrinsics) -> list[Sample]:
-    """The samples of one pair of frames (see the module docstring for who is judged on what)."""
-    out: list[Sample] = []
-    top_match: dict[int, int] = {}  # parcel id -> index of its top-camera observation
-    for view in View:
-        truth = [t for t in truths[view].parcels if t.box_xyxy is not None]
-        parcels = obs[view].parcels
-        m = match([t.box_xyxy for t in truth], [p.box_xyxy for p in parcels])
-        expected = [t.visible_fraction >= MIN_VISIBLE for t in truth]
-        tp = [(ti, di) for ti, di in m.pairs if expected[ti]]
-        # a detection mostly on a parcel that is hardly in view is ignored, like the parcel itself
-        fp = [di for di in m.extra if not any(not expected[ti] and covered(parcels[di].box_xyxy, t.box_xyxy) >= 0.5
-                                              for ti, t in enumerate(truth))]
-        out.append(DetectionSample(method, bucket, view, tp=len(tp), fp=len(fp),
-                                   fn=sum(1 for ti in m.missed if expected[ti]),
-                                   confidences=tuple(parcels[di].confidence for _, di in tp), suite=suite))
-        for ti, di in tp:
-            a = parcels[di].arrow
-            out.append(ArrowSample(method, bucket, view, _arrow(truth[ti]), (a.position, a.direction), suite))
-        if view is View.TOP:
-            top_match = {truth[ti].parcel_id: di for ti, di in m.pairs}
-        else:
-            for ti, di in m.pairs:
-                if truth[ti].parcel_id in top_match:
-                    top_number = obs[View.TOP].parcels[top_match[truth[ti].parcel_id]].box_number
-                    out.append(AssociationSample(method, bucket, top_number == parcels[di].box_number, suite))
-    decisions = {d.box_number: d for d in decide_frame(obs[View.TOP], obs[View.SIDE], config.angle_types)}
-    side_truth = truths[View.SIDE].by_id()
-    for t in truths[View.TOP].parcels:
-        if not _top_face_in_view(t, top_intrinsics.width, top_intrinsics.height):
-            continue
-        _, position, direction = orientation_type(_arrow(t), _arrow(side_truth.get(t.parcel_id)))
-        di = top_match.get(t.parcel_id)
-        decision = decisions.get(obs[View.TOP].parcels[di].box_number) if di is not None else None
-        predicted = ((decision.arrow_position, decision.arrow_direction) if decision is not None
-                     else (ArrowPosition.NONE, ArrowDirection.NONE))
-        out.append(ParcelSample(method, bucket, detected=decision is not None, actual_angle_deg=t.rotate_angle_deg,
-                                symmetry_deg=t.angle_symmetry_deg,
-                                angle_deg=None if decision is None else decision.rotate_angle_deg,
-                                truth=(position, direction), predicted=predicted, suite=suite))
-    return out
-
-
-def run_scenarios(scenarios: list[Scenario], frames: int, methods: tuple[Method, ...], config: Config,
+def run_scenarios(scenarios: list[Scenario], groups: int, methods: tuple[Method, ...], config: Config,
                   workers: int | None = None, progress: Callable[[int, int], None] | None = None,
-                  step_mm: float = STEP_MM) -> list[Sample]:
-    """All samples of all scenarios, computed by `workers` processes (default: one per CPU).
-    `progress(done, total)` is called in this process as frames complete."""
-    jobs = [j for s in scenarios for j in jobs_for(s, frames, methods, step_mm=step_mm)]
-    chunks = run_jobs(run_job, jobs, lambda j: len(j.indices), config, workers, progress)
-    return [sample for chunk in chunks for sample in chunk]
+                  step_mm: float = STEP_MM) -> list[PassageRun]:
+    """Every passage of every scenario, computed by `workers` processes (default: one per CPU);
+    `progress(done, total)` is called in this process, in frames."""
+    jobs = [j for s in scenarios for j in passages(s, groups, methods, step_mm)]
+    return run_jobs(run_passage, jobs, lambda j: j.stop - j.start, config, workers, progress)

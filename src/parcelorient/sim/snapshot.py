@@ -51,7 +51,7 @@ def write_snapshot(scenario: Scenario, out_dir: Path, frame_index: int, annotate
             stage = CameraStage.from_config(annotate_with, annotate_with.cameras[view])
             obs, _ = stage.process(frame)
             p = out_dir / f"{view.value}_annotated.png"
-            picture = annotate(frame.color, obs)
+            picture = annotate(frame.color, obs, angle_types=annotate_with.angle_types)
             cv2.imwrite(str(p), picture)
             written.append(p)
             annotated.append(cv2.resize(picture, (picture.shape[1] // 2, picture.shape[0] // 2), interpolation=cv2.INTER_AREA))

@@ -5,7 +5,13 @@ Truth per camera follows the same rules the pipeline is judged by:
     arrow on SIDE  (side camera): a marked side face is turned to the camera (at most ~70 degrees
                    off) and the mark's centre is in view, not hidden by another parcel.
     arrow direction: where the mark's arrows point in that camera's image, nearest of the four.
-    orientation type: the thesis's rule (4.3.12.2) on the two cameras' true arrows.
+    orientation type: how the parcel lies by the thesis's types (4.3.12.2, Fig. 4.3), from the
+                   marks the cameras can really read: a mark on its top face (it lies on a marked
+                   side) is Vertical, named by where the arrows point in the top camera's image;
+                   else a mark on a side face turned to the side camera is Horizontal where its
+                   arrows point along the belt and Z-Horizontal where they point up or down;
+                   else None. The table is written out here (TRUE_TYPES), not taken from the
+                   pipeline's decision (parcelorient.line.decide), so that a wrong row there shows.
     rotation angle: the long edge of the top face, convention of types.ParcelObservation.
 """
 
@@ -18,7 +24,6 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
-from parcelorient.decide import orientation_type
 from parcelorient.sim.render import CODE_PARCEL0
 from parcelorient.sim.scene import FACE_NAMES, Parcel
 from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
@@ -180,8 +185,27 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
     )
 
 
+A, O = ArrowDirection, OrientationType
+TRUE_TYPES: dict[tuple[ArrowPosition, ArrowDirection], OrientationType] = {
+    (ArrowPosition.TOP, A.LEFT): O.VERTICAL_LEFT, (ArrowPosition.TOP, A.RIGHT): O.VERTICAL_RIGHT,
+    (ArrowPosition.TOP, A.UP): O.VERTICAL_UP, (ArrowPosition.TOP, A.DOWN): O.VERTICAL_DOWN,
+    (ArrowPosition.SIDE, A.LEFT): O.HORIZONTAL_LEFT, (ArrowPosition.SIDE, A.RIGHT): O.HORIZONTAL_RIGHT,
+    (ArrowPosition.SIDE, A.UP): O.Z_HORIZONTAL_UP, (ArrowPosition.SIDE, A.DOWN): O.Z_HORIZONTAL_DOWN,
+}
+
+
+def true_type(top: tuple[ArrowPosition, ArrowDirection],
+              side: tuple[ArrowPosition, ArrowDirection]) -> tuple[OrientationType, ArrowPosition, ArrowDirection]:
+    """(type, the mark it rests on: position, direction) from what each camera can really read
+    (module docstring): the top camera's mark first, then the side camera's."""
+    for position, direction in (top, side):
+        if position is not ArrowPosition.NONE and direction is not ArrowDirection.NONE:
+            return TRUE_TYPES[(position, direction)], position, direction
+    return OrientationType.NONE, ArrowPosition.NONE, ArrowDirection.NONE
+
+
 def true_orientation(top: ParcelViewTruth | None, side: ParcelViewTruth | None) -> OrientationType:
-    """The thesis's decision rule applied to the two cameras' true arrows for one parcel."""
-    top_arrow = (top.arrow_position, top.arrow_direction) if top else (ArrowPosition.NONE, ArrowDirection.NONE)
-    side_arrow = (side.arrow_position, side.arrow_direction) if side else (ArrowPosition.NONE, ArrowDirection.NONE)
-    return orientation_type(top_arrow, side_arrow)[0]
+    """The orientation type of one parcel from its two cameras' truths in one pair of frames."""
+    none = (ArrowPosition.NONE, ArrowDirection.NONE)
+    return true_type((top.arrow_position, top.arrow_direction) if top else none,
+                     (side.arrow_position, side.arrow_direction) if side else none)[0]

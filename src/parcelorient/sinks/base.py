@@ -1,15 +1,19 @@
-"""The sink interface: where decisions go."""
+"""The sink interface: where the line's steps go (parcelorient.line.Step)."""
 
 from __future__ import annotations
 
 from typing import Protocol
 
-from parcelorient.types import Decision
+from parcelorient.line.line import Step
 
 
 class Sink(Protocol):
-    def write(self, decisions: list[Decision]) -> None:
-        """Record decisions; must not lose what was recorded before if it fails."""
+    """Takes every step of the line, in order, in the decision process."""
+
+    def write(self, step: Step) -> None:
+        """Record what the step holds; must not lose what was recorded before if it fails."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Make everything written durable and let go of the sink's resources."""
+        ...

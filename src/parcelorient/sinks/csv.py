@@ -20,6 +20,7 @@ import io
 import os
 from pathlib import Path
 
+from parcelorient.line.line import Step
 from parcelorient.types import Decision, ParcelRecord
 
 COLUMNS = ("box_number", "rotate_angle", "arrow_position", "arrow_direction", "orientation_type",
@@ -63,11 +64,12 @@ def record_row(r: ParcelRecord, now: dt.datetime | None = None) -> list[str]:
             r.ended, (now or dt.datetime.now()).isoformat(timespec="microseconds")]
 
 
-class HistoryCsv:
-    """Appends decisions to the history file (see module docstring)."""
+class CsvFile:
+    """A CSV file of ours, created with its header or appended to (see module docstring);
+    `columns` its header, `option` the command-line option that names it."""
 
-    columns = COLUMNS
-    option = "--history"
+    columns: tuple[str, ...] = ()
+    option = ""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -101,29 +103,37 @@ class HistoryCsv:
         self._file.flush()
         os.fsync(self._file.fileno())
 
-    def write(self, decisions: list[Decision]) -> None:
-        if not decisions:
-            return
-        now = dt.datetime.now()
-        for d in decisions:
-            self._writer.writerow(decision_row(d, now))
-        self.rows += len(decisions)
-        self._file.flush()
-
     def close(self) -> None:
         if not self._file.closed:
             self._flush()
             self._file.close()
 
 
-class ParcelsCsv(HistoryCsv):
-    """Appends parcel records to parcels.csv (see module docstring); fsync'd per record, since a
-    record is what a sorter acts on and there are few of them."""
+class HistoryCsv(CsvFile):
+    """The history sink: each step's decisions, one row each, flushed as written."""
+
+    columns = COLUMNS
+    option = "--history"
+
+    def write(self, step: Step) -> None:
+        if not step.decisions:
+            return
+        now = dt.datetime.now()
+        for d in step.decisions:
+            self._writer.writerow(decision_row(d, now))
+        self.rows += len(step.decisions)
+        self._file.flush()
+
+
+class ParcelsCsv(CsvFile):
+    """The parcels sink: each step's records, fsync'd per record, since a record is what a sorter
+    acts on and there are few of them."""
 
     columns = PARCEL_COLUMNS
     option = "--parcels"
 
-    def write_record(self, record: ParcelRecord) -> None:
-        self._writer.writerow(record_row(record))
-        self.rows += 1
-        self._flush()
+    def write(self, step: Step) -> None:
+        for record in step.records:
+            self._writer.writerow(record_row(record))
+            self.rows += 1
+            self._flush()

@@ -7,14 +7,15 @@ import pytest
 
 from parcelorient.config import Config
 from parcelorient.evaluate.parcels import lying_size_mm
-from parcelorient.fuse import fuse, fuse_angle
-from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.line.fuse import fuse, fuse_angle
+from parcelorient.line.angle_type import AngleTypes
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import load_scenario
 from parcelorient.sim.scene import make_parcel
 from parcelorient.sim.truth import true_orientation
-from parcelorient.track import FinishedTrack, Sighting, Tracker
+from parcelorient.line.sightings import FinishedTrack, Sighting
+from parcelorient.line.track import Tracker
 from parcelorient.types import (NO_ARROW, AngleType, ArrowDirection, ArrowPosition, ArrowReading, BeltDirection,
                                 BeltPlacement, OrientationType, ParcelObservation, UpDirection, View)
 
@@ -22,7 +23,7 @@ PLACE = BeltPlacement((0.0, 0.0, 250.0), (-200.0, -150.0, 245.0), (200.0, 150.0,
 
 
 def sighting(view: View, i: int, *, angle=30.0, arrow=NO_ARROW, usable=True, coverage=None) -> Sighting:
-    o = ParcelObservation(1, (0, 0, 10, 10), 0.9, angle if view is View.TOP else None, AngleType.NONE, arrow,
+    o = ParcelObservation(1, (0, 0, 10, 10), 0.9, angle if view is View.TOP else None, arrow,
                           belt=PLACE, truncated=not usable)
     return Sighting(view, i, i / 30.0, o, usable, coverage)
 

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from parcelorient.decide import orientation_type
-from parcelorient.measure.angle_type import AngleTypes
-from parcelorient.track import FinishedTrack, Sighting
+from parcelorient.line.decide import orientation_type
+from parcelorient.line.angle_type import AngleTypes
+from parcelorient.line.sightings import FinishedTrack, Sighting
 from parcelorient.types import (ArrowDirection, ArrowPosition, BeltDirection, OrientationType, ParcelRecord,
                                 UpDirection, View)
 

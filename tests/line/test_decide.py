@@ -1,7 +1,7 @@
 import pytest
 
-from parcelorient.decide import decide_frame, orientation_type
-from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.line.decide import decide_frame, orientation_type
+from parcelorient.line.angle_type import AngleTypes
 from parcelorient.types import (NO_ARROW, AngleType, ArrowDirection, ArrowPosition, ArrowReading, FrameObservations,
                                 OrientationType, ParcelObservation, View)
 
@@ -31,7 +31,7 @@ def test_decision_table(top, side, kind, pos, direction):
 
 
 def _obs(view, number, arrow=NO_ARROW, angle=None, conf=0.9):
-    return ParcelObservation(number, (0, 0, 10, 10), conf, angle, AngleType.NONE, arrow)
+    return ParcelObservation(number, (0, 0, 10, 10), conf, angle, arrow)
 
 
 def test_frames_merge_by_box_number_with_the_thesis_columns():

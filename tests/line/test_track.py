@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from parcelorient.track import Tracker, TrackSettings
-from parcelorient.types import (NO_ARROW, AngleType, BeltPlacement, FrameObservations, ParcelObservation, View)
+from parcelorient.line.track import Tracker, TrackSettings
+from parcelorient.types import NO_ARROW, BeltPlacement, FrameObservations, ParcelObservation, View
 
 FPS = 30.0
 TOP_SPAN = (-800.0, 800.0)
@@ -15,7 +15,7 @@ def obs(low, high, *, angle=30.0, truncated=False, size=True, open_low=(False,) 
     centre = tuple((a + b) / 2 for a, b in zip(low, high))
     size_mm = (high[0] - low[0], high[1] - low[1], high[2]) if size and not truncated else None
     return ParcelObservation(box_number=1, box_xyxy=(0, 0, 10, 10), confidence=0.9, angle_deg=angle,
-                             angle_type=AngleType.NONE, arrow=NO_ARROW,
+                             arrow=NO_ARROW,
                              belt=BeltPlacement(centre, tuple(low), tuple(high), size_mm, open_low, open_high),
                              truncated=truncated)
 
@@ -206,7 +206,7 @@ def test_a_flicker_is_not_a_parcel():
 
 
 def test_observations_without_a_placement_keep_their_numbers():
-    plain = ParcelObservation(2, (0, 0, 10, 10), 0.9, None, AngleType.NONE, NO_ARROW)
+    plain = ParcelObservation(2, (0, 0, 10, 10), 0.9, None, NO_ARROW)
     numbered, done = Tracker().update(frame(View.TOP, 0, [plain]))
     assert ids(numbered) == [2] and done == []
 

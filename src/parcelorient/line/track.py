@@ -41,12 +41,14 @@ from __future__ import annotations
 
 import statistics
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from parcelorient.types import BeltPlacement, FrameObservations, ParcelObservation, Point3, View
+from parcelorient.line.boxes import TrackState, box_of, coverage, sticks_out
+from parcelorient.line.sightings import FinishedTrack, Sighting
+from parcelorient.types import FrameObservations, ParcelObservation, Point3, View
 
 UNKNOWN_SPEED_STEPS = 9  # speeds tried between 0 and max_speed_mm_s while none is known
 MIN_SPEED_SAMPLES = 5
@@ -81,97 +83,12 @@ class TrackSettings:
                 raise ValueError(f"{name} = {getattr(self, name)!r} must be {what}")
 
 
-@dataclass(frozen=True, slots=True)
-class Sighting:
-    """One observation of a tracked parcel. `usable`: it shows that parcel alone and whole enough
-    to measure (not cut by the image edge, not merged with a touching parcel). `coverage`: the
-    share of the parcel's extent along the belt times its height that the view spans, worked out
-    when the track is handed out, against the box a whole top face placed (None where none ever
-    did): a parcel mostly hidden behind another is seen in part even where no image edge cuts it,
-    and so is one the side camera saw before the top camera placed it."""
-
-    view: View
-    frame_index: int
-    timestamp_s: float
-    observation: ParcelObservation
-    usable: bool
-    coverage: float | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class FinishedTrack:
-    """A parcel that has left the views, with everything the cameras saw of it.
-    `cameras_mm`: each camera's centre in the belt frame (where the fusion needs to know which way
-    the side camera looks)."""
-
-    parcel_id: int
-    sightings: tuple[Sighting, ...]
-    cameras_mm: dict[View, Point3]
-    reason: str  # "left the views" or "lost"
-
-    @property
-    def first_seen_s(self) -> float:
-        return min(s.timestamp_s for s in self.sightings)
-
-    @property
-    def last_seen_s(self) -> float:
-        return max(s.timestamp_s for s in self.sightings)
-
-
-@dataclass(slots=True)
-class _Track:
-    id: int
-    low: np.ndarray  # box in the belt frame at time t_s
-    high: np.ndarray
-    open_low: np.ndarray  # per axis: the box may not reach the parcel's end on that side yet
-    open_high: np.ndarray
-    t_s: float
-    last_seen_s: float
-    sightings: list[Sighting] = field(default_factory=list)
-    # per camera: when, where (x) and how large (L, W) its whole top face was seen, the latest WHOLE_KEPT
-    whole: dict[View, deque[tuple[float, float, np.ndarray]]] = field(default_factory=dict)
-    measured: bool = False  # a whole top face has placed it: only such views move its box across the belt
-
-    def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
-        step = np.array([dx, 0.0, 0.0])
-        return self.low + step, self.high + step
-
-
-def _out(a_low: np.ndarray, a_high: np.ndarray, b_low: np.ndarray, b_high: np.ndarray, b_open_low: np.ndarray,
-         b_open_high: np.ndarray, tol: float) -> np.ndarray:
-    """Per axis, how far box a sticks out of box b beyond `tol` (0 where it lies inside, or
-    where b is open on that side: the parcel may reach further than b shows)."""
-    return (np.where(b_open_low, 0.0, np.maximum(0.0, b_low - tol - a_low))
-            + np.where(b_open_high, 0.0, np.maximum(0.0, a_high - b_high - tol)))
-
-
-def _box(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(low, high, open low, open high) of a placement as arrays."""
-    return (np.asarray(p.low_mm, dtype=np.float64), np.asarray(p.high_mm, dtype=np.float64),
-            np.asarray(p.open_low, dtype=bool), np.asarray(p.open_high, dtype=bool))
-
-
-def _coverage(low: np.ndarray, high: np.ndarray, obs: ParcelObservation) -> float | None:
-    """How much of the parcel's extent along the belt and of its height (its box low..high at the
-    observation's time) the observation spans."""
-    if obs.belt.size_mm is not None:
-        return 1.0
-    lo, hi = obs.belt.low_mm, obs.belt.high_mm
-    length = high[0] - low[0]
-    height = high[2]
-    if length <= 0 or height <= 0:
-        return None
-    along = max(0.0, min(hi[0], high[0]) - max(lo[0], low[0])) / length
-    up = max(0.0, min(hi[2], height) - max(lo[2], 0.0)) / height
-    return round(min(1.0, along) * min(1.0, up), 3)
-
-
 class Tracker:
     """See the module docstring. One Tracker per line: it sees both cameras' frames."""
 
     def __init__(self, settings: TrackSettings | None = None) -> None:
         self.settings = settings or TrackSettings()
-        self._tracks: list[_Track] = []
+        self._tracks: list[TrackState] = []
         self._next_id = 1
         self._speeds: deque[float] = deque(maxlen=200)
         self._exit_x: dict[View, float] = {}
@@ -225,7 +142,7 @@ class Tracker:
         out = replace(frame, parcels=tuple(p for p in numbered if p is not None))
         return out, self._finished()
 
-    def _join_twins(self, updated: list[_Track], t: float) -> dict[int, int]:
+    def _join_twins(self, updated: list[TrackState], t: float) -> dict[int, int]:
         """Join tracks that turn out to be one parcel: their boxes lie one within the other, and
         no camera ever saw both in one frame (a parcel first seen in pieces, or by the two cameras
         before either saw it whole). The older id stays; returns {dropped id: kept id}."""
@@ -245,8 +162,8 @@ class Tracker:
             if a.id in renamed or id(a) not in index:
                 continue
             k = index[id(a)]
-            inside = np.minimum(_out(low[k], high[k], low, high, open_low, open_high, tol),
-                                _out(low, high, low[k], high[k], open_low[k], open_high[k], tol))[:, :2].sum(axis=1) == 0
+            inside = np.minimum(sticks_out(low[k], high[k], low, high, open_low, open_high, tol),
+                                sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol))[:, :2].sum(axis=1) == 0
             inside[k] = False
             candidates = [tracks[j] for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
             if not candidates:
@@ -271,17 +188,17 @@ class Tracker:
 
     def finish(self) -> list[FinishedTrack]:
         """Every track still open (the end of the run), handed out as if it had left the views."""
-        done = [self._hand_out(tr, "end of run") for tr in self._tracks]
+        done = [self._handsticks_out(tr, "end of run") for tr in self._tracks]
         self._tracks = []
         return [d for d in done if d is not None]
 
     # -- matching ---------------------------------------------------------------------------------
-    def _assign(self, frame: FrameObservations, placed: list[int]) -> list[tuple[int, _Track | None, bool, bool]]:
+    def _assign(self, frame: FrameObservations, placed: list[int]) -> list[tuple[int, TrackState | None, bool, bool]]:
         """(observation index, its track or None to drop it, usable, merged) for every placed observation."""
         s = self.settings
         tracks = self._tracks
         obs = [frame.parcels[i] for i in placed]
-        boxes = [_box(o.belt) for o in obs]
+        boxes = [box_of(o.belt) for o in obs]
         o_low, o_high, o_open_low, o_open_high = (np.array([b[n] for b in boxes])[:, None, None, :] for n in range(4))
         if tracks:
             shifts = self._shifts(np.array([frame.timestamp_s - tr.t_s for tr in tracks]))  # (K, S)
@@ -291,8 +208,8 @@ class Tracker:
             t_high = np.array([tr.high for tr in tracks])[:, None, :] + step
             t_open_low = np.array([tr.open_low for tr in tracks])[:, None, :]
             t_open_high = np.array([tr.open_high for tr in tracks])[:, None, :]
-            a = _out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)  # (J, K, S, 3): obs out of track
-            b = _out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)  # track out of observation
+            a = sticks_out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)  # (J, K, S, 3): obs out of track
+            b = sticks_out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)  # track out of observation
             centre = np.abs(o_low[..., 0] + o_high[..., 0] - t_low[..., 0] - t_high[..., 0]) / 2
             total = np.minimum(a, b).sum(axis=-1) + 0.1 * centre  # (J, K, S)
             best = np.argmin(total, axis=2)[..., None]
@@ -314,7 +231,7 @@ class Tracker:
             free[sorted(merged)] = 1e9
             rows, cols = linear_sum_assignment(free)
             pairs = {int(j): int(k) for j, k in zip(rows, cols) if free[j, k] < 1e9}
-        out: list[tuple[int, _Track | None, bool, bool]] = []
+        out: list[tuple[int, TrackState | None, bool, bool]] = []
         matched = set(pairs.values())
         for j, i in enumerate(placed):
             if j in pairs:
@@ -339,13 +256,13 @@ class Tracker:
             return (speed * dt)[:, None]
         return dt[:, None] * np.linspace(0.0, self.settings.max_speed_mm_s, UNKNOWN_SPEED_STEPS)[None, :]
 
-    def _new_track(self, t: float, box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> _Track:
-        track = _Track(self._next_id, box[0].copy(), box[1].copy(), box[2].copy(), box[3].copy(), t, t)
+    def _new_track(self, t: float, box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> TrackState:
+        track = TrackState(self._next_id, box[0].copy(), box[1].copy(), box[2].copy(), box[3].copy(), t, t)
         self._next_id += 1
         self._tracks.append(track)
         return track
 
-    def _absorb(self, track: _Track, frame: FrameObservations, obs: ParcelObservation, usable: bool,
+    def _absorb(self, track: TrackState, frame: FrameObservations, obs: ParcelObservation, usable: bool,
                 merged: bool) -> None:
         """Move the track to the frame's time and fold the observation into its box (a merged
         observation, of two parcels, only moves it)."""
@@ -355,7 +272,7 @@ class Tracker:
             dx = speed * (t - track.t_s) if speed is not None else self._fitted_shift(track, obs)
             track.low, track.high = track.shifted(dx)
             track.t_s = t
-        o_low, o_high, o_open_low, o_open_high = _box(obs.belt)
+        o_low, o_high, o_open_low, o_open_high = box_of(obs.belt)
         if usable and obs.belt.size_mm is not None:  # the whole top face: it says where the parcel is
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
@@ -371,7 +288,7 @@ class Tracker:
         track.sightings.append(Sighting(frame.view, frame.frame_index, t, obs, usable))
         self._speed_sample(track, frame.view, t, obs, usable)
 
-    def _speed_sample(self, track: _Track, view: View, t: float, obs: ParcelObservation, usable: bool) -> None:
+    def _speed_sample(self, track: TrackState, view: View, t: float, obs: ParcelObservation, usable: bool) -> None:
         """A belt speed from how far the centre of the parcel's whole top face has moved since this
         camera first saw the face as large as now (within SAME_FACE_MM: not a touching parcel's
         face taken in, nor a piece of it), at least SPEED_BASELINE_S before (a longer baseline, a
@@ -389,7 +306,7 @@ class Tracker:
                 break
         seen.append((t, x, size))
 
-    def _fitted_shift(self, track: _Track, obs: ParcelObservation) -> float:
+    def _fitted_shift(self, track: TrackState, obs: ParcelObservation) -> float:
         """Without a known speed: the move that best lays the track's box over the observation."""
         centre_t = (track.low[0] + track.high[0]) / 2
         centre_o = (obs.belt.low_mm[0] + obs.belt.high_mm[0]) / 2
@@ -411,9 +328,9 @@ class Tracker:
             else:
                 keep.append(tr)
         self._tracks = keep
-        return [f for f in (self._hand_out(tr, why) for tr, why in done) if f is not None]
+        return [f for f in (self._handsticks_out(tr, why) for tr, why in done) if f is not None]
 
-    def _hand_out(self, track: _Track, reason: str) -> FinishedTrack | None:
+    def _handsticks_out(self, track: TrackState, reason: str) -> FinishedTrack | None:
         if (len(track.sightings) < self.settings.min_observations or not any(s.usable for s in track.sightings)
                 or (self.measuring and not track.measured)):
             self.flickers += 1
@@ -421,6 +338,6 @@ class Tracker:
         sightings = tuple(track.sightings)
         if track.measured:  # every view against the box as the parcel's whole top face placed it
             speed = self._speed() or 0.0
-            sightings = tuple(replace(s, coverage=_coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
+            sightings = tuple(replace(s, coverage=coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
                                                              s.observation)) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)

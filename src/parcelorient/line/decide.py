@@ -8,7 +8,7 @@ frame, as in the thesis (numbers follow the position along the belt, downstream 
 
 from __future__ import annotations
 
-from parcelorient.measure.angle_type import AngleTypes
+from parcelorient.line.angle_type import AngleTypes
 from parcelorient.types import (ArrowDirection, ArrowPosition, Decision, FrameObservations, OrientationType,
                                 ParcelObservation)
 

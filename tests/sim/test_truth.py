@@ -1,0 +1,67 @@
+"""The truth of the orientation type comes from the world: parcels in known poses, rendered, give
+the type their pose has (worked out by hand from the cameras' geometry), and the pipeline's
+decision table agrees with the truth's own table on every pair of readings."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from parcelorient.line.decide import orientation_type
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import load_scenario
+from parcelorient.sim.scene import make_parcel
+from parcelorient.sim.truth import true_orientation, true_type
+from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
+
+O = OrientationType
+
+# The default rig: the top camera's image runs right along the belt (+x, downstream) and down
+# towards the belt's right side (-y); the side camera stands at the belt's right (y < 0), its
+# image right downstream and up nearly straight up. A parcel's "this way up" axis then shows as:
+POSES = [
+    ("z-horizontal", False, 0.0, O.Z_HORIZONTAL_UP),  # upright: the side camera sees the arrows point up
+    ("z-horizontal", True, 0.0, O.Z_HORIZONTAL_DOWN),  # upside down
+    ("vertical", False, 0.0, O.VERTICAL_DOWN),  # on its side, up axis to the belt's right: image down, from above
+    ("vertical", True, 0.0, O.VERTICAL_UP),  # up axis to the belt's left
+    ("vertical", False, 90.0, O.VERTICAL_RIGHT),  # up axis downstream
+    ("vertical", True, 90.0, O.VERTICAL_LEFT),  # up axis upstream
+    ("horizontal", False, 0.0, O.HORIZONTAL_LEFT),  # marked side to the side camera, up axis upstream
+    ("horizontal", True, 0.0, O.HORIZONTAL_RIGHT),  # up axis downstream
+]
+
+
+def test_the_rig_is_the_one_the_poses_assume():
+    sim = ConveyorSim(load_scenario("default"), parcels=[])
+    top, side = sim.cameras[View.TOP], sim.cameras[View.SIDE]
+    assert np.allclose(top.rotation[:2], [[1, 0, 0], [0, -1, 0]], atol=1e-6)
+    assert side.centre_mm[1] < 0 and np.allclose(side.rotation[0], [1, 0, 0], atol=1e-6) and side.rotation[1][2] < -0.9
+
+
+@pytest.mark.parametrize("family, flip, yaw, kind", POSES)
+def test_a_parcel_in_a_known_pose_has_the_type_of_its_pose(family, flip, yaw, kind):
+    parcel = make_parcel(1, "small", family, flip, yaw, x0_mm=-1200.0, y_mm=40.0)
+    sim = ConveyorSim(load_scenario("default"), [parcel])
+    seen = []
+    for i in range(0, 75, 3):
+        top = sim.render(View.TOP, i)[1].by_id().get(1)
+        side = sim.render(View.SIDE, i)[1].by_id().get(1)
+        if top is not None and top.visible_fraction > 0.9:
+            seen.append(true_orientation(top, side))
+    assert len(seen) >= 10 and set(seen) == {kind}
+
+
+READINGS = {
+    View.TOP: [(ArrowPosition.NONE, ArrowDirection.NONE)] + [(ArrowPosition.TOP, d) for d in ArrowDirection
+                                                             if d is not ArrowDirection.NONE],
+    View.SIDE: [(ArrowPosition.NONE, ArrowDirection.NONE)] + [(ArrowPosition.SIDE, d) for d in ArrowDirection
+                                                              if d is not ArrowDirection.NONE],
+}
+
+
+@pytest.mark.parametrize("top, side", list(itertools.product(READINGS[View.TOP], READINGS[View.SIDE])))
+def test_the_decision_table_is_the_truths_table(top, side):
+    """A wrong row in parcelorient.line.decide fails here: the truth is written out on its own."""
+    assert orientation_type(top, side) == true_type(top, side)
