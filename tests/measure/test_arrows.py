@@ -17,8 +17,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from parcelorient.iso780 import draw_mark, mark_polygons
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.sim.marks import draw_mark, mark_polygons
 from parcelorient.types import ArrowDirection, Detection, Frame, View
 
 # paper colour and ink colour (BGR) of each kind of face
@@ -53,7 +53,8 @@ def _misses(rect: Rect, keep_out: Rect | None) -> bool:
     return rect[2] < keep_out[0] or rect[0] > keep_out[2] or rect[3] < keep_out[1] or rect[1] > keep_out[3]
 
 
-def _place(rng: np.random.Generator, face: np.ndarray, pw: int, ph: int, keep_out: Rect | None) -> tuple[int, int] | None:
+def _place(rng: np.random.Generator, face: np.ndarray, pw: int, ph: int,
+           keep_out: Rect | None) -> tuple[int, int] | None:
     """A top-left corner for a pw x ph item on the face that keeps off the mark, or None."""
     h, w = face.shape[:2]
     for _ in range(30):
@@ -189,7 +190,8 @@ def make_case(seed: int, *, face: str = "kraft", up_deg: float = 90.0, size_px: 
     where = (FRAME_WH[0] / 2 + rng.uniform(-150, 150), FRAME_WH[1] / 2)
     h = view_homography(fw, fh, tilt_deg, rng.uniform(0, 180), roll, where)
     frame = _frame(img, h, gain, noise, blur_px, rng)
-    quad = cv2.perspectiveTransform(np.array([[[0, 0], [fw, 0], [fw, fh], [0, fh]]], np.float32), h)[0].astype(np.float64)
+    corners = np.array([[[0, 0], [fw, 0], [fw, fh], [0, fh]]], np.float32)
+    quad = cv2.perspectiveTransform(corners, h)[0].astype(np.float64)
     detection = _detection(quad, frame.shape[:2])
     if not mark:
         return Case(Frame(View.SIDE, 0, 0.0, frame), detection, ArrowDirection.NONE, None, None, size_px)

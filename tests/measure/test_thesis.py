@@ -14,8 +14,8 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from parcelorient.camera import CameraModel, Intrinsics
+from parcelorient.iso780 import draw_mark
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows, thesis_raw_angle_deg
-from parcelorient.sim.marks import draw_mark
 from parcelorient.types import ArrowDirection, Detection, Frame, View
 
 KRAFT = (70, 120, 170)  # BGR kraft-brown cardboard
@@ -71,7 +71,8 @@ def _arrow_polygon(tip_centre: tuple[float, float], length: float, up_deg: float
     """A 7-vertex arrow (shaft 0.2 L wide, head 0.5 L wide and 0.4 L long) centred on `tip_centre`,
     pointing `up_deg` (image convention); vertex 4 is the tip."""
     hw, hh, y_tail, y_neck, y_tip = 0.1 * length, 0.25 * length, -0.5 * length, 0.1 * length, 0.5 * length
-    local = np.array([[-hw, y_tail], [hw, y_tail], [hw, y_neck], [hh, y_neck], [0, y_tip], [-hh, y_neck], [-hw, y_neck]])
+    local = np.array([[-hw, y_tail], [hw, y_tail], [hw, y_neck], [hh, y_neck], [0, y_tip], [-hh, y_neck],
+                      [-hw, y_neck]])
     a = math.radians(up_deg - 90.0)
     p = local @ np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]).T
     return np.stack([tip_centre[0] + p[:, 0], tip_centre[1] - p[:, 1]], axis=1)

@@ -14,7 +14,7 @@ little, so that box edges and the neighbouring faces are not searched):
      found by correlating with the mark's own parts whitened the same way at 72 rotations: the two
      arrows, and the two arrows with their bar. Parts merged by blur or small size (heads touching,
      the bar touching the tails) are still the same ink, so they fit as well as separate parts.
-  3. Verification. Each good fit gives an affine map from the mark's geometry (sim.marks) into the
+  3. Verification. Each good fit gives an affine map from the mark's geometry (parcelorient.iso780) into the
      image; the mark's model drawn there must have ink on its arrows (cover) and on the wings by
      which the heads are wider than the shafts, paper between the shafts (no ink, and grey like the
      paper around, not like the ink), and little other ink in the mark's square or merged with it
@@ -46,8 +46,8 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from parcelorient.iso780 import mark_polygons
 from parcelorient.measure.base import image_direction_deg
-from parcelorient.sim.marks import mark_polygons
 from parcelorient.types import ArrowDirection, Detection, Frame
 
 logger = logging.getLogger(__name__)

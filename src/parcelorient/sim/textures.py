@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from parcelorient.sim.marks import draw_mark
+from parcelorient.iso780 import draw_mark
 
 BASE_BGR = {
     "kraft": (72, 122, 172),  # "bourbon" brown corrugated board
@@ -85,7 +85,8 @@ def flat_texture(rng: np.random.Generator, h: int, w: int, bgr, grain: float = 6
     """A plain surface (floor, wall, metal) with grain and soft blotches."""
     img = np.empty((h, w, 3), np.float32)
     img[:] = np.array(bgr, np.float32)
-    img += (rng.normal(0, grain, (h, w)).astype(np.float32) + smooth_noise(rng, h, w, max(h, w) / 6) * blotch)[..., None]
+    img += (rng.normal(0, grain, (h, w)).astype(np.float32)
+            + smooth_noise(rng, h, w, max(h, w) / 6) * blotch)[..., None]
     return _clip(img)
 
 
@@ -121,8 +122,8 @@ def _print_graphics(img: np.ndarray, rng: np.random.Generator) -> None:
             p1 = (int(p0[0] + rng.integers(w // 8, w // 2)), int(p0[1] + rng.integers(h // 10, h // 3)))
             cv2.rectangle(img, p0, p1, colour, -1, cv2.LINE_AA)
         else:
-            cv2.circle(img, (int(rng.integers(0, w)), int(rng.integers(0, h))), int(rng.integers(min(h, w) // 10, min(h, w) // 3 + 2)),
-                       colour, -1, cv2.LINE_AA)
+            cv2.circle(img, (int(rng.integers(0, w)), int(rng.integers(0, h))),
+                       int(rng.integers(min(h, w) // 10, min(h, w) // 3 + 2)), colour, -1, cv2.LINE_AA)
 
 
 def add_tape(img: np.ndarray, rng: np.random.Generator, px_per_mm: float, along_rows: bool = False) -> None:

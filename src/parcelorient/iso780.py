@@ -1,6 +1,9 @@
 """The ISO 780 "this way up" handling mark (symbol: two parallel arrows standing on a bar).
 
-Drawn into face textures by the simulator, and into test images. Geometry, in units of the mark's
+One geometry for every stage that draws or reads the mark: the simulator draws it into face
+textures (parcelorient.sim.textures), the tests into their images, and the default arrow finder
+(parcelorient.measure.arrows) fits its model to the ink it finds; so a runtime stage needs nothing
+from the simulator package. Geometry, in units of the mark's
 side s (the mark fills an s x s square): two arrows side by side, each a shaft 0.12 s wide ending in
 a triangular head 0.34 s wide and 0.30 s long; arrows 0.70 s long in all, their axes 0.40 s apart;
 under their tails, a bar 0.84 s wide and 0.10 s high, 0.08 s below the tails.
