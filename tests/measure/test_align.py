@@ -2,13 +2,13 @@
 blur together are read, and a blur that tells no direction is no arrow, never a wrong one."""
 
 import pytest
-
-import parcelorient.measure.arrows as arrows
 from conftest import scenario_view
+from test_arrows import make_case, near_diagonal
+
+import parcelorient.measure.arrows.align as align
 from parcelorient.measure.arrows import MarkArrows
 from parcelorient.measure.base import EveryFace, Rescaled
 from parcelorient.types import ArrowDirection, View
-from test_arrows import make_case, near_diagonal
 
 
 @pytest.mark.parametrize("scenario,index,parcel", [("tracking/parcels_10", 52, 8), ("tracking/speed_2_5", 3, 1),
@@ -20,7 +20,7 @@ def test_a_blurred_side_mark_that_the_ink_masks_reject_is_read_by_alignment(monk
     finder = EveryFace(Rescaled(MarkArrows()))
     assert truth.arrow_direction is not ArrowDirection.NONE
     assert finder.find(frame, detection)[0] is truth.arrow_direction
-    monkeypatch.setattr(arrows, "_ALIGN_ACCEPT", 2.0)  # no alignment can reach it
+    monkeypatch.setattr(align, "_ALIGN_ACCEPT", 2.0)  # no alignment can reach it
     assert finder.find(frame, detection)[0] is ArrowDirection.NONE
 
 
