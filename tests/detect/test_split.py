@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from parcelorient.detect.split import excess, label_top_faces, split_faces
+from parcelorient.detect.belt.split import excess, label_top_faces, split_faces
 
 SHAPE = (180, 320)
 

@@ -8,7 +8,7 @@ belt's width. This does not care about the parcel's colour, and ignores flat thi
 watershed on the colour image. Where no depth step parts them, their top faces do: a region
 that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
-no single rectangle makes (parcelorient.detect.split); each face found then seeds the region's
+no single rectangle makes (parcelorient.detect.belt.split); each face found then seeds the region's
 watershed. Each parcel's faces are told apart by their surface normals; the outline is the face
 asked for (`face`: "horizontal" = the top face, for the top camera; "vertical" = the side face
 turned most towards the camera, for the side camera). A vertical face is outlined as the
@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
-from parcelorient.detect.split import MIN_CELLS, SQUARE, excess, label_top_faces
+from parcelorient.detect.belt.split import MIN_CELLS, SQUARE, excess, label_top_faces
 from parcelorient.types import Detection, Frame
 
 FACES = ("horizontal", "vertical", "any")
@@ -355,7 +355,7 @@ class BeltDetector:
         """The top faces in a region (its pixels `comp`, those of them that lie level `flat`, their
         points `p`, all in the grid's window `win`): at each level where a face's worth of it lies
         flat, the flat pieces there, each split by its shape on the belt plane
-        (parcelorient.detect.split). Where something taller (`standing`: any parcel's pixels)
+        (parcelorient.detect.belt.split). Where something taller (`standing`: any parcel's pixels)
         hides part of a level, or where the view ends, the notch it leaves is not a corner
         between two faces."""
         s = self.settings
