@@ -7,7 +7,8 @@ import pytest
 
 from conftest import sim_with
 from parcelorient.config import Config
-from parcelorient.detect.belt import BeltDetector, _vertical_outline
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.belt.faces import vertical_outline
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.scene import make_parcel
 from parcelorient.types import View
@@ -84,7 +85,7 @@ def test_a_side_face_is_outlined_along_the_line_its_points_make(normal_deg):
     face = np.column_stack([rng.uniform(-200, 200, 400), 100 + rng.normal(0, 4, 400), rng.uniform(0, 250, 400)])
     top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
     t = np.radians(normal_deg)
-    outline = _vertical_outline(face, np.array([np.sin(t), -np.cos(t), 0.0]), np.vstack([face, top]), camera, None)
+    outline = vertical_outline(face, np.array([np.sin(t), -np.cos(t), 0.0]), np.vstack([face, top]), camera, None)
     assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
 
 
@@ -98,7 +99,7 @@ def test_a_side_face_seen_as_a_narrow_strip_is_turned_by_its_normal():
     face = np.column_stack([rng.uniform(-15, 15, 300), 100 + rng.normal(0, 15, 300), rng.uniform(0, 250, 300)])
     top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
     parcel = np.vstack([face, top])
-    outline = _vertical_outline(face, np.array([0.0, -1.0, 0.0]), parcel, camera, None)
+    outline = vertical_outline(face, np.array([0.0, -1.0, 0.0]), parcel, camera, None)
     assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
-    wrong = _vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
+    wrong = vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
     assert _off_face(wrong, camera, -196.0, 196.0, 100.0, 250.0) > 50.0

@@ -1,0 +1,109 @@
+"""One parcel's Detection from its grid pixels: its box, the outline of the face asked for, its mask and extent.
+
+The box bounds the parcel's grid pixels in full-resolution pixels; the confidence is how well
+its face's outline fills its minimal rotated rectangle. With depth the detection also carries
+where the parcel stands in the belt frame (`seen_surface`), and for a vertical face the parcel's
+pixels as its mask: the face's rectangle may reach over a nearer parcel, which the mask leaves out.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from parcelorient.detect.belt.faces import as_rectangles, outline, seen_face
+from parcelorient.detect.belt.grid import Grid
+from parcelorient.detect.belt.settings import BeltDetectorSettings
+from parcelorient.types import Detection, Frame, Point3
+
+# a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
+# and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
+SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
+
+
+def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[Point3, tuple[Point3, Point3]]:
+    """The centre (median) and the box (`pct` to 100 - `pct` percentile per axis) of a parcel's
+    seen points (N x 3, belt frame)."""
+    low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (pct, 50.0, 100.0 - pct), axis=0))
+    return mid, (low, high)
+
+
+def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np.ndarray, points: np.ndarray | None,
+                     offset: tuple[int, int], valid: np.ndarray | None = None) -> Detection | None:
+    """One parcel from its grid pixels `comp` (a window of the grid starting at `offset`), with
+    the window's belt-frame `points` and `valid`, the pixels with a depth measurement (None
+    without depth); None for a parcel too small, or without the face asked for."""
+    area = int(np.count_nonzero(comp))
+    if area * s.scale * s.scale < s.min_area_px:
+        return None
+    face, face_height, centre, extent, seen = comp, None, None, None, None
+    if points is not None:
+        measured = comp & valid
+        if np.count_nonzero(measured) < 4:
+            return None
+        pts = points[measured]
+        centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)], SURFACE_PCT[s.face])
+        seen = seen_face(measured, points, frame.camera, s.face)
+        if seen is None:
+            return None
+        face = seen.pixels
+        if seen.horizontal:
+            face_height = float(np.median(points[face][:, 2]))
+    box = _box(comp, offset, grid, s.scale, frame.color.shape[:2])
+    found = outline(face, offset, grid, s.scale)
+    if found is None:
+        return None
+    hull, face_area_px = found
+    others = ()
+    if seen is not None and seen.other is not None and seen.other.sum() >= 0.15 * face.sum():
+        second = outline(seen.other, offset, grid, s.scale)
+        others = () if second is None else (second[0],)
+    rect_area = cv2.contourArea(cv2.boxPoints(cv2.minAreaRect(hull.astype(np.float32))))
+    rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
+    confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
+    mask = None
+    if points is not None and face_height is None:  # vertical faces: the rectangles they are
+        hull, others = as_rectangles(seen, points, measured, frame.camera, hull, others)
+        mask = full_mask(comp, offset, box, s.scale)  # a rectangle may reach over a nearer parcel
+    return Detection(box_xyxy=box, outline_uv=hull, confidence=round(confidence, 4), mask=mask,
+                     face_height_mm=face_height, centre_mm=centre, truncated=truncated(face, offset, grid.border),
+                     other_faces_uv=others, extent_mm=extent)
+
+
+def _box(comp: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int,
+         shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The box (x0, y0, x1, y1, full-resolution pixels, within an image of `shape`) around the
+    grid pixels `comp` of a window starting at `offset`, each standing for the cell around it."""
+    ys, xs = np.nonzero(comp)
+    ox, oy = offset
+    h, w = shape
+    half = scale / 2
+    return (max(0, int(grid.u[ox + xs.min()] - half)), max(0, int(grid.v[oy + ys.min()] - half)),
+            min(w, int(grid.u[ox + xs.max()] + half + 1)), min(h, int(grid.v[oy + ys.max()] + half + 1)))
+
+
+def full_mask(comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, int, int], scale: int) -> np.ndarray:
+    """The parcel's pixels at full resolution within its box (box-sized bool), grown by one
+    cell: a grid pixel stands for the s x s pixels around it, and its edge cells are half out."""
+    s = scale
+    grown = cv2.dilate(comp.view(np.uint8), np.ones((3, 3), np.uint8))
+    up = cv2.resize(grown, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST)
+    x0, y0, x1, y1 = box
+    ox, oy = offset[0] * s, offset[1] * s  # the window's first cell starts there
+    out = np.zeros((y1 - y0, x1 - x0), bool)
+    sy0, sx0 = max(y0, oy), max(x0, ox)
+    sy1, sx1 = min(y1, oy + up.shape[0]), min(x1, ox + up.shape[1])
+    if sy1 > sy0 and sx1 > sx0:
+        out[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = up[sy0 - oy:sy1 - oy, sx0 - ox:sx1 - ox] > 0
+    return out
+
+
+def truncated(face: np.ndarray, offset: tuple[int, int], border: np.ndarray) -> bool:
+    """Does the face (grid pixels of a window starting at `offset`) reach the edge of the image
+    or of the region of interest (`border`, the grid pixels along its edge)?"""
+    ys, xs = np.nonzero(face)
+    ys, xs = ys + offset[1], xs + offset[0]
+    h, w = border.shape
+    if ys.min() <= 1 or xs.min() <= 1 or ys.max() >= h - 2 or xs.max() >= w - 2:
+        return True
+    return bool(border[ys, xs].any())

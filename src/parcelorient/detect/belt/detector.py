@@ -1,0 +1,85 @@
+"""BeltDetector: the model-free detector's steps, in order, over one frame (see the package docstring)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from parcelorient.detect.belt.detection import parcel_detection
+from parcelorient.detect.belt.grid import Grid, belt_grid
+from parcelorient.detect.belt.segment import (
+    BeltColour,
+    colour_foreground,
+    components,
+    depth_edges,
+    depth_foreground,
+    extend_down,
+)
+from parcelorient.detect.belt.settings import BeltDetectorSettings
+from parcelorient.detect.belt.touching import split_touching
+from parcelorient.types import Detection, Frame
+
+
+class BeltDetector:
+    """The model-free detector (see the package docstring). `roi_uv`: optional polygon, full-res pixels."""
+
+    def __init__(self, settings: BeltDetectorSettings | None = None, roi_uv: np.ndarray | None = None) -> None:
+        self.settings = settings or BeltDetectorSettings()
+        self.roi_uv = None if roi_uv is None else np.asarray(roi_uv, dtype=np.float64).reshape(-1, 2)
+        self._grid: Grid | None = None
+        self._grid_key: tuple | None = None
+        self._belt_colour: BeltColour | None = None  # learned from the first frame without depth
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        grid = self._grid_for(frame)
+        s = self.settings.scale
+        small = np.ascontiguousarray(frame.color[s // 2::s, s // 2::s])
+        roi = grid.roi & grid.inside
+        if frame.depth_mm is not None and frame.camera is not None:
+            labels, points, valid = self._depth_labels(frame, grid, small, roi)
+        else:
+            points = valid = None
+            labels = self._colour_labels(small, roi)
+        out = []
+        for k in range(1, int(labels.max()) + 1):
+            comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+            x, y, w, h = cv2.boundingRect(comp8)
+            if w == 0:
+                continue
+            y0, x0 = max(y - 1, 0), max(x - 1, 0)
+            win = (slice(y0, y + h + 1), slice(x0, x + w + 1))
+            d = parcel_detection(frame, grid, self.settings, comp8[win] > 0, None if points is None else points[win],
+                                 (x0, y0), None if valid is None else valid[win])
+            if d is not None:
+                out.append(d)
+        return out
+
+    def _depth_labels(self, frame: Frame, grid: Grid, small: np.ndarray,
+                      roi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The parcels' label image from depth, the grid's belt-frame points and the grid pixels
+        with a depth measurement."""
+        s = self.settings
+        depth = frame.depth_mm[s.scale // 2::s.scale, s.scale // 2::s.scale].astype(np.float32)
+        centre_mm = frame.camera.centre_mm.astype(np.float32)
+        points = centre_mm + depth[..., None] * grid.rays
+        fg = depth_foreground(depth, points, s) & roi
+        seeds = fg & ~depth_edges(depth, s.jump_mm)
+        valid = depth > 0  # the closing in depth_foreground fills small holes: pixels without a point of their own
+        labels = components(small, fg, seeds, s)
+        labels = split_touching(labels, small, points, depth, valid, centre_mm, grid, s)
+        return extend_down(labels, depth, points, roi, s, grid.focal_px), points, valid
+
+    def _colour_labels(self, small: np.ndarray, roi: np.ndarray) -> np.ndarray:
+        """The parcels' label image without depth: what differs from the belt's colour."""
+        if self._belt_colour is None:
+            self._belt_colour = BeltColour.learn(small, roi)
+        fg = colour_foreground(small, roi, self._belt_colour, self.settings.colour_threshold)
+        return components(small, fg, fg, self.settings)
+
+    def _grid_for(self, frame: Frame) -> Grid:
+        """The grid for this frame's camera and size, worked out again only when they change."""
+        key = (id(frame.camera), frame.color.shape)
+        if self._grid is None or key != self._grid_key:
+            self._grid = belt_grid(frame.camera, frame.color.shape[:2], self.settings, self.roi_uv)
+            self._grid_key = key
+        return self._grid

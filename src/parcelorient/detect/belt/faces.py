@@ -1,0 +1,197 @@
+"""The face each camera reads: a parcel's faces told apart by their surface normals, and outlined.
+
+The face asked for is the top face ("horizontal", for the top camera), the side face turned most
+towards the camera ("vertical", for the side camera), or whichever of the two faces the camera
+more squarely ("any"). Outlines are in full-resolution pixels: the convex hull of the face's grid
+pixels, and for a vertical face the rectangle it is in the belt frame, down to the belt where the
+parcel stands in view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+from parcelorient.detect.belt.grid import Grid
+from parcelorient.detect.belt.settings import LOW_BAND_MM, PLATEAU_MM
+
+SAMPLE = 500  # points enough for a face's plane and the percentiles of a parcel's extent
+FOOT_MM = 15.0  # a side face whose points reach this far above the low band stands on the belt in view
+LINE_SPREAD = 3.0  # a face's points spread less than this many times as far along it as across make no line
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SeenFace:
+    """The face to outline among a parcel's pixels, as masks of the parcel's window of the grid."""
+
+    pixels: np.ndarray  # the outlined face's pixels
+    horizontal: bool  # whether it is the top face
+    other: np.ndarray | None  # the other visible vertical face (None if there is none, or for the top face)
+    # the mean normals of the face and of the other, for vertical faces (belt frame, unnormalised; None for none)
+    normals: tuple[np.ndarray | None, np.ndarray | None]
+
+
+def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: str) -> SeenFace | None:
+    """The face asked for (`face`: "horizontal", "vertical" or "any") among the parcel's pixels
+    `c` with their points `p` (the window's, belt frame); None where it shows no such face."""
+    z = p[..., 2]
+    zc = z[c]
+    top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
+    # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
+    horizontal = c & (z > top - PLATEAU_MM)
+    if face == "horizontal":
+        pixels = _largest_piece(horizontal)
+        return None if pixels is None else SeenFace(pixels, True, None, (None, None))
+    n, to_cam = _normals(c, p, camera)
+    vertical = np.abs(n[:, 2]) < 0.45
+    (best, second), is_h = _best_vertical(vertical, n, to_cam), False
+    if face == "any":
+        top_sel = horizontal[c]
+        f_top, f_best = _facings(n, to_cam, np.stack([top_sel, best]))
+        if top_sel.sum() * f_top > best.sum() * f_best:
+            best, second, is_h = top_sel, None, True
+    facing = tuple(None if is_h or sel is None or not sel.any() else n[sel].sum(axis=0) for sel in (best, second))
+
+    def image_of(sel: np.ndarray | None) -> np.ndarray | None:
+        if sel is None or not sel.any():
+            return None
+        mask = np.zeros(c.shape, bool)
+        mask[c] = sel
+        return _largest_piece(mask)
+
+    pixels = image_of(best)
+    return None if pixels is None else SeenFace(pixels, is_h, image_of(second), facing)
+
+
+def _normals(c: np.ndarray, p: np.ndarray, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """The surface normals of the parcel's pixels `c` (unit, turned towards the camera) and their
+    directions to the camera, both (N, 3) in the belt frame, from the window's points `p`."""
+    normals = np.zeros(p.shape, np.float32)
+    if p.shape[0] >= 5 and p.shape[1] >= 5:
+        q = cv2.blur(np.ascontiguousarray(p), (3, 3))
+        du = q[2:-2, 4:] - q[2:-2, :-4]
+        dv = q[4:, 2:-2] - q[:-4, 2:-2]
+        normals[2:-2, 2:-2] = np.cross(du, dv)
+    n = normals[c]
+    n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-9
+    to_cam = camera.centre_mm.astype(np.float32) - p[c]
+    n[np.einsum("ij,ij->i", n, to_cam) < 0] *= -1
+    return n, to_cam
+
+
+def _best_vertical(vertical: np.ndarray, normals: np.ndarray, to_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of up to two visible vertical faces (normals 90 degrees apart), the one facing the camera
+    most and the other, as selections of the rows of `normals` (N, 3) and `to_cam` (N, 3)."""
+    if not vertical.any():
+        return vertical, vertical
+    idx = np.flatnonzero(vertical)
+    az = np.degrees(np.arctan2(normals[idx, 1], normals[idx, 0]))
+    hist = np.bincount(np.clip(((az + 180.0) // 10.0).astype(np.intp), 0, 35), minlength=36)  # 10-degree bins
+    peak = -180.0 + 10.0 * int(np.argmax(hist)) + 5.0
+    near_peak = np.abs((az - peak + 180.0) % 360.0 - 180.0) <= 45.0
+    a = np.zeros(vertical.shape, bool)
+    b = np.zeros(vertical.shape, bool)
+    a[idx[near_peak]] = True
+    b[idx[~near_peak]] = True
+    (fa, fb) = _facings(normals, to_cam, np.stack([a, b]))
+    return (a, b) if a.sum() * fa >= b.sum() * fb else (b, a)
+
+
+def _facings(normals: np.ndarray, to_cam: np.ndarray, selections: np.ndarray) -> np.ndarray:
+    """How squarely each selection of pixels (a row of `selections`, k x N) faces the camera: the
+    cosine, at least 0, between the mean normal and the mean direction to the camera (0 for an
+    empty selection). Sums by one matrix product: a mean's direction is its sum's."""
+    w = selections.astype(np.float32)
+    n, t = w @ normals, w @ to_cam
+    cos = np.einsum("ij,ij->i", n, t) / (np.linalg.norm(n, axis=1) * np.linalg.norm(t, axis=1) + 1e-9)
+    return np.where(selections.any(axis=1), np.maximum(cos, 0.0), 0.0)
+
+
+def _largest_piece(mask: np.ndarray) -> np.ndarray | None:
+    """The mask's largest 4-connected piece (None for an empty mask)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=4)
+    if n <= 1:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == k
+
+
+def outline(face: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int) -> tuple[np.ndarray, float] | None:
+    """Convex outline of the face (grid pixels of a window starting at `offset`) in
+    full-resolution pixels (N x 2), and the face's area there."""
+    contours, _ = cv2.findContours(face.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    c = max(contours, key=cv2.contourArea)
+    hull = cv2.convexHull(c.reshape(-1, 2).astype(np.float32)).reshape(-1, 2) + np.asarray(offset, np.float32)
+    s = scale
+    # grid pixel centres -> full-res pixels; push out by half a cell to the true edge
+    uv = np.column_stack([grid.u[0] + hull[:, 0] * s, grid.v[0] + hull[:, 1] * s]).astype(np.float64)
+    centre = uv.mean(axis=0)
+    vec = uv - centre
+    norm = np.linalg.norm(vec, axis=1, keepdims=True) + 1e-9
+    area = float(np.count_nonzero(face)) * s * s
+    return uv + vec / norm * (s / 2.0), area
+
+
+def as_rectangles(seen: SeenFace, points: np.ndarray, measured: np.ndarray, camera: CameraModel, hull: np.ndarray,
+                  other_hulls: tuple[np.ndarray, ...]) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """A parcel's vertical face and its other one outlined as the rectangles they are
+    (`vertical_outline`), from the window's points and the parcel's pixels with a depth
+    measurement `measured`; `hull` and `other_hulls` are their convex outlines."""
+    parcel = _sample(points, measured)
+    rect = vertical_outline(_sample(points, seen.pixels), seen.normals[0], parcel, camera, hull)
+    others = tuple(vertical_outline(_sample(points, seen.other), seen.normals[1], parcel, camera, o)
+                   for o in other_hulls)
+    return rect, others
+
+
+def vertical_outline(face: np.ndarray, normal: np.ndarray | None, parcel: np.ndarray, camera: CameraModel,
+                     hull: np.ndarray) -> np.ndarray:
+    """A vertical face's outline in the image (4 x 2) as the rectangle it is in the belt frame,
+    from its points `face`, its mean `normal` and the parcel's points `parcel` (N x 3, belt frame).
+    Its plane is the line its points make on the belt; where they make no clear line (a narrow
+    strip seen between nearer parcels, whose width the depth noise blurs), the line through them
+    across its normal (only there: the normals along its edges, which mix two surfaces, pull
+    their mean off by 10 to 30 degrees). Along the plane it spans what the parcel's points span
+    (a box's points all lie between the ends of each of its side faces), up to the parcel's top,
+    and down to the belt where the parcel's points reach the band above it (else to the face's
+    lowest point: a nearer parcel hides its foot). The convex hull of its pixels, `hull`, falls
+    short of the face's edges by the cells whose normals mix two surfaces; it is kept where the
+    face is too small to fit."""
+    if len(face) < 8:
+        return hull
+    on = face[:, :2].astype(np.float64)
+    x0, y0 = on.mean(axis=0)
+    spread, evecs = np.linalg.eigh(np.cov(on.T))
+    vx, vy = evecs[:, 1]  # the direction of the largest spread: the face's horizontal edge
+    across = 0.0 if normal is None else math.hypot(float(normal[0]), float(normal[1]))
+    if spread[1] < LINE_SPREAD ** 2 * spread[0] and across > 1e-6:  # the points make no clear line
+        vx, vy = -float(normal[1]) / across, float(normal[0]) / across
+    along = (parcel[:, 0] - x0) * vx + (parcel[:, 1] - y0) * vy
+    s0, s1 = _ends(along)
+    foot, z1 = _ends(parcel[:, 2])
+    z0 = 0.0 if foot <= LOW_BAND_MM + FOOT_MM else _ends(face[:, 2])[0]
+    corners = np.array([(x0 + a * vx, y0 + a * vy, z) for a, z in ((s0, z0), (s1, z0), (s1, z1), (s0, z1))])
+    uv, depth = camera.project(corners)
+    if not np.all(depth > 0) or not np.all(np.isfinite(uv)):
+        return hull
+    return uv
+
+
+def _sample(points: np.ndarray, mask: np.ndarray, n: int = SAMPLE) -> np.ndarray:
+    """About `n` of the points (H x W x 3) under the mask, evenly taken, as an (N, 3) array."""
+    ys, xs = np.nonzero(mask)
+    step = max(1, len(ys) // n)
+    return points[ys[::step], xs[::step]]
+
+
+def _ends(values: np.ndarray) -> tuple[float, float]:
+    """The 1st and 99th percentiles (nearest rank) of a few hundred values: their extent, a few
+    strays left out."""
+    v = np.sort(values)
+    return float(v[int(0.01 * (len(v) - 1))]), float(v[int(0.99 * (len(v) - 1))])

@@ -1,0 +1,45 @@
+"""The belt detector's settings (the `[detect]` config section) and the constants its steps share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FACES = ("horizontal", "vertical", "any")
+LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
+PLATEAU_MM = 18.0  # a parcel's top face: within this of its highest points (depth noise is a few mm)
+
+
+@dataclass(frozen=True, slots=True)
+class BeltDetectorSettings:
+    """scale: subsampling of the segmentation grid (1 = full resolution).
+    min_height_mm / max_height_mm: what counts as standing on the belt.
+    belt_width_mm: parcels lie within |y| <= belt_width_mm / 2.
+    jump_mm: depth step between neighbouring grid pixels that separates two surfaces.
+    min_area_px: smallest parcel, in full-resolution pixels.
+    min_face_mm: the shortest side of a parcel's top face; touching parcels of one height are told
+    apart by the shape of their top level into faces at least this wide (0: never).
+    face: which face to outline: "horizontal", "vertical" or "any" (the one most facing the camera).
+    colour_threshold: without depth, distance from the belt's colour (in robust standard deviations).
+    """
+
+    scale: int = 4
+    min_height_mm: float = 50.0
+    max_height_mm: float = 1000.0
+    belt_width_mm: float = 700.0
+    jump_mm: float = 30.0
+    min_area_px: int = 1500
+    min_face_mm: float = 80.0
+    face: str = "horizontal"
+    colour_threshold: float = 4.0
+
+    def __post_init__(self) -> None:
+        if self.scale < 1 or self.scale > 8:
+            raise ValueError(f"detect.scale = {self.scale} must be 1 to 8")
+        if not 0 < self.min_height_mm < self.max_height_mm:
+            raise ValueError("detect.min_height_mm must be > 0 and below detect.max_height_mm")
+        if self.belt_width_mm <= 0 or self.jump_mm <= 0 or self.min_area_px <= 0:
+            raise ValueError("detect.belt_width_mm, jump_mm and min_area_px must be positive")
+        if self.min_face_mm < 0:
+            raise ValueError(f"detect.min_face_mm = {self.min_face_mm} must be >= 0 (0: never split by shape)")
+        if self.face not in FACES:
+            raise ValueError(f"face = {self.face!r} must be one of {', '.join(FACES)}")

@@ -1,0 +1,201 @@
+"""Touching parcels split apart by their top faces, where no depth step parts them.
+
+A region that holds two top faces either shows them at two levels (heights apart by `jump_mm`,
+which the camera sees joined by the taller one's side as a ramp of small steps), or at one level
+in a shape no single rectangle makes (parcelorient.detect.belt.split). Each face found then
+seeds a watershed of the region on the colour image, which gives it its sides.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from parcelorient.detect.belt.grid import Grid
+from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
+from parcelorient.detect.belt.split import MIN_CELLS, SQUARE, excess, label_top_faces
+
+FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
+CONVEX = 0.95  # a region filling this share of its convex hull is convex
+
+Window = tuple[slice, slice]
+
+
+def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, depth: np.ndarray, valid: np.ndarray,
+                   centre_mm: np.ndarray, grid: Grid, s: BeltDetectorSettings) -> np.ndarray:
+    """Split regions that hold two or more top faces (`_top_faces`): touching parcels whose
+    heights differ too little for a depth step, or differ but meet where the camera sees the
+    taller one's side in perspective (a ramp of small steps). Each face seeds a watershed of
+    its region on the colour image, which gives it its sides."""
+    if s.min_face_mm == 0:
+        return labels
+    out, n = labels, int(labels.max())
+    frame_maps = None
+    for k in range(1, n + 1):
+        comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+        x, y, w, h = cv2.boundingRect(comp8)
+        win = (slice(y, y + h), slice(x, x + w))
+        comp = (comp8[win] > 0) & valid[win]
+        if np.count_nonzero(comp) * s.scale * s.scale < 2 * s.min_area_px:
+            continue
+        mm_per_px = float(np.median(depth[win][comp][::4])) * s.scale / grid.focal_px
+        if _one_face(comp, points[win], win, mm_per_px, grid, s):
+            continue
+        if frame_maps is None:  # computed once, over the window that holds every parcel
+            frame_maps = _frame_maps(labels, small, points, valid)
+        seam, flat = frame_maps
+        faces = _top_faces(comp, flat[win] & comp, points[win], win, (labels[win] > 0) & valid[win],
+                           seam[win], mm_per_px, centre_mm, grid, s)
+        if len(faces) < 2:
+            continue
+        if out is labels:
+            out = labels.copy()
+        n = _reseed(out, win, comp8[win] > 0, faces, small, k, n)
+    return out
+
+
+def _frame_maps(labels: np.ndarray, small: np.ndarray, points: np.ndarray,
+                valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The seam image (`_seam`) and the level pixels (`_flat`) of the grid, worked out over the
+    window that holds every parcel (zero and False outside it)."""
+    bx, by, bw, bh = cv2.boundingRect((labels > 0).astype(np.uint8))
+    around = (slice(max(0, by - 2), by + bh + 2), slice(max(0, bx - 2), bx + bw + 2))
+    seam, flat = np.zeros(valid.shape, np.float32), np.zeros(valid.shape, bool)
+    seam[around] = _seam(np.ascontiguousarray(small[around]), valid[around])
+    flat[around] = _flat(np.ascontiguousarray(points[around]))
+    return seam, flat
+
+
+def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarray], small: np.ndarray, k: int,
+            n: int) -> int:
+    """Relabel region `k` (its pixels `mine` in the window `win` of the label image `out`, in
+    place) by a watershed on the colour image seeded by its `faces`: the first keeps `k`, the
+    others take new labels after `n`. Returns the highest label now in use."""
+    markers = np.where(mine, 0, 1).astype(np.int32)
+    for j, face in enumerate(faces):
+        markers[cv2.erode(face.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = j + 2
+    cv2.watershed(np.ascontiguousarray(small[win]), markers)
+    region = out[win]
+    region[mine] = 0  # watershed lines between the faces, and what none of them reached
+    for j in range(len(faces)):
+        if j:
+            n += 1
+        region[mine & (markers == j + 2)] = n if j else k
+    return n
+
+
+def _face_scale(pixels: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
+                s: BeltDetectorSettings) -> tuple[float, int, bool]:
+    """How this view sees a level surface over `pixels` of the grid's window `win`: the
+    spacing of its grid points on the belt (mm), the smallest face in grid pixels, and whether
+    the view is too coarse or too slanted to see a face's shape (MIN_CELLS cells across)."""
+    slant = float(np.median(grid.slant[win][pixels][::4])) if pixels.any() else 1.0
+    cell = mm_per_px / max(slant, 0.2)
+    return cell, max(4, int((s.min_face_mm / mm_per_px) ** 2 * slant)), s.min_face_mm < MIN_CELLS * cell
+
+
+def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
+              s: BeltDetectorSettings) -> bool:
+    """A quick look that spares most parcels `_top_faces`: the region's heights pile up at
+    one level only, and its top is a rectangle in the image, or is cut by the view's edge, or
+    is seen too slanted for a face's shape to say anything (there only levels are told apart,
+    and only the level pixels count: a side face seen squarely spreads over every height)."""
+    z = p[..., 2]
+    _, min_px, coarse = _face_scale(comp, win, mm_per_px, grid, s)
+    if coarse:
+        return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm)) <= 1
+    heights = z[comp][::2]  # every other pixel tells the levels as well
+    levels = _levels(heights, max(2, min_px // 2), s.jump_mm)
+    if len(levels) > 1:
+        return False
+    top = comp & (z > (levels[0] if levels else float(heights.max())) - PLATEAU_MM)
+    if excess(top) < SQUARE * np.count_nonzero(top):
+        return True
+    # cut by the view's edge, one face is a triangle or a trapezoid: convex, unlike two
+    return bool((top & grid.view_edge[win]).any() and _solidity(top) > CONVEX)
+
+
+def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, standing: np.ndarray,
+               seam: np.ndarray, mm_per_px: float, centre_mm: np.ndarray, grid: Grid,
+               s: BeltDetectorSettings) -> list[np.ndarray]:
+    """The top faces in a region (its pixels `comp`, those of them that lie level `flat`, their
+    points `p`, all in the grid's window `win`): at each level where a face's worth of it lies
+    flat, the flat pieces there, each split by its shape on the belt plane
+    (parcelorient.detect.belt.split). Where something taller (`standing`: any parcel's pixels)
+    hides part of a level, or where the view ends, the notch it leaves is not a corner
+    between two faces."""
+    z = p[..., 2]
+    cell, min_px, coarse = _face_scale(flat, win, mm_per_px, grid, s)
+    rays = grid.rays[win]
+    faces = []
+    for height in _levels(z[flat], min_px, s.jump_mm):
+        level = cv2.morphologyEx((flat & (np.abs(z - height) < PLATEAU_MM)).astype(np.uint8), cv2.MORPH_CLOSE,
+                                 np.ones((3, 3), np.uint8))
+        level = cv2.morphologyEx(level & comp.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        if coarse:  # the level's pieces cannot be told apart by shape: one seed for the level
+            if np.count_nonzero(level) >= min_px:
+                faces.append(level > 0)
+            continue
+        taller = standing & (z > height + PLATEAU_MM)
+        behind = centre_mm[:2] + (height - centre_mm[2]) / rays[taller][:, 2:3] * rays[taller][:, :2]
+        # where the view ends, a face is cut off by the image's edge: no corner between faces there
+        behind = np.concatenate([behind, p[(level > 0) & grid.view_edge[win]][:, :2]])
+        count, pieces, stats, _ = cv2.connectedComponentsWithStats(level, connectivity=4)
+        for i in range(1, count):
+            if stats[i, cv2.CC_STAT_AREA] < min_px:
+                continue
+            piece = pieces == i
+            face = label_top_faces(p[piece][:, :2], cell, s.min_face_mm, seam[piece], behind)
+            for j in range(int(face.max()) + 1):
+                mask = np.zeros(piece.shape, bool)
+                mask[piece] = face == j
+                faces.append(mask)
+    return faces
+
+
+def _levels(z: np.ndarray, min_px: int, apart_mm: float) -> list[float]:
+    """The heights at which at least `min_px` of the level pixels' heights `z` lie within
+    PLATEAU_MM, at least `apart_mm` from each other, highest first."""
+    if len(z) < min_px:
+        return []
+    step = PLATEAU_MM / 3
+    lo = float(z.min())
+    counts = np.bincount(((z - lo) // step).astype(np.intp))
+    window = np.convolve(counts, np.ones(3, np.int64), mode="same")  # PLATEAU_MM wide
+    found = []
+    while window.size and window.max() >= min_px:
+        b = int(np.argmax(window))
+        near = np.abs(z - (lo + (b + 0.5) * step)) < PLATEAU_MM
+        found.append(float(np.median(z[near])))
+        reach = int(np.ceil(apart_mm / step))
+        window[max(0, b - reach):b + reach + 1] = 0
+    return sorted(found, reverse=True)
+
+
+def _seam(small: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """How much each grid pixel looks like the seam between two touching faces: the brightness
+    gradient (carton edges are worn and darker), highest where the depth camera sees no surface."""
+    grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    seam = cv2.magnitude(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
+    seam[~valid] = seam.max()
+    return cv2.dilate(seam, np.ones((3, 3), np.uint8))  # a cut a pixel off the seam still finds it
+
+
+def _flat(p: np.ndarray) -> np.ndarray:
+    """Grid pixels where the surface lies level: along both image axes the height changes by less
+    than FLAT_SLOPE of the distance on the belt (smoothed derivatives: depth noise averages out)."""
+    flat = np.ones(p.shape[:2], bool)
+    for dx, dy in ((1, 0), (0, 1)):
+        d = cv2.Sobel(p, cv2.CV_32F, dx, dy, ksize=5)
+        flat &= np.abs(d[..., 2]) < FLAT_SLOPE * np.hypot(d[..., 0], d[..., 1])
+    return flat
+
+
+def _solidity(mask: np.ndarray) -> float:
+    """The share of its convex hull that a mask fills (1 for a convex shape; the hull is drawn
+    through the outer pixels' centres, so half its perimeter is added for the pixels' own area)."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return 1.0
+    hull = cv2.convexHull(np.concatenate(contours))
+    return float(np.count_nonzero(mask)) / (cv2.contourArea(hull) + cv2.arcLength(hull, True) / 2 + 1.0)
