@@ -12,10 +12,11 @@ there with `split_faces`.
 of the two edges, and keeps the cut along the strongest seam among those that leave the pieces
 near enough rectangles (the area their minimal rotated rectangles hold beyond them, summed, at
 most GAIN of the region's, and none beyond SHAPELESS of its own: a triangle is no face), each
-piece at least `min_side_px` thick; then the same for each piece. Only a region that holds SQUARE of its area or more beyond its rectangle is cut: one
-rectangle, or a rectangle with a small bite out of it (a corner hidden, missing depth), is left
-whole. Two faces that together make a rectangle (same size, side by side, square to each other)
-cannot be told apart by shape: they stay one region.
+piece at least `min_side_px` thick; then the same for each piece. Only a region that holds
+SQUARE of its area or more beyond its rectangle is cut: one rectangle, or a rectangle with a
+small bite out of it (a corner hidden, missing depth), is left whole. Two faces that together
+make a rectangle (same size, side by side, square to each other) cannot be told apart by shape:
+they stay one region.
 
 Convention: masks are 2-D bool arrays (row, column); for `label_top_faces` a row is a step of
 `cell_mm` along the belt's y, a column one along x. Pieces are 4-connected, and a cut is an
@@ -31,7 +32,7 @@ MAX_PIECES = 8
 EDGE_FIT = (2, 9)  # the contour points, counted from a corner, that give the directions of its edges
 SQUARE = 0.08  # a region whose excess over a rectangle is less than this share of its area is one face
 GAIN = 0.85  # a cut must leave at most this share of the region's excess
-SHAPELESS = 0.5  # a piece holding more than this share of its area beyond its rectangle is no face (a triangle holds all)
+SHAPELESS = 0.5  # a piece holding more than this share of its area beyond its rectangle is no face (a triangle: all)
 KERNEL = np.ones((3, 3), np.uint8)  # the morphology of the drawings: one cell each way
 MIN_CELLS = 8  # a face's shortest side must span this many cells of the drawing to be told apart by shape
 HIDDEN = 0.3  # a notch this much filled by something nearer the camera is a hidden part of one face
@@ -162,7 +163,8 @@ def _best_cut(region: np.ndarray, min_side_px: float, seam: np.ndarray | None, n
                 pieces, line = found
                 extra = [excess(p) for p in pieces]
                 left = sum(extra)
-                if left > GAIN * before or any(e > SHAPELESS * np.count_nonzero(p) for e, p in zip(extra, pieces)):
+                if left > GAIN * before or any(e > SHAPELESS * np.count_nonzero(p)
+                                               for e, p in zip(extra, pieces, strict=True)):
                     continue
                 strength = 0.0 if seam is None else float(np.median(seam[line]))
                 key = (strength, -left)
