@@ -4,8 +4,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import sim_with
+
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.faces import vertical_outline
@@ -31,7 +31,8 @@ def detect(specs: list[dict], view: View = View.TOP, min_face_mm: float | None =
 
 def test_touching_parcels_of_one_height_are_told_apart_by_the_shape_of_their_top():
     # two medium cartons end to end, shifted across the belt: no depth step between their tops
-    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0), dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
+    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0),
+             dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
     truth, found, pairs = detect(specs)
     assert len(truth) == len(found) == len(pairs) == 2
     _, found, _ = detect(specs, min_face_mm=0.0)  # the shape split switched off: one region
@@ -42,7 +43,8 @@ def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
     # a medium carton beside a small one, off the camera's axis: the top camera sees the taller
     # one's side, so the height step between them is a slope of small depth steps
     x0 = -400.0
-    specs = [dict(size_class="medium", x0_mm=x0), dict(size_class="small", x0_mm=x0 + (MEDIUM_LENGTH_MM + SMALL_LENGTH_MM) / 2)]
+    specs = [dict(size_class="medium", x0_mm=x0),
+             dict(size_class="small", x0_mm=x0 + (MEDIUM_LENGTH_MM + SMALL_LENGTH_MM) / 2)]
     truth, found, pairs = detect(specs)
     assert len(truth) == len(found) == len(pairs) == 2
     _, found, _ = detect(specs, min_face_mm=0.0)
