@@ -64,9 +64,9 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
     mask = None
     if points is not None and face_height is None:  # vertical faces: the rectangles they are
         hull, others = as_rectangles(seen, points, measured, frame.camera, hull, others)
-        mask = full_mask(comp, offset, box, s.scale)  # a rectangle may reach over a nearer parcel
+        mask = _full_mask(comp, offset, box, s.scale)  # a rectangle may reach over a nearer parcel
     return Detection(box_xyxy=box, outline_uv=hull, confidence=round(confidence, 4), mask=mask,
-                     face_height_mm=face_height, centre_mm=centre, truncated=truncated(face, offset, grid.border),
+                     face_height_mm=face_height, centre_mm=centre, truncated=_truncated(face, offset, grid.border),
                      other_faces_uv=others, extent_mm=extent)
 
 
@@ -82,7 +82,7 @@ def _box(comp: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int,
             min(w, int(grid.u[ox + xs.max()] + half + 1)), min(h, int(grid.v[oy + ys.max()] + half + 1)))
 
 
-def full_mask(comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, int, int], scale: int) -> np.ndarray:
+def _full_mask(comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, int, int], scale: int) -> np.ndarray:
     """The parcel's pixels at full resolution within its box (box-sized bool), grown by one
     cell: a grid pixel stands for the s x s pixels around it, and its edge cells are half out."""
     s = scale
@@ -98,7 +98,7 @@ def full_mask(comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, in
     return out
 
 
-def truncated(face: np.ndarray, offset: tuple[int, int], border: np.ndarray) -> bool:
+def _truncated(face: np.ndarray, offset: tuple[int, int], border: np.ndarray) -> bool:
     """Does the face (grid pixels of a window starting at `offset`) reach the edge of the image
     or of the region of interest (`border`, the grid pixels along its edge)?"""
     ys, xs = np.nonzero(face)
