@@ -4,10 +4,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import sim_with
+
 from parcelorient.config import Config
-from parcelorient.detect.belt import BeltDetector, _vertical_outline
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.belt.faces import vertical_outline
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.scene import make_parcel
 from parcelorient.types import View
@@ -30,7 +31,8 @@ def detect(specs: list[dict], view: View = View.TOP, min_face_mm: float | None =
 
 def test_touching_parcels_of_one_height_are_told_apart_by_the_shape_of_their_top():
     # two medium cartons end to end, shifted across the belt: no depth step between their tops
-    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0), dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
+    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0),
+             dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
     truth, found, pairs = detect(specs)
     assert len(truth) == len(found) == len(pairs) == 2
     _, found, _ = detect(specs, min_face_mm=0.0)  # the shape split switched off: one region
@@ -41,7 +43,8 @@ def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
     # a medium carton beside a small one, off the camera's axis: the top camera sees the taller
     # one's side, so the height step between them is a slope of small depth steps
     x0 = -400.0
-    specs = [dict(size_class="medium", x0_mm=x0), dict(size_class="small", x0_mm=x0 + (MEDIUM_LENGTH_MM + SMALL_LENGTH_MM) / 2)]
+    specs = [dict(size_class="medium", x0_mm=x0),
+             dict(size_class="small", x0_mm=x0 + (MEDIUM_LENGTH_MM + SMALL_LENGTH_MM) / 2)]
     truth, found, pairs = detect(specs)
     assert len(truth) == len(found) == len(pairs) == 2
     _, found, _ = detect(specs, min_face_mm=0.0)
@@ -84,7 +87,7 @@ def test_a_side_face_is_outlined_along_the_line_its_points_make(normal_deg):
     face = np.column_stack([rng.uniform(-200, 200, 400), 100 + rng.normal(0, 4, 400), rng.uniform(0, 250, 400)])
     top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
     t = np.radians(normal_deg)
-    outline = _vertical_outline(face, np.array([np.sin(t), -np.cos(t), 0.0]), np.vstack([face, top]), camera, None)
+    outline = vertical_outline(face, np.array([np.sin(t), -np.cos(t), 0.0]), np.vstack([face, top]), camera, None)
     assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
 
 
@@ -98,7 +101,7 @@ def test_a_side_face_seen_as_a_narrow_strip_is_turned_by_its_normal():
     face = np.column_stack([rng.uniform(-15, 15, 300), 100 + rng.normal(0, 15, 300), rng.uniform(0, 250, 300)])
     top = np.column_stack([rng.uniform(-200, 200, 300), rng.uniform(100, 400, 300), np.full(300, 250.0)])
     parcel = np.vstack([face, top])
-    outline = _vertical_outline(face, np.array([0.0, -1.0, 0.0]), parcel, camera, None)
+    outline = vertical_outline(face, np.array([0.0, -1.0, 0.0]), parcel, camera, None)
     assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
-    wrong = _vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
+    wrong = vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
     assert _off_face(wrong, camera, -196.0, 196.0, 100.0, 250.0) > 50.0

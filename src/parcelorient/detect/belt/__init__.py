@@ -1,0 +1,39 @@
+"""Model-free parcel detection: whatever stands above the belt, split into parcels.
+
+With depth and a calibrated camera, every pixel becomes a point in the belt frame; a parcel is a
+connected region of points standing at least `min_height_mm` above the belt surface, inside the
+belt's width. This does not care about the parcel's colour, and ignores flat things on the belt
+(paper, stickers, stains). Touching parcels are separated where the depth jumps between them
+(different heights, or a gap the camera sees into), then grown back to their full extent by a
+watershed on the colour image. Where no depth step parts them, their top faces do: a region
+that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
+camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
+no single rectangle makes (`split`); each face found then seeds the region's watershed. Each
+parcel's faces are told apart by their surface normals; the outline is the face asked for
+(`face`: "horizontal" = the top face, for the top camera; "vertical" = the side face turned most
+towards the camera, for the side camera). A vertical face is outlined as the
+rectangle it is in the belt frame, down to the belt where the parcel stands in view, and the
+detection then carries the parcel's pixels as its mask (the rectangle may reach over a nearer
+parcel, which the mask leaves out).
+
+Without depth (a plain video), a belt colour model learned from the first frame stands in:
+what differs from the belt's colour is a parcel. That path does care about colour and is the
+weaker one; it exists so recordings without depth still run.
+
+Segmentation works on a grid subsampled by `scale` (4: 320 x 180 for a 1280 x 720 frame), which
+is what makes it fast; outlines are mapped back to full-resolution pixels.
+
+One module per step, in the order `BeltDetector` (`detector`) runs them:
+    settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share
+    grid       the belt grid: each grid pixel's ray into the belt frame, the region of interest
+    segment    foreground from depth or colour, connected parcels, grown down to the belt
+    touching   touching parcels split by their top faces: levels apart, or (`split`) their shape
+    faces      the face each camera reads, told apart by normals, and its outline
+    detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
+"""
+
+from parcelorient.detect.belt.detection import SURFACE_PCT, seen_surface
+from parcelorient.detect.belt.detector import BeltDetector
+from parcelorient.detect.belt.settings import FACES, BeltDetectorSettings
+
+__all__ = ["FACES", "SURFACE_PCT", "BeltDetector", "BeltDetectorSettings", "seen_surface"]
