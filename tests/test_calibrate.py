@@ -8,7 +8,7 @@ from parcelorient.cli import main
 from parcelorient.config import load_config, write_pose
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import load_scenario
-from parcelorient.sources.factory import pose_of
+from parcelorient.sources.poses import pose_of
 from parcelorient.types import View
 
 

@@ -2,16 +2,18 @@ import pytest
 
 from parcelorient.cli import main
 from parcelorient.config import DEFAULT_TOML, Config, ConfigError, config_from_dict, load_config
-from parcelorient.types import ArrowPosition, Method, View
+from parcelorient.detect.base import DetectorKind
+from parcelorient.sources.base import SourceKind
+from parcelorient.types import ArrowPosition, Face, Method, View
 
 
 def test_the_printed_defaults_are_the_defaults(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text(DEFAULT_TOML)
     c = load_config(p)
-    assert c.source == "sim" and c.method is Method.DEFAULT
+    assert c.source is SourceKind.SIM and c.method is Method.DEFAULT
     assert c.cameras[View.SIDE].arrow_position is ArrowPosition.SIDE and not c.cameras[View.SIDE].measure_angle
-    assert c.cameras[View.TOP].face == "horizontal"
+    assert c.cameras[View.TOP].face is Face.HORIZONTAL and c.cameras[View.SIDE].face is Face.VERTICAL
 
 
 def test_values_are_read():
@@ -92,8 +94,8 @@ def test_bad_detector_settings_are_refused(data, words):
 
 
 def test_with_detector_sets_both_cameras():
-    c = Config().with_detector("onnx", "m.onnx")
-    assert all(cam.detector == "onnx" and cam.model == "m.onnx" for cam in c.cameras.values())
+    c = Config().with_detector(DetectorKind.ONNX, "m.onnx")
+    assert all(cam.detector is DetectorKind.ONNX and cam.model == "m.onnx" for cam in c.cameras.values())
     assert Config().with_detector(None) == Config()
 
 

@@ -5,7 +5,7 @@ import pytest
 from conftest import sim_with
 from parcelorient.config import Config
 from parcelorient.observe import CameraStage
-from parcelorient.types import ArrowDirection, ArrowPosition, Method, View
+from parcelorient.types import ArrowDirection, ArrowPosition, Face, Method, View
 
 CASES = [  # pose, camera that sees the mark, expected direction there
     ({"family": "vertical", "yaw_deg": 0.0}, View.TOP, ArrowDirection.DOWN),
@@ -92,8 +92,8 @@ def test_face_any_outlines_the_face_most_turned_to_the_camera():
     from parcelorient.detect.belt import BeltDetector, BeltDetectorSettings
 
     sim = sim_with({"family": "z-horizontal", "yaw_deg": 0.0, "size_class": "large"})
-    detector = BeltDetector(replace(BeltDetectorSettings(), face="any"))
+    detector = BeltDetector(replace(BeltDetectorSettings(), face=Face.ANY))
     (top,) = detector.detect(sim.render(View.TOP, 0)[0])
     assert top.face_height_mm == pytest.approx(400.0, abs=15.0)
-    (side,) = BeltDetector(replace(BeltDetectorSettings(), face="any")).detect(sim.render(View.SIDE, 0)[0])
+    (side,) = BeltDetector(replace(BeltDetectorSettings(), face=Face.ANY)).detect(sim.render(View.SIDE, 0)[0])
     assert side.face_height_mm is None

@@ -15,9 +15,11 @@ from parcelorient.train import TrainingError
 from parcelorient.detect.yolo import ModelError
 from parcelorient.evaluate import EvaluationError
 from parcelorient.sim.scenario import ScenarioError, load_scenario
+from parcelorient.detect.base import DetectorKind
+from parcelorient.sim.suites import Suite
 from parcelorient.sinks.csv import HistoryError
-from parcelorient.sources.base import SourceError
-from parcelorient.types import View
+from parcelorient.sources.base import SourceError, SourceKind
+from parcelorient.types import Method, View
 
 log = logging.getLogger("parcelorient")
 USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError, ModelError, DatasetError,
@@ -25,7 +27,7 @@ USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, Evaluation
 
 
 def add_detector_arguments(p) -> None:
-    p.add_argument("--detector", choices=("belt", "model", "onnx", "darknet"),
+    p.add_argument("--detector", choices=[k.value for k in DetectorKind],
                    help="both cameras' detector: belt (model-free, default), model (the shipped one), onnx, darknet")
     p.add_argument("--model", metavar="FILE", help="--detector onnx: a YOLO .onnx file; darknet: its .cfg")
     p.add_argument("--weights", metavar="FILE", help="--detector darknet: its .weights file")
@@ -34,9 +36,9 @@ def add_detector_arguments(p) -> None:
 def add_run_parser(sub) -> None:
     p = sub.add_parser("run", help="run the pipeline (the simulated conveyor by default)")
     p.add_argument("--config", help="TOML config file (see `parcelorient config`)")
-    p.add_argument("--source", choices=("sim", "realsense", "video"), help="frame source (default: sim)")
+    p.add_argument("--source", choices=[k.value for k in SourceKind], help="frame source (default: sim)")
     p.add_argument("--scenario", help="simulator scenario: a .toml file or a built-in name (default: default)")
-    p.add_argument("--method", choices=("default", "thesis"), help="measurement method (default: default)")
+    p.add_argument("--method", choices=[m.value for m in Method], help="measurement method (default: default)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (simulated seconds on the sim)")
     p.add_argument("--history", metavar="CSV", help="history CSV to append to (default: history.csv)")
     p.add_argument("--parcels", metavar="CSV", help="parcel records CSV to append to (default: parcels.csv)")
@@ -82,12 +84,12 @@ def add_bench_parser(sub) -> None:
 
 def add_evaluate_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="the thesis's lab and field tests on the simulator, and labelled real images")
-    p.add_argument("--suite", choices=("lab", "field", "tracking", "thesis", "all"),
+    p.add_argument("--suite", choices=[s.value for s in Suite],
                    help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field), both (thesis), parcels close "
                         "together at speed (tracking) or every one (default: all, unless --scenario or --dataset is given)")
     p.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files (or built-in names) to evaluate")
     p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
-    p.add_argument("--method", choices=("default", "thesis", "both"), default="both", help="default: both")
+    p.add_argument("--method", choices=[m.value for m in Method] + ["both"], default="both", help="default: both")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
                    help="belt travel between frames judged one by one (default 250; 0: every frame)")
@@ -105,7 +107,7 @@ def add_dataset_parser(sub) -> None:
     dsub = p.add_subparsers(dest="dataset_command", required=True)
     e = dsub.add_parser("export", help="simulator frames of both cameras with YOLO or YOLO-OBB labels and a data.yaml")
     e.add_argument("--scenario", nargs="+", default=[], metavar="FILE", help="scenario files or built-in names")
-    e.add_argument("--suite", choices=("lab", "field", "tracking", "thesis", "all"),
+    e.add_argument("--suite", choices=[s.value for s in Suite],
                    help="built-in suite (thesis: lab and field; default: all, unless --scenario)")
     e.add_argument("--frames", type=int, default=100, help="frames per scenario, one every 250 mm of belt (default 100)")
     e.add_argument("--out", required=True, help="a new or empty folder")
@@ -149,11 +151,11 @@ def add_model_parser(sub) -> None:
 
 def add_calibrate_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="a camera's pose in the belt frame from a printed board on the belt")
-    p.add_argument("--camera", choices=("top", "side"), required=True, help="which camera to calibrate")
+    p.add_argument("--camera", choices=[v.value for v in View], required=True, help="which camera to calibrate")
     p.add_argument("--image", metavar="FILE", help="an image of the board from that camera (default: a frame from "
                    "the configured source; on the simulator, the board rendered into its view)")
     p.add_argument("--config", help="TOML config file (the source, and where --write puts the pose)")
-    p.add_argument("--source", choices=("sim", "realsense", "video"), help="frame source (default: the config's)")
+    p.add_argument("--source", choices=[k.value for k in SourceKind], help="frame source (default: the config's)")
     p.add_argument("--scenario", help="sim: the scenario whose rig is calibrated (default: the config's)")
     p.add_argument("--write", action="store_true", help="write the pose into --config (comments kept)")
     p.add_argument("--board", choices=("charuco", "checkerboard"), default="charuco", help="default: charuco")
@@ -186,11 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _with_detector(config: Config, args) -> Config:
+    return config.with_detector(DetectorKind(args.detector) if args.detector else None, args.model, args.weights)
+
+
 def _run_config(args) -> Config:
     config = load_config(args.config)
-    source = args.source
+    source = SourceKind(args.source) if args.source else None
     if args.top or args.side:
-        source = source or "video"
+        source = source or SourceKind.VIDEO
         cams = dict(config.cameras)
         from dataclasses import replace
 
@@ -203,7 +209,7 @@ def _run_config(args) -> Config:
     dashboard = replace(config.dashboard, **{k: v for k, v in (
         ("enabled", False if args.no_dashboard else None), ("port", args.dashboard_port),
         ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None})
-    return config.with_detector(args.detector, args.model, args.weights).with_overrides(
+    return _with_detector(config, args).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
         parcels=Path(args.parcels) if args.parcels else None,
@@ -215,13 +221,12 @@ def cmd_run(args) -> int:
     from parcelorient.pipeline import preflight, run
 
     config = _run_config(args)
-    if config.source == "sim":
-        load_scenario(config.scenario)  # a bad scenario fails here, before any process starts
-    serials = preflight(config)  # so does a missing camera, recording or model, or an unusable CSV file
+    serials = preflight(config)  # a bad scenario, missing camera, recording or model, or unusable CSV file fails here
     total = None
-    if config.source == "sim" and config.duration_s > 0:
+    if config.source is SourceKind.SIM and config.duration_s > 0:
         total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))
-    log.info("parcelorient %s: source %s, method %s, history %s", __version__, config.source, config.method.value, config.history)
+    log.info("parcelorient %s: source %s, method %s, history %s", __version__, config.source.value, config.method.value,
+             config.history)
     board, server = _dashboard(config)
     try:
         if args.quiet:
@@ -307,7 +312,7 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"--frames {args.frames} must be at least 2")
     console = Console(stderr=True)
     with console.status("benchmarking") as status:
-        config = load_config(args.config).with_detector(args.detector, args.model, args.weights)
+        config = _with_detector(load_config(args.config), args)
         result = run_bench(config, load_scenario(args.scenario), args.frames,
                            progress=lambda what, i, n: status.update(f"{what} {i}/{n}"),
                            model_frames=min(args.model_frames, args.frames))
@@ -354,7 +359,7 @@ def cmd_evaluate(args) -> int:
         step_mm=STEP_MM if args.step_mm is None else args.step_mm,
         groups=DEFAULT_GROUPS if args.groups is None else args.groups, workers=args.workers,
         json_path=Path(args.json) if args.json else None, report_dir=Path(args.report) if args.report else None)
-    config = load_config(args.config).with_detector(args.detector, args.model, args.weights)
+    config = _with_detector(load_config(args.config), args)
     console = Console(stderr=True)
     with Progress(TextColumn("simulated frames"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TimeRemainingColumn(), console=console, transient=True) as bar:
@@ -429,7 +434,8 @@ def cmd_calibrate(args) -> int:
         return 0
     if args.write and not args.config:
         raise ConfigError("--write needs --config FILE: the config file to write the pose into")
-    config = load_config(args.config).with_overrides(source=args.source, scenario=args.scenario)
+    config = load_config(args.config).with_overrides(source=SourceKind(args.source) if args.source else None,
+                                                     scenario=args.scenario)
     view = View(args.camera)
     image, intrinsics, truth = _calibration_image(args, config, view, board, placement)
     try:
@@ -446,9 +452,9 @@ def cmd_calibrate(args) -> int:
     if args.write:
         from parcelorient.config import write_pose
 
-        keep = None if config.source == "realsense" else (intrinsics.width, intrinsics.height, intrinsics.fx,
+        keep = None if config.source is SourceKind.REALSENSE else (intrinsics.width, intrinsics.height, intrinsics.fx,
                                                           intrinsics.fy, intrinsics.cx, intrinsics.cy)
-        write_pose(Path(args.config), view, c, r, keep if args.image or config.source == "video" else None)
+        write_pose(Path(args.config), view, c, r, keep if args.image or config.source is SourceKind.VIDEO else None)
         print(f"wrote cameras.{view.value}.eye_mm and rotation to {args.config}")
     return 0
 
@@ -470,7 +476,7 @@ def _calibration_image(args, config, view: View, board, placement):
             raise ConfigError(f"--image needs the camera's intrinsics: --intrinsics W H FX FY CX CY, or "
                               f"cameras.{view.value}.intrinsics in the config")
         return image, Intrinsics(int(k[0]), int(k[1]), *map(float, k[2:])), None
-    if config.source == "sim":
+    if config.source is SourceKind.SIM:
         from parcelorient.calibrate import render_board
         from parcelorient.sim.conveyor import ConveyorSim
 
@@ -479,7 +485,7 @@ def _calibration_image(args, config, view: View, board, placement):
         return render_board(camera, board, placement, sim.render(view, 0)[0].color), camera.intrinsics, camera
     from parcelorient.sources.factory import open_source
 
-    if config.source == "realsense":  # a placeholder pose: the frame then carries the device's intrinsics
+    if config.source is SourceKind.REALSENSE:  # a placeholder pose: the frame then carries the device's intrinsics
         config = replace(config, cameras={**config.cameras, view: replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0),
                                                                           target_mm=(0.0, 0.0, 0.0), rotation=())})
     with open_source(config, view) as source:

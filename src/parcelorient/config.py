@@ -14,15 +14,15 @@ from typing import Any
 
 import numpy as np
 
+from parcelorient.detect.base import DetectorKind
 from parcelorient.detect.belt import BeltDetectorSettings
 from parcelorient.detect.yolo import YoloSettings
 from parcelorient.line.angle_type import THESIS_RANGES, AngleTypes
 from parcelorient.line.track import TrackSettings
 from parcelorient.messages import QueuePolicy
-from parcelorient.types import AngleType, ArrowPosition, Method, View
+from parcelorient.sources.base import SourceKind
+from parcelorient.types import AngleType, ArrowPosition, Face, Method, View
 
-SOURCES = ("sim", "realsense", "video")
-DETECTORS = ("belt", "model", "onnx", "darknet")
 
 DEFAULT_TOML = """\
 # parcelorient configuration. Every key is optional; these are the defaults.
@@ -135,30 +135,26 @@ class CameraConfig:
     path: str = ""
     roi: tuple[tuple[float, float], ...] = ()
     belt_axis_deg: float = 0.0
-    face: str = "horizontal"
+    face: Face = Face.HORIZONTAL
     measure_angle: bool = True
     arrow_position: ArrowPosition = ArrowPosition.TOP
     eye_mm: tuple[float, ...] = ()
     target_mm: tuple[float, ...] = ()
     rotation: tuple[tuple[float, ...], ...] = ()
     intrinsics: tuple[float, ...] = ()
-    detector: str = "belt"
+    detector: DetectorKind = DetectorKind.BELT
     model: str = ""
     weights: str = ""
 
     def __post_init__(self) -> None:
         key = f"cameras.{self.view.value}"
-        if self.detector not in DETECTORS:
-            raise ConfigError(f"{key}.detector = {self.detector!r} must be one of {', '.join(DETECTORS)}")
-        if self.detector in ("onnx", "darknet") and not self.model:
-            what = "a YOLO .onnx file" if self.detector == "onnx" else "a darknet .cfg file"
-            raise ConfigError(f"{key}.detector = {self.detector!r} needs {key}.model = {what}")
-        if self.detector == "darknet" and not self.weights:
+        if self.detector in (DetectorKind.ONNX, DetectorKind.DARKNET) and not self.model:
+            what = "a YOLO .onnx file" if self.detector is DetectorKind.ONNX else "a darknet .cfg file"
+            raise ConfigError(f"{key}.detector = {self.detector.value!r} needs {key}.model = {what}")
+        if self.detector is DetectorKind.DARKNET and not self.weights:
             raise ConfigError(f"{key}.detector = \"darknet\" needs {key}.weights = its .weights file")
         if self.roi and (len(self.roi) < 3 or any(len(p) != 2 for p in self.roi)):
             raise ConfigError(f"{key}.roi must be [] or at least 3 points [[u, v], ...]")
-        if self.face not in ("horizontal", "vertical", "any"):
-            raise ConfigError(f"{key}.face = {self.face!r} must be horizontal, vertical or any")
         if self.arrow_position is ArrowPosition.NONE:
             raise ConfigError(f"{key}.arrow_position must be Top or Side")
         if self.rotation:
@@ -177,7 +173,7 @@ class CameraConfig:
 def _default_camera(view: View) -> CameraConfig:
     if view is View.TOP:
         return CameraConfig(View.TOP)
-    return CameraConfig(View.SIDE, face="vertical", measure_angle=False, arrow_position=ArrowPosition.SIDE)
+    return CameraConfig(View.SIDE, face=Face.VERTICAL, measure_angle=False, arrow_position=ArrowPosition.SIDE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,7 +238,7 @@ class DashboardConfig:
 
 @dataclass(frozen=True, slots=True)
 class Config:
-    source: str = "sim"
+    source: SourceKind = SourceKind.SIM
     method: Method = Method.DEFAULT
     scenario: str = "default"
     history: Path | None = Path("history.csv")  # None: no history sink
@@ -262,8 +258,6 @@ class Config:
     config_path: Path | None = None
 
     def __post_init__(self) -> None:
-        if self.source not in SOURCES:
-            raise ConfigError(f"source = {self.source!r} must be one of {', '.join(SOURCES)}")
         if self.duration_s < 0:
             raise ConfigError(f"duration_s = {self.duration_s} must be >= 0")
         if self.pair_tolerance_s <= 0:
@@ -278,11 +272,13 @@ class Config:
         """A copy with the given top-level keys changed (None values are ignored)."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 
-    def with_detector(self, detector: str | None, model: str | None = None, weights: str | None = None) -> Config:
+    def with_detector(self, detector: DetectorKind | None, model: str | None = None,
+                      weights: str | None = None) -> Config:
         """A copy with both cameras on the given detector (and model files); None leaves them as they are."""
         if detector is None and model is None and weights is None:
             return self
-        changes = {k: v for k, v in (("detector", detector), ("model", model), ("weights", weights)) if v is not None}
+        changes: dict[str, Any] = {k: v for k, v in (("detector", detector), ("model", model), ("weights", weights))
+                                   if v is not None}
         return replace(self, cameras={v: replace(c, **changes) for v, c in self.cameras.items()})
 
 

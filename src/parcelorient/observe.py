@@ -8,14 +8,12 @@ The method (ours or the thesis's) picks the implementations of the two measureme
 from __future__ import annotations
 
 import time
-from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from parcelorient.config import CameraConfig, Config
 from parcelorient.detect.base import Detector
-from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.kinds import build_detector
 from parcelorient.measure.angle import OutlineAngle
 from parcelorient.measure.arrows import MarkArrows
 from parcelorient.measure.base import AngleMeasure, EveryFace, Rescaled
@@ -38,7 +36,7 @@ class CameraStage:
 
     @classmethod
     def from_config(cls, config: Config, camera: CameraConfig) -> CameraStage:
-        detector = detector_for(config, camera)
+        detector = build_detector(config, camera)
         if config.method is Method.THESIS:
             angle: AngleMeasure = ThesisAngle(hsv_lower=config.thesis.hsv_lower, hsv_upper=config.thesis.hsv_upper,
                                               belt_axis_deg=camera.belt_axis_deg)
@@ -84,28 +82,6 @@ class CameraStage:
             angle_deg=None if angle is None else round(float(angle), 2) % 180.0, arrow=arrow, outline_uv=outline,
             belt=place(frame, detection), truncated=detection.truncated,
         )
-
-
-def detector_for(config: Config, camera: CameraConfig) -> Detector:
-    """The camera's detector as its config names it (a learned one raises ModelError for a bad file)."""
-    roi = np.array(camera.roi, dtype=np.float64) if camera.roi else None
-    if camera.detector == "belt":
-        return BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)
-    from parcelorient.detect.yolo import SHIPPED_MODEL, ModelError, YoloDetector
-
-    horizontal = camera.face == "horizontal"
-    refine = BeltDetector(replace(config.detect, face=camera.face), roi_uv=roi)  # outlines for upright boxes
-    if camera.detector == "darknet":
-        from parcelorient.detect import darknet
-
-        session = darknet.darknet_session(Path(camera.model), Path(camera.weights), config.model)
-        return YoloDetector(camera.model, config.model, horizontal_face=horizontal, roi_uv=roi, session=session,
-                            pad_grey=darknet.PAD_GREY, refine=refine)
-    path = SHIPPED_MODEL if camera.detector == "model" else Path(camera.model)
-    if camera.detector == "model" and not path.is_file():
-        raise ModelError(f"the shipped model {path} is missing from this install; reinstall parcelorient, or "
-                         "train one (docs/MODEL.md) and use detector = \"onnx\" with its file")
-    return YoloDetector(path, config.model, horizontal_face=horizontal, roi_uv=roi, refine=refine)
 
 
 def _downstream_key(d: Detection) -> float:

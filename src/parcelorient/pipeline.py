@@ -35,7 +35,10 @@ from parcelorient.messages import (Decided, EndOfStream, Hello, Observed, Pictur
 from parcelorient.sinks import close_sinks, open_sinks
 from parcelorient.sinks.base import Sink
 from parcelorient.sinks.csv import HistoryError
-from parcelorient.sources.base import SourceError
+from parcelorient.detect.kinds import check_detector
+from parcelorient.sources.base import SourceError, SourceKind
+from parcelorient.sources.factory import Serials
+from parcelorient.sources.factory import preflight as source_preflight
 from parcelorient.types import View
 
 log = logging.getLogger(__name__)
@@ -180,34 +183,18 @@ def _write(sinks: list[Sink], steps: tuple[Step, ...]) -> None:
             sink.write(step)
 
 
-def preflight(config: Config) -> dict[View, str | None]:
-    """Check the sources, detectors and output files can be had before any process starts; the
-    serials to use for RealSense."""
-    from parcelorient.observe import detector_for
-
+def preflight(config: Config) -> Serials:
+    """Check the sources, detectors and output files can be had before any process starts (once
+    per run); the serials the cameras are to open (RealSense)."""
+    serials = source_preflight(config)  # a missing camera, recording or scenario fails here
     for view in View:
-        detector_for(config, config.cameras[view])  # a missing or broken model file fails here
-    serials: dict[View, str | None] = {View.TOP: None, View.SIDE: None}
-    if config.source == "realsense":
-        from parcelorient.sources.realsense import select_serials
-
-        top, side = select_serials((config.cameras[View.TOP].serial or None, config.cameras[View.SIDE].serial or None))
-        serials = {View.TOP: top, View.SIDE: side}
-    elif config.source == "video":
-        from pathlib import Path
-
-        for view in View:
-            path = config.cameras[view].path
-            if not path:
-                raise SourceError(f"--source video needs both recordings: --top PATH --side PATH (missing: {view.value})")
-            if not Path(path).exists():
-                raise SourceError(f"{view.value} recording {path} does not exist")
-    close_sinks(open_sinks(config))  # an unusable CSV file fails here, once the cameras are known to be there
+        check_detector(config, config.cameras[view])  # so does a missing or broken model file
+    close_sinks(open_sinks(config))  # and an unusable CSV file, once the cameras are known to be there
     return serials
 
 
 def run(config: Config, on_status: Callable[[Status], None] | None = None, live=None,
-        serials: dict[View, str | None] | None = None) -> RunSummary:
+        serials: Serials | None = None) -> RunSummary:
     """Run the pipeline until the sources end, --duration passes, or Ctrl-C / SIGTERM. `serials`:
     what `preflight` gave (it runs here when not given). `live`: a
     parcelorient.dashboard.live.LiveState to feed (pictures, tracked parcels, rows, records,
@@ -234,7 +221,7 @@ def run(config: Config, on_status: Callable[[Status], None] | None = None, live=
     start = time.monotonic()
     last = Status()
     error = None
-    wall_limit = config.duration_s if config.duration_s > 0 and config.source != "sim" else None
+    wall_limit = config.duration_s if config.duration_s > 0 and config.source is not SourceKind.SIM else None
     try:
         decider.start()
         for w in workers:

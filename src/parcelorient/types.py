@@ -27,6 +27,14 @@ class View(enum.Enum):
     SIDE = "side"
 
 
+class Face(enum.Enum):
+    """Which face of a parcel a camera's detector outlines."""
+
+    HORIZONTAL = "horizontal"  # the top face (the top camera)
+    VERTICAL = "vertical"  # the side face turned most towards the camera (the side camera)
+    ANY = "any"  # whichever of the two the camera sees more squarely
+
+
 class ArrowPosition(enum.Enum):
     """Where the "this way up" mark was seen (thesis Figure 4.11)."""
 

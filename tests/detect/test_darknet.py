@@ -9,7 +9,8 @@ from parcelorient.cli import main
 from parcelorient.config import Config
 from parcelorient.detect.darknet import convert, parse_cfg, plan, write_weights, yolov3_cfg
 from parcelorient.detect.yolo import Layout, ModelError
-from parcelorient.observe import detector_for
+from parcelorient.detect.base import DetectorKind
+from parcelorient.detect.kinds import build_detector, check_detector
 from parcelorient.types import Frame, View
 
 TINY = """
@@ -212,8 +213,9 @@ def test_unsupported_and_broken_cfgs_are_refused(tmp_path):
 
 def test_config_detector_darknet_runs_the_converted_network(tiny):
     cfg, weights = tiny
-    config = Config().with_detector("darknet", str(cfg), str(weights))
-    detector = detector_for(config, config.cameras[View.TOP])
+    config = Config().with_detector(DetectorKind.DARKNET, str(cfg), str(weights))
+    check_detector(config, config.cameras[View.TOP])
+    detector = build_detector(config, config.cameras[View.TOP])
     assert detector.layout is Layout.V5 and detector.input_wh == (64, 64) and detector.names == {0: "box"}
     detector.detect(Frame(View.TOP, 0, 0.0, np.full((720, 1280, 3), 90, np.uint8)))  # runs end to end
 
@@ -233,3 +235,20 @@ def test_convert_darknet_command_writes_an_onnx_file(tiny, tmp_path, capsys):
     assert ort.InferenceSession(str(out)).get_outputs()[0].shape[2] == 6
     assert main(["model", "convert-darknet", str(cfg), str(tmp_path / "none.weights"), str(out)]) == 2
     assert "do not exist" in capsys.readouterr().err
+
+
+def test_the_preflight_check_refuses_what_convert_would_without_converting(tiny, tmp_path, monkeypatch):
+    from parcelorient.detect import darknet
+    from parcelorient.pipeline import preflight
+
+    cfg, weights = tiny
+    short = tmp_path / "short.weights"
+    short.write_bytes(weights.read_bytes()[:-8])
+    with pytest.raises(ModelError, match="short"):
+        darknet.check(cfg, short)
+    with pytest.raises(ModelError, match="does not exist"):
+        darknet.check(tmp_path / "none.cfg", weights)
+    # a run's preflight checks both cameras' darknet files once and builds no network
+    monkeypatch.setattr(darknet, "convert", lambda *a: pytest.fail("preflight converted the network"))
+    config = Config(history=None, parcels=None).with_detector(DetectorKind.DARKNET, str(cfg), str(weights))
+    assert preflight(config) == {View.TOP: None, View.SIDE: None}

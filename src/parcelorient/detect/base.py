@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import enum
 from typing import Protocol
 
 from parcelorient.types import Detection, Frame
 
 Box = tuple[float, float, float, float]  # (x0, y0, x1, y1) pixels, x1/y1 exclusive
+
+
+class DetectorKind(enum.Enum):
+    """How a camera finds its parcels (how each is built: parcelorient.detect.kinds)."""
+
+    BELT = "belt"  # model-free, from depth (colour without it)
+    MODEL = "model"  # the shipped ONNX model
+    ONNX = "onnx"  # a YOLO .onnx file of one's own
+    DARKNET = "darknet"  # the thesis's darknet YOLOv3 .cfg + .weights, converted here
 
 
 class Detector(Protocol):

@@ -142,21 +142,36 @@ def _ref(i: int, r: int, s: Section) -> int:
     return j
 
 
-def read_weights(path: Path, expected_floats: int) -> np.ndarray:
-    """The float32 weights after the header, refused unless there are exactly `expected_floats`."""
+def _weights_header(path: Path, expected_floats: int) -> int:
+    """The size of the weights file's header, refused unless exactly `expected_floats` follow it."""
     if not path.is_file():
         raise ModelError(f"darknet weights {path} do not exist; check cameras.<view>.weights or --weights")
-    data = path.read_bytes()
-    if len(data) < 12:
-        raise ModelError(f"darknet weights {path} are {len(data)} bytes: not a weights file")
-    major, minor, _ = np.frombuffer(data[:12], np.int32)
+    size = path.stat().st_size
+    if size < 12:
+        raise ModelError(f"darknet weights {path} are {size} bytes: not a weights file")
+    with path.open("rb") as f:
+        major, minor, _ = np.frombuffer(f.read(12), np.int32)
     header = 20 if (major * 10 + minor) >= 2 and major < 1000 and minor < 1000 else 16  # 'seen': int64 or int32
-    n = (len(data) - header) / 4
+    n = (size - header) / 4
     if n != expected_floats:
         what = "short (truncated?)" if n < expected_floats else "long"
         raise ModelError(f"darknet weights {path} hold {n:g} values but the cfg needs {expected_floats}: the file is "
                          f"{what} or belongs to another cfg")
-    return np.frombuffer(data[header:], np.float32)
+    return header
+
+
+def read_weights(path: Path, expected_floats: int) -> np.ndarray:
+    """The float32 weights after the header, refused unless there are exactly `expected_floats`."""
+    header = _weights_header(path, expected_floats)
+    return np.frombuffer(path.read_bytes()[header:], np.float32)
+
+
+def check(cfg_path: Path, weights_path: Path) -> None:
+    """What `convert` would refuse, found without building the network (a run's preflight): a
+    missing or unsupported cfg, weights that do not fit it."""
+    if not cfg_path.is_file():
+        raise ModelError(f"darknet cfg {cfg_path} does not exist; check cameras.<view>.model or --model")
+    _weights_header(weights_path, plan(parse_cfg(cfg_path.read_text(errors="replace"))).n_floats)
 
 
 def convert(cfg_path: Path, weights_path: Path):

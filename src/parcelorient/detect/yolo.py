@@ -30,7 +30,7 @@ import numpy as np
 
 from parcelorient.detect.base import iou
 from parcelorient.detect.belt import SURFACE_PCT, seen_surface
-from parcelorient.types import Detection, Frame
+from parcelorient.types import Detection, Face, Frame
 
 PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider", "tensorrt": "TensorrtExecutionProvider",
              "openvino": "OpenVINOExecutionProvider"}
@@ -367,7 +367,7 @@ class YoloDetector:
         seen = depth > 0
         if np.count_nonzero(seen) < 10:
             return d
-        pct = SURFACE_PCT["horizontal" if self.horizontal_face else "vertical"]
+        pct = SURFACE_PCT[Face.HORIZONTAL if self.horizontal_face else Face.VERTICAL]
         centre, extent = seen_surface(frame.camera.from_depth(uv[seen], depth[seen]), pct)
         return replace(d, centre_mm=centre, extent_mm=extent, face_height_mm=centre[2] if self.horizontal_face else None)
 

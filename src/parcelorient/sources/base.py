@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import enum
 from typing import Protocol
 
 from parcelorient.types import Frame, View
+
+
+class SourceKind(enum.Enum):
+    """Where frames come from (each kind's module: parcelorient.sources.factory.KINDS)."""
+
+    SIM = "sim"  # the simulated conveyor
+    REALSENSE = "realsense"  # live Intel RealSense cameras
+    VIDEO = "video"  # a recording per camera: a video file, an image folder or a RealSense .bag
 
 
 class SourceError(RuntimeError):

@@ -1,63 +1,45 @@
-"""Build the configured source for one camera (the only place that knows every kind)."""
+"""Every source kind in one registry (KINDS): each kind's module checks the configured cameras
+before a run (`preflight`, in the main process) and opens one camera (`open_camera`, in its
+worker). A new source is one module with those two functions and one line here."""
 
 from __future__ import annotations
 
-from pathlib import Path
+import importlib
+from types import ModuleType
+from typing import Protocol
 
-import numpy as np
-
-from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
-from parcelorient.sim.scenario import ScenarioError, load_scenario
-from parcelorient.sources.base import Source, SourceError
+from parcelorient.sources.base import Source, SourceKind
 from parcelorient.types import View
 
+Serials = dict[View, str | None]  # the device each camera is to open (RealSense), None where a kind has none
 
-def pose_of(config: Config, view: View) -> tuple[np.ndarray, np.ndarray] | None:
-    """(rotation, centre) of a camera from its configured eye and rotation (or target), or None."""
-    cam = config.cameras[view]
-    if not cam.eye_mm:
-        return None
-    if cam.rotation:
-        return np.asarray(cam.rotation, dtype=np.float64), np.asarray(cam.eye_mm, dtype=np.float64)
-    model = CameraModel.look_at(Intrinsics(1280, 720, 900.0, 900.0, 640.0, 360.0), cam.eye_mm, cam.target_mm)
-    return model.rotation, model.centre_mm
+KINDS: dict[SourceKind, str] = {
+    SourceKind.SIM: "parcelorient.sources.sim",
+    SourceKind.REALSENSE: "parcelorient.sources.realsense",
+    SourceKind.VIDEO: "parcelorient.sources.video",
+}
 
 
-def recorded_camera(config: Config, view: View) -> CameraModel | None:
-    """The calibrated model of a recorded camera: its configured intrinsics and pose, or None."""
-    cam = config.cameras[view]
-    pose = pose_of(config, view)
-    if pose is None or not cam.intrinsics:
-        return None
-    w, h, fx, fy, cx, cy = cam.intrinsics
-    return CameraModel(Intrinsics(int(w), int(h), fx, fy, cx, cy), pose[0], pose[1])
+class KindModule(Protocol):
+    def preflight(self, config: Config) -> Serials:
+        """Raise SourceError (or ScenarioError) now if a camera of the config cannot be opened."""
+        ...
+
+    def open_camera(self, config: Config, view: View, serial: str | None) -> Source:
+        """The source for `view`, not yet opened."""
+        ...
+
+
+def _kind(kind: SourceKind) -> ModuleType:
+    return importlib.import_module(KINDS[kind])  # imported when used: a kind's extra may be missing
+
+
+def preflight(config: Config) -> Serials:
+    """Check both cameras of the configured source can be opened; the serials to open them by."""
+    return _kind(config.source).preflight(config)
 
 
 def open_source(config: Config, view: View, serial: str | None = None) -> Source:
     """The source for `view` (not yet opened). Raises SourceError with what to do on bad settings."""
-    cam = config.cameras[view]
-    if config.source == "sim":
-        try:
-            scenario = load_scenario(config.scenario)
-        except ScenarioError as e:
-            raise SourceError(str(e)) from None
-        from parcelorient.sources.sim import SimSource
-
-        frames = int(round(config.duration_s * scenario.cameras.fps)) if config.duration_s > 0 else None
-        return SimSource(view, scenario, realtime=config.realtime, frames=frames)
-    if config.source == "realsense":
-        from parcelorient.sources.realsense import RealSenseSource
-
-        return RealSenseSource(view, serial=serial or cam.serial or None, pose=pose_of(config, view))
-    if not cam.path:
-        raise SourceError(f"--source video needs a recording for the {view.value} camera: --{view.value} PATH "
-                          f"(a video file, an image folder or a RealSense .bag)")
-    path = Path(cam.path)
-    if path.suffix.lower() in (".bag", ".db3"):
-        from parcelorient.sources.realsense import RealSenseSource
-
-        return RealSenseSource(view, bag_path=path, pose=pose_of(config, view))
-    from parcelorient.sources.video import VideoSource
-
-    return VideoSource(view, path, camera=recorded_camera(config, view))
+    return _kind(config.source).open_camera(config, view, serial)

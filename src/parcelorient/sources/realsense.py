@@ -11,7 +11,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import cv2
 import numpy as np
@@ -19,6 +19,9 @@ import numpy as np
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.sources.base import SourceBase, SourceError
 from parcelorient.types import Frame, View
+
+if TYPE_CHECKING:
+    from parcelorient.config import Config
 
 log = logging.getLogger(__name__)
 
@@ -357,3 +360,16 @@ class RealSenseSource(SourceBase):
             pipeline.stop()
         except RuntimeError as e:
             log.warning("stopping %s: %s", self.description, e)
+
+
+# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+def preflight(config: Config) -> dict[View, str | None]:
+    """Two RealSense cameras are connected (the serials the config names, or the first ones found)."""
+    top, side = select_serials((config.cameras[View.TOP].serial or None, config.cameras[View.SIDE].serial or None))
+    return {View.TOP: top, View.SIDE: side}
+
+
+def open_camera(config: Config, view: View, serial: str | None = None) -> RealSenseSource:
+    from parcelorient.sources.poses import pose_of
+
+    return RealSenseSource(view, serial=serial or config.cameras[view].serial or None, pose=pose_of(config, view))

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.scenario import Scenario, load_scenario
 from parcelorient.sim.truth import FrameTruth
 from parcelorient.sources.base import SourceBase
 from parcelorient.types import Frame, View
+
+if TYPE_CHECKING:
+    from parcelorient.config import Config
 
 
 class SimSource(SourceBase):
@@ -62,3 +66,16 @@ class SimSource(SourceBase):
 
     def close(self) -> None:
         self._sim = None
+
+
+# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+def preflight(config: Config) -> dict[View, str | None]:
+    """The scenario loads (a bad one raises ScenarioError, which says what to do)."""
+    load_scenario(config.scenario)
+    return {v: None for v in View}
+
+
+def open_camera(config: Config, view: View, serial: str | None = None) -> SimSource:
+    scenario = load_scenario(config.scenario)
+    frames = int(round(config.duration_s * scenario.cameras.fps)) if config.duration_s > 0 else None
+    return SimSource(view, scenario, realtime=config.realtime, frames=frames)

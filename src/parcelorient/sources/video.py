@@ -11,6 +11,7 @@ import csv
 import logging
 from itertools import pairwise
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -18,6 +19,9 @@ import numpy as np
 from parcelorient.camera import CameraModel
 from parcelorient.sources.base import SourceBase, SourceError
 from parcelorient.types import Frame, View
+
+if TYPE_CHECKING:
+    from parcelorient.config import Config
 
 log = logging.getLogger(__name__)
 
@@ -225,3 +229,32 @@ class VideoSource(SourceBase):
         reader, self._reader = self._reader, None
         if reader is not None:
             reader.close()
+
+
+# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+BAG_SUFFIXES = (".bag", ".db3")  # RealSense recordings: played through the SDK's path for a live camera
+
+
+def preflight(config: Config) -> dict[View, str | None]:
+    """Both cameras have a recording, and it is there."""
+    for view in View:
+        path = config.cameras[view].path
+        if not path:
+            raise SourceError(f"--source video needs both recordings: --top PATH --side PATH (missing: {view.value})")
+        if not Path(path).exists():
+            raise SourceError(f"{view.value} recording {path} does not exist")
+    return {v: None for v in View}
+
+
+def open_camera(config: Config, view: View, serial: str | None = None) -> SourceBase:
+    from parcelorient.sources.poses import pose_of, recorded_camera
+
+    path = config.cameras[view].path
+    if not path:
+        raise SourceError(f"--source video needs a recording for the {view.value} camera: --{view.value} PATH "
+                          f"(a video file, an image folder or a RealSense .bag)")
+    if Path(path).suffix.lower() in BAG_SUFFIXES:
+        from parcelorient.sources.realsense import RealSenseSource
+
+        return RealSenseSource(view, bag_path=Path(path), pose=pose_of(config, view))
+    return VideoSource(view, Path(path), camera=recorded_camera(config, view))

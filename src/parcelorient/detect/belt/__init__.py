@@ -10,7 +10,7 @@ that holds two top faces either shows them at two levels (heights apart by `jump
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
 no single rectangle makes (`split`); each face found then seeds the region's watershed. Each
 parcel's faces are told apart by their surface normals; the outline is the face asked for
-(`face`: "horizontal" = the top face, for the top camera; "vertical" = the side face turned most
+(`face`, a types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
 towards the camera, for the side camera). A vertical face is outlined as the
 rectangle it is in the belt frame, down to the belt where the parcel stands in view, and the
 detection then carries the parcel's pixels as its mask (the rectangle may reach over a nearer
@@ -34,6 +34,6 @@ One module per step, in the order `BeltDetector` (`detector`) runs them:
 
 from parcelorient.detect.belt.detection import SURFACE_PCT, seen_surface
 from parcelorient.detect.belt.detector import BeltDetector
-from parcelorient.detect.belt.settings import FACES, BeltDetectorSettings
+from parcelorient.detect.belt.settings import BeltDetectorSettings
 
-__all__ = ["FACES", "SURFACE_PCT", "BeltDetector", "BeltDetectorSettings", "seen_surface"]
+__all__ = ["SURFACE_PCT", "BeltDetector", "BeltDetectorSettings", "seen_surface"]

@@ -14,11 +14,11 @@ import numpy as np
 from parcelorient.detect.belt.faces import as_rectangles, outline, seen_face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import BeltDetectorSettings
-from parcelorient.types import Detection, Frame, Point3
+from parcelorient.types import Detection, Face, Frame, Point3
 
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
-SURFACE_PCT = {"horizontal": 2.0, "vertical": 8.0, "any": 8.0}
+SURFACE_PCT = {Face.HORIZONTAL: 2.0, Face.VERTICAL: 8.0, Face.ANY: 8.0}
 
 
 def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[Point3, tuple[Point3, Point3]]:

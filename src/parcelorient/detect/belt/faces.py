@@ -1,7 +1,7 @@
 """The face each camera reads: a parcel's faces told apart by their surface normals, and outlined.
 
-The face asked for is the top face ("horizontal", for the top camera), the side face turned most
-towards the camera ("vertical", for the side camera), or whichever of the two faces the camera
+The face asked for (types.Face) is the top face (HORIZONTAL, for the top camera), the side face turned
+most towards the camera (VERTICAL, for the side camera), or whichever of the two faces the camera
 more squarely ("any"). Outlines are in full-resolution pixels: the convex hull of the face's grid
 pixels, and for a vertical face the rectangle it is in the belt frame, down to the belt where the
 parcel stands in view.
@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
+from parcelorient.types import Face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import LOW_BAND_MM, PLATEAU_MM
 
@@ -35,21 +36,21 @@ class SeenFace:
     normals: tuple[np.ndarray | None, np.ndarray | None]
 
 
-def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: str) -> SeenFace | None:
-    """The face asked for (`face`: "horizontal", "vertical" or "any") among the parcel's pixels
+def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face) -> SeenFace | None:
+    """The face asked for (horizontal, vertical or any) among the parcel's pixels
     `c` with their points `p` (the window's, belt frame); None where it shows no such face."""
     z = p[..., 2]
     zc = z[c]
     top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
     # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
     horizontal = c & (z > top - PLATEAU_MM)
-    if face == "horizontal":
+    if face is Face.HORIZONTAL:
         pixels = _largest_piece(horizontal)
         return None if pixels is None else SeenFace(pixels, True, None, (None, None))
     n, to_cam = _normals(c, p, camera)
     vertical = np.abs(n[:, 2]) < 0.45
     (best, second), is_h = _best_vertical(vertical, n, to_cam), False
-    if face == "any":
+    if face is Face.ANY:
         top_sel = horizontal[c]
         f_top, f_best = _facings(n, to_cam, np.stack([top_sel, best]))
         if top_sel.sum() * f_top > best.sum() * f_best:

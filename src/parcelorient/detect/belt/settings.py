@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-FACES = ("horizontal", "vertical", "any")
+from parcelorient.types import Face
+
 LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
 PLATEAU_MM = 18.0  # a parcel's top face: within this of its highest points (depth noise is a few mm)
 
@@ -18,7 +19,7 @@ class BeltDetectorSettings:
     min_area_px: smallest parcel, in full-resolution pixels.
     min_face_mm: the shortest side of a parcel's top face; touching parcels of one height are told
     apart by the shape of their top level into faces at least this wide (0: never).
-    face: which face to outline: "horizontal", "vertical" or "any" (the one most facing the camera).
+    face: which face to outline (types.Face: horizontal, vertical, or any: the one most facing the camera).
     colour_threshold: without depth, distance from the belt's colour (in robust standard deviations).
     """
 
@@ -29,7 +30,7 @@ class BeltDetectorSettings:
     jump_mm: float = 30.0
     min_area_px: int = 1500
     min_face_mm: float = 80.0
-    face: str = "horizontal"
+    face: Face = Face.HORIZONTAL
     colour_threshold: float = 4.0
 
     def __post_init__(self) -> None:
@@ -41,5 +42,5 @@ class BeltDetectorSettings:
             raise ValueError("detect.belt_width_mm, jump_mm and min_area_px must be positive")
         if self.min_face_mm < 0:
             raise ValueError(f"detect.min_face_mm = {self.min_face_mm} must be >= 0 (0: never split by shape)")
-        if self.face not in FACES:
-            raise ValueError(f"face = {self.face!r} must be one of {', '.join(FACES)}")
+        if not isinstance(self.face, Face):
+            raise ValueError(f"face = {self.face!r} must be one of {', '.join(f.value for f in Face)}")
