@@ -1,7 +1,14 @@
+import enum
+import re
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
 import pytest
 
 from parcelorient.cli import main
-from parcelorient.config import DEFAULT_TOML, Config, ConfigError, config_from_dict, load_config
+from parcelorient.config import DEFAULT_TOML, CameraConfig, Config, ConfigError, config_from_dict, load_config
+from parcelorient.config_keys import Key, NotAKey, Section, entry_name, key_fields, section_fields, spec_of, toml_name
 from parcelorient.detect.base import DetectorKind
 from parcelorient.sources.base import SourceKind
 from parcelorient.types import ArrowPosition, Face, Method, View
@@ -102,3 +109,106 @@ def test_with_detector_sets_both_cameras():
 def test_the_track_section_gives_the_tracker_its_settings_in_mm():
     c = config_from_dict({"track": {"belt_speed_m_s": 2.0, "gate_mm": 80.0}, "measure": {"max_belt_speed_m_s": 3.0}})
     assert (c.tracking.belt_speed_mm_s, c.tracking.max_speed_mm_s, c.tracking.gate_mm) == (2000.0, 3000.0, 80.0)
+
+
+# The dataclasses are the only place a key, its default and its meaning live: the printed TOML,
+# docs/CONFIG.md and the loader are all made from their field metadata.
+
+def _plain(value):
+    """A default as tomllib reads it back."""
+    if isinstance(value, enum.Enum):
+        return value.value
+    if value is None or isinstance(value, Path):
+        return str(value or "")
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _tables(config):
+    """(table name, defaults) for the top level ("") and every table of every section."""
+    yield "", config
+    for f, _ in section_fields(Config):
+        value = getattr(config, f.name)
+        if isinstance(value, dict):
+            yield from ((f"{f.name}.{m.value}", t) for m, t in value.items())
+        else:
+            yield f.name, value
+
+
+def _file_keys(table):
+    """(name in the file, Key, default in the file's unit) of one table."""
+    for f, spec in key_fields(type(table)):
+        value = getattr(table, f.name)
+        if spec.entries:
+            yield from ((entry_name(m), spec, v) for m, v in value.items())
+        else:
+            yield toml_name(f), spec, spec.in_file(value)
+
+
+def _section_classes():
+    yield Config
+    for f, _ in section_fields(Config):
+        value = f.default_factory()
+        yield type(next(iter(value.values()))) if isinstance(value, dict) else type(value)
+
+
+def test_the_printed_toml_has_every_key_with_its_default():
+    printed = tomllib.loads(DEFAULT_TOML)
+    for name, table in _tables(Config()):
+        section = printed
+        for part in filter(None, name.split(".")):
+            section = section[part]
+        keys = list(_file_keys(table))
+        assert {k for k in section if not isinstance(section[k], dict)} == {k for k, _, _ in keys}, name
+        for k, _, default in keys:
+            assert section[k] == _plain(default), f"{name}.{k}"
+
+
+def test_the_printed_toml_loads_back_to_the_defaults():
+    c = config_from_dict(tomllib.loads(DEFAULT_TOML))
+    assert c == Config()
+    assert c.cameras[View.SIDE] == CameraConfig(View.SIDE, face=Face.VERTICAL, measure_angle=False,
+                                                arrow_position=ArrowPosition.SIDE)
+    assert c.cameras[View.TOP] == CameraConfig(View.TOP)
+
+
+@pytest.mark.parametrize("cls", list(_section_classes()), ids=lambda c: c.__name__)
+def test_every_field_of_a_section_says_what_it_is(cls):
+    for f in fields(cls):
+        spec = spec_of(f)
+        assert isinstance(spec, (Key, NotAKey, Section)), f"{cls.__name__}.{f.name} has no key(...) or not_a_key(...)"
+        text = spec.why if isinstance(spec, NotAKey) else spec.doc
+        assert text.strip() and "\n" not in text, f"{cls.__name__}.{f.name}"
+        if isinstance(spec, Key) and isinstance(f.default, enum.Enum):
+            allowed = [m.value for m in type(f.default) if m.value != "None"]
+            assert all(v in spec.doc for v in allowed), f"{cls.__name__}.{f.name}: its doc names {allowed}"
+
+
+@pytest.mark.parametrize("name", [name for name, _ in _tables(Config())], ids=lambda n: n or "top-level")
+def test_an_unknown_key_is_refused_in_every_section(name):
+    if not name:
+        with pytest.raises(ConfigError, match="^unknown key 'no_such_key'; see `parcelorient config` for every key$"):
+            config_from_dict({"no_such_key": 1})
+        return
+    data: dict = {}
+    table = data
+    for part in name.split("."):
+        table = table.setdefault(part, {})
+    table["no_such_key"] = 1
+    with pytest.raises(ConfigError, match=rf"^unknown key {re.escape(name)}\.no_such_key; known: ") as e:
+        config_from_dict(data)
+    known = {k for k, _, _ in _file_keys(dict(_tables(Config()))[name])}
+    assert set(str(e.value).split("known: ")[1].split(", ")) == known
+
+
+@pytest.mark.parametrize("data", [
+    {"config_path": "c.toml"},
+    {"cameras": {"top": {"view": "side"}}},
+    {"detect": {"face": "vertical"}},
+    {"track": {"max_speed_mm_s": 1000.0}},
+    {"track": {"belt_speed_mm_s": 1000.0}},
+])
+def test_fields_that_are_no_keys_are_refused(data):
+    with pytest.raises(ConfigError, match="unknown key"):
+        config_from_dict(data)

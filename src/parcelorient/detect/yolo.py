@@ -28,6 +28,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from parcelorient.config_keys import key
 from parcelorient.detect.base import iou
 from parcelorient.detect.belt import SURFACE_PCT, seen_surface
 from parcelorient.types import Detection, Face, Frame
@@ -202,13 +203,16 @@ def _input_size(shape: list, meta: dict[str, str], imgsz: int) -> tuple[int, int
 class YoloSettings:
     """How a YOLO model is run (see the [model] section of the config)."""
 
-    provider: str = "cpu"
-    threads: int = 1
-    imgsz: int = 0  # 0: the model's own input size
-    score_threshold: float = 0.25
-    iou_threshold: float = 0.45
-    layout: str = "auto"  # auto | v5 | v8 | obb
-    classes: tuple[str, ...] = ()  # class names kept ((): all)
+    provider: str = key("cpu", "ONNX Runtime execution provider: cpu | cuda | tensorrt | openvino",
+                        details="`cuda` and `tensorrt` need the package `onnxruntime-gpu`, `openvino` "
+                        "`onnxruntime-openvino`, installed in place of `onnxruntime`")
+    threads: int = key(1, "its threads per camera (0: ONNX Runtime's choice)")
+    imgsz: int = key(0, "input size, pixels, for models with a dynamic input: a multiple of 32 (0: the model's own)")
+    score_threshold: float = key(0.25, "lowest class score kept, between 0 and 1")
+    iou_threshold: float = key(0.45, "NMS overlap above which the weaker box is dropped, up to 1 "
+                               "(rotated IoU for oriented boxes)")
+    layout: str = key("auto", "output layout, if it cannot be recognised: auto | v5 | v8 | obb")
+    classes: tuple[str, ...] = key((), 'class names kept, e.g. ["box"]; [] = all')
 
     def __post_init__(self) -> None:
         if self.provider not in PROVIDERS:

@@ -7,8 +7,10 @@ lower bound and excludes its upper one ([50, 85) and so on), and an angle in no 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
+from parcelorient.config_keys import ConfigError, key
 from parcelorient.types import AngleType
 
 THESIS_RANGES: dict[AngleType, tuple[tuple[float, float], ...]] = {
@@ -19,11 +21,20 @@ THESIS_RANGES: dict[AngleType, tuple[tuple[float, float], ...]] = {
 }
 
 
+def parse_spans(name: str, value: Any) -> tuple[tuple[float, float], ...]:
+    """The config value of key `name`, [[low, high], ...], as the ranges of one angle type."""
+    if not isinstance(value, list) or not all(isinstance(s, list) and len(s) == 2 for s in value):
+        raise ConfigError(f"{name} must be a list of [low, high] pairs, e.g. [[50, 85]]")
+    return tuple((float(a), float(b)) for a, b in value)
+
+
 @dataclass(frozen=True, slots=True)
 class AngleTypes:
     """Named angle ranges; `classify` gives the first type whose range holds the angle."""
 
-    ranges: dict[AngleType, tuple[tuple[float, float], ...]] = field(default_factory=lambda: dict(THESIS_RANGES))
+    ranges: dict[AngleType, tuple[tuple[float, float], ...]] = key(
+        THESIS_RANGES, "[[low, high], ...] degrees, low included, high not; ranges may not overlap",
+        entries=True, parse=parse_spans)
 
     def __post_init__(self) -> None:
         for kind, spans in self.ranges.items():

@@ -46,6 +46,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from parcelorient.config_keys import key, not_a_key
 from parcelorient.line.boxes import TrackState, box_of, coverage, sticks_out
 from parcelorient.line.sightings import FinishedTrack, Sighting
 from parcelorient.types import FrameObservations, ParcelObservation, Point3, View
@@ -65,12 +66,15 @@ class TrackSettings:
     gate_mm: the largest matching cost accepted. lost_after_s: a track nobody saw this long ends.
     min_observations: the fewest sightings for a track to be a parcel."""
 
-    belt_speed_mm_s: float = 0.0
-    max_speed_mm_s: float = 2500.0
-    tolerance_mm: float = 30.0
-    gate_mm: float = 60.0
-    lost_after_s: float = 0.5
-    min_observations: int = 3
+    belt_speed_mm_s: float = key(0.0, "the belt's speed, m/s; 0: estimated from the tracks (shown live)",
+                                 details="the median of recent frame-to-frame moves of whole top faces",
+                                 toml="belt_speed_m_s", scale=1000.0, check=(lambda v: v >= 0, ">= 0 (0: estimate it)"))
+    max_speed_mm_s: float = not_a_key("from [measure] max_belt_speed_m_s (Config.tracking)", 2500.0)
+    tolerance_mm: float = key(30.0, "how far one box may stick out of another and still lie inside it, mm")
+    gate_mm: float = key(60.0, "the largest matching cost accepted, mm")
+    lost_after_s: float = key(0.5, "a parcel no camera has seen this long, seconds, is finished")
+    min_observations: int = key(3, "the fewest sightings (one of them whole) of a parcel for a record "
+                                "(fewer: a flicker)")
 
     def __post_init__(self) -> None:
         for name, ok, what in (("belt_speed_mm_s", self.belt_speed_mm_s >= 0, ">= 0 (0: estimate it)"),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from parcelorient.config_keys import key, not_a_key
 from parcelorient.types import Face
 
 LOW_BAND_MM = 12.0  # above belt noise: parcels are grown down to this height
@@ -23,15 +24,17 @@ class BeltDetectorSettings:
     colour_threshold: without depth, distance from the belt's colour (in robust standard deviations).
     """
 
-    scale: int = 4
-    min_height_mm: float = 50.0
-    max_height_mm: float = 1000.0
-    belt_width_mm: float = 700.0
-    jump_mm: float = 30.0
-    min_area_px: int = 1500
-    min_face_mm: float = 80.0
-    face: Face = Face.HORIZONTAL
-    colour_threshold: float = 4.0
+    scale: int = key(4, "subsampling of the segmentation grid, 1 (full resolution) to 8")
+    min_height_mm: float = key(50.0, "lowest that stands on the belt, mm: lower things are belt (paper, stickers)")
+    max_height_mm: float = key(1000.0, "highest that counts as standing on the belt, mm")
+    belt_width_mm: float = key(700.0, "the belt's width, mm: parcels lie within it")
+    jump_mm: float = key(30.0, "depth step that separates two touching surfaces, mm")
+    min_area_px: int = key(1500, "smallest parcel, full-resolution pixels")
+    min_face_mm: float = key(80.0, "shortest side of a parcel's top face, mm: touching parcels are split by shape "
+                             "into faces this wide (0: never)",
+                             details="so touching parcels of one height (no depth step between them) are told apart")
+    face: Face = not_a_key("set per camera: cameras.<view>.face", Face.HORIZONTAL)
+    colour_threshold: float = key(4.0, "without depth: distance from the belt colour, robust standard deviations")
 
     def __post_init__(self) -> None:
         if self.scale < 1 or self.scale > 8:
