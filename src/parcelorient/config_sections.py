@@ -133,7 +133,7 @@ class DashboardConfig:
     port: int = key(8000, "port it listens on (--dashboard-port); 0: any free port (printed at start)")
     token: str = key("", 'access token (--dashboard-token); "" = a new one is made at each start and printed')
     frames_per_s: float = key(5.0, "camera pictures per camera and second offered to the browser (up to 30)")
-    width: int = key(640, "their width, pixels (JPEG; 160-1920)")
+    width: int = key(640, "width of those pictures, pixels (JPEG; 160-1920)")
     allowed_hosts: tuple[str, ...] = key(
         (), "host names (besides IP addresses and localhost) the page may be reached by",
         details="e.g. behind a reverse proxy")

@@ -206,7 +206,7 @@ class YoloSettings:
     provider: str = key("cpu", "ONNX Runtime execution provider: cpu | cuda | tensorrt | openvino",
                         details="`cuda` and `tensorrt` need the package `onnxruntime-gpu`, `openvino` "
                         "`onnxruntime-openvino`, installed in place of `onnxruntime`")
-    threads: int = key(1, "its threads per camera (0: ONNX Runtime's choice)")
+    threads: int = key(1, "ONNX Runtime's threads per camera (0: its own choice)")
     imgsz: int = key(0, "input size, pixels, for models with a dynamic input: a multiple of 32 (0: the model's own)")
     score_threshold: float = key(0.25, "lowest class score kept, between 0 and 1")
     iou_threshold: float = key(0.45, "NMS overlap above which the weaker box is dropped, up to 1 "

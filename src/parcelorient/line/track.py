@@ -67,7 +67,7 @@ class TrackSettings:
     min_observations: the fewest sightings for a track to be a parcel."""
 
     belt_speed_mm_s: float = key(0.0, "the belt's speed, m/s; 0: estimated from the tracks (shown live)",
-                                 details="the median of recent frame-to-frame moves of whole top faces",
+                                 details="the estimate is the median of recent moves of whole top faces",
                                  toml="belt_speed_m_s", scale=1000.0, check=(lambda v: v >= 0, ">= 0 (0: estimate it)"))
     max_speed_mm_s: float = not_a_key("from [measure] max_belt_speed_m_s (Config.tracking)", 2500.0)
     tolerance_mm: float = key(30.0, "how far one box may stick out of another and still lie inside it, mm")
