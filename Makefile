@@ -10,7 +10,7 @@ TRAIN_VENV ?= .venv-train
 TRAIN_BIN := $(TRAIN_VENV)/bin
 ARGS ?=
 
-.PHONY: run test test-train bench evaluate snapshot dashboard-screenshot setup setup-dev setup-train system-deps clean
+.PHONY: run test test-train bench evaluate snapshot dashboard-screenshot config-docs setup setup-dev setup-train system-deps clean
 
 run: setup
 	$(BIN)/parcelorient run $(ARGS)
@@ -35,6 +35,10 @@ snapshot: setup
 # the README's picture of the dashboard: the browser tests' screenshot, kept in docs/
 dashboard-screenshot: setup-dev
 	PARCELORIENT_ARTIFACTS=docs $(BIN)/python -m pytest -q tests/dashboard/test_browser.py
+
+# docs/CONFIG.md, the reference of every config key, made from the config dataclasses' field metadata
+config-docs: setup
+	$(BIN)/python -m parcelorient.config_doc docs/CONFIG.md
 
 setup: $(VENV)/.installed
 

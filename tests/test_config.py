@@ -8,6 +8,7 @@ import pytest
 
 from parcelorient.cli import main
 from parcelorient.config import DEFAULT_TOML, CameraConfig, Config, ConfigError, config_from_dict, load_config
+from parcelorient.config_doc import config_markdown
 from parcelorient.config_keys import Key, NotAKey, Section, entry_name, key_fields, section_fields, spec_of, toml_name
 from parcelorient.detect.base import DetectorKind
 from parcelorient.sources.base import SourceKind
@@ -212,3 +213,9 @@ def test_an_unknown_key_is_refused_in_every_section(name):
 def test_fields_that_are_no_keys_are_refused(data):
     with pytest.raises(ConfigError, match="unknown key"):
         config_from_dict(data)
+
+
+def test_docs_config_md_is_what_the_dataclasses_make():
+    path = Path(__file__).resolve().parents[1] / "docs" / "CONFIG.md"
+    assert path.read_text(encoding="utf-8") == config_markdown(), \
+        "docs/CONFIG.md differs from the config dataclasses' metadata: run `make config-docs` and commit it"
