@@ -23,6 +23,7 @@ ChArUco board (the default) has no such ambiguity.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -31,9 +32,30 @@ import numpy as np
 
 from parcelorient.camera import CameraModel, Intrinsics
 
-KINDS = ("charuco", "checkerboard")
 SUPERSAMPLE = 4
-PLACEMENTS = ("flat", "standing")
+
+
+class BoardKind(enum.Enum):
+    """The printed pattern: a ChArUco board (no half-turn ambiguity) or a plain checkerboard."""
+
+    CHARUCO = "charuco"
+    CHECKERBOARD = "checkerboard"
+
+
+class BoardPose(enum.Enum):
+    """How the board lies in the belt frame (see the module's Convention)."""
+
+    FLAT = "flat"
+    STANDING = "standing"
+
+
+def _member(enum_cls: type[enum.Enum], value, what: str):
+    """`value` as a member of `enum_cls` (its string accepted); ValueError naming the choices."""
+    try:
+        return enum_cls(value)
+    except ValueError:
+        choices = ", ".join(m.value for m in enum_cls)
+        raise ValueError(f"{what} {value!r} must be one of {choices}") from None
 
 
 class CalibrationError(RuntimeError):
@@ -45,7 +67,7 @@ class Board:
     """A printed board: `cols` x `rows` squares of `square_mm`; ChArUco markers of `marker_mm`
     from OpenCV's predefined `dictionary`."""
 
-    kind: str = "charuco"
+    kind: BoardKind = BoardKind.CHARUCO  # a string ("charuco", "checkerboard") is taken as its member
     cols: int = 7
     rows: int = 5
     square_mm: float = 55.0
@@ -53,13 +75,13 @@ class Board:
     dictionary: str = "DICT_5X5_100"
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"board {self.kind!r} must be one of {', '.join(KINDS)}")
+        object.__setattr__(self, "kind", _member(BoardKind, self.kind, "board"))
         if self.cols < 3 or self.rows < 3:
             raise ValueError(f"a board of {self.cols} x {self.rows} squares is too small (at least 3 x 3)")
-        if self.square_mm <= 0 or (self.kind == "charuco" and not 0 < self.marker_mm < self.square_mm):
+        charuco = self.kind is BoardKind.CHARUCO
+        if self.square_mm <= 0 or (charuco and not 0 < self.marker_mm < self.square_mm):
             raise ValueError("square_mm must be > 0, and a ChArUco marker smaller than its square")
-        if self.kind == "charuco" and not hasattr(cv2.aruco, self.dictionary):
+        if charuco and not hasattr(cv2.aruco, self.dictionary):
             raise ValueError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100)")
 
     @property
@@ -72,7 +94,7 @@ class Board:
 
     def corners_mm(self) -> np.ndarray:
         """The board's inner corners (N x 3) in the board frame, in the order `find` reports them."""
-        if self.kind == "charuco":
+        if self.kind is BoardKind.CHARUCO:
             return np.asarray(self._charuco().getChessboardCorners(), dtype=np.float64)
         c, r = np.meshgrid(np.arange(1, self.cols), np.arange(1, self.rows))
         return np.column_stack([c.ravel(), r.ravel(), np.zeros(c.size)]) * self.square_mm
@@ -80,18 +102,19 @@ class Board:
     def image(self, px_per_mm: float = 10.0) -> np.ndarray:
         """The board to print (grey, uint8), `px_per_mm` pixels per millimetre, no margin."""
         w, h = (int(round(s * px_per_mm)) for s in self.size_mm)
-        if self.kind == "charuco":
+        if self.kind is BoardKind.CHARUCO:
             return self._charuco().generateImage((w, h), marginSize=0)
         c, r = np.meshgrid(np.arange(w) / px_per_mm // self.square_mm, np.arange(h) / px_per_mm // self.square_mm)
         return np.where((c + r) % 2 == 0, 0, 255).astype(np.uint8)
 
     def find(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(image points N x 2, board points N x 3) of the corners found; CalibrationError if too few."""
-        if self.kind == "charuco":
+        if self.kind is BoardKind.CHARUCO:
             corners, ids, _, _ = cv2.aruco.CharucoDetector(self._charuco()).detectBoard(grey)
             if corners is None or ids is None or len(ids) < 6:
-                raise CalibrationError(f"the ChArUco board ({self.cols} x {self.rows}, {self.dictionary}) was not found "
-                                       "(fewer than 6 corners); check the board settings, the light and that it is in view")
+                raise CalibrationError(f"the ChArUco board ({self.cols} x {self.rows}, {self.dictionary}) was not "
+                                       "found (fewer than 6 corners); check the board settings, the light and that "
+                                       "it is in view")
             refined = cv2.cornerSubPix(grey, corners.reshape(-1, 1, 2).astype(np.float32), (5, 5), (-1, -1),
                                        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.01))
             return refined.reshape(-1, 2).astype(np.float64), self.corners_mm()[ids.ravel()]
@@ -108,17 +131,16 @@ class BoardPlacement:
 
     centre_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
-    pose: str = "flat"
+    pose: BoardPose = BoardPose.FLAT  # a string ("flat", "standing") is taken as its member
 
     def __post_init__(self) -> None:
-        if self.pose not in PLACEMENTS:
-            raise ValueError(f"board placement {self.pose!r} must be flat or standing")
+        object.__setattr__(self, "pose", _member(BoardPose, self.pose, "board placement"))
 
     def to_belt(self, board: Board) -> tuple[np.ndarray, np.ndarray]:
         """(R, t): a board-frame point q lies at R @ q + t in the belt frame."""
         a = math.radians(self.yaw_deg)
         along = np.array([math.cos(a), math.sin(a), 0.0])
-        if self.pose == "flat":
+        if self.pose is BoardPose.FLAT:
             down_print = np.array([math.sin(a), -math.cos(a), 0.0])  # the print's down is the belt's right
         else:
             down_print = np.array([0.0, 0.0, -1.0])
@@ -126,6 +148,12 @@ class BoardPlacement:
         w, h = board.size_mm
         t = np.asarray(self.centre_mm, dtype=np.float64) - r @ np.array([w / 2, h / 2, 0.0])
         return r, t
+
+
+def default_centre_mm(board: Board, pose: BoardPose) -> tuple[float, float, float]:
+    """Where the board lies unless told (mm, belt frame): flat, its centre the belt frame's origin;
+    standing on the belt 250 mm right of the centre line, facing the side camera."""
+    return (0.0, -250.0, board.size_mm[1] / 2) if pose is BoardPose.STANDING else (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,7 +176,7 @@ def calibrate(image: np.ndarray, intrinsics: Intrinsics, board: Board, placement
     k = intrinsics.matrix
     dist = np.zeros(5) if distortion is None else np.asarray(distortion, dtype=np.float64)
     poses = [_pnp(q, uv, k, dist)]
-    if board.kind == "checkerboard":  # the same corners a half turn round
+    if board.kind is BoardKind.CHECKERBOARD:  # the same corners a half turn round
         poses.append(_pnp(q, uv[::-1].copy(), k, dist))
     r_bb, t_bb = placement.to_belt(board)
     cameras = []
@@ -170,7 +198,8 @@ def calibrate(image: np.ndarray, intrinsics: Intrinsics, board: Board, placement
 def _pnp(q: np.ndarray, uv: np.ndarray, k: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ok, rvec, tvec = cv2.solvePnP(q, uv, k, dist, flags=cv2.SOLVEPNP_IPPE)
     if not ok:
-        raise CalibrationError("no camera pose explains the board's corners; is the board flat and the intrinsics right?")
+        raise CalibrationError("no camera pose explains the board's corners; "
+                               "is the board flat and the intrinsics right?")
     ok, rvec, tvec = cv2.solvePnP(q, uv, k, dist, rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
     return cv2.Rodrigues(rvec)[0], tvec.reshape(3)
 

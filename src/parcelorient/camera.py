@@ -10,6 +10,7 @@ Convention:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,17 @@ class Intrinsics:
             raise ValueError(f"image size {self.width}x{self.height} must be positive")
         if self.fx <= 0 or self.fy <= 0:
             raise ValueError(f"focal lengths fx={self.fx}, fy={self.fy} must be positive")
+
+    @classmethod
+    def from_values(cls, values: Sequence[float]) -> Intrinsics:
+        """From (width, height, fx, fy, cx, cy), as the config and the command line give them."""
+        w, h, fx, fy, cx, cy = values
+        return cls(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        """(width, height, fx, fy, cx, cy), as the config stores them."""
+        return (self.width, self.height, self.fx, self.fy, self.cx, self.cy)
 
     @classmethod
     def from_hfov(cls, width: int, height: int, hfov_deg: float) -> Intrinsics:
@@ -118,7 +130,8 @@ class CameraModel:
         return pc @ self.rotation + self.centre_mm
 
     def belt_plane_depth(self, z_mm: float = 0.0) -> np.ndarray:
-        """Depth image (H x W, float32 mm) the camera would read of an endless plane z = z_mm; 0 where it does not see it."""
+        """Depth image (H x W, float32 mm) the camera would read of an endless plane z = z_mm; 0 where it
+        does not see it."""
         k = self.intrinsics
         u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
         d = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)  # camera frame, z = 1
