@@ -4,9 +4,15 @@ and other label formats converted to YOLO's (parcelorient.datasets.convert)."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from parcelorient.cli.options import choices
+from parcelorient.datasets import FORMATS
 from parcelorient.sim.suites import Suite
+
+if TYPE_CHECKING:
+    from parcelorient.datasets import DatasetSummary
 
 
 def add_parser(subparsers) -> None:
@@ -19,7 +25,7 @@ def add_parser(subparsers) -> None:
     e.add_argument("--frames", type=int, default=100,
                    help="frames per scenario, one every 250 mm of belt (default 100)")
     e.add_argument("--out", required=True, help="a new or empty folder")
-    e.add_argument("--format", choices=("yolo", "yolo-obb"), default="yolo-obb", help="label format (default yolo-obb)")
+    e.add_argument("--format", choices=FORMATS, default="yolo-obb", help="label format (default yolo-obb)")
     e.add_argument("--val-fraction", type=float, default=0.2,
                    help="last share of each scenario's frames for validation")
     e.add_argument("--seed", type=int, help="override every scenario's seed")
@@ -38,6 +44,44 @@ def add_parser(subparsers) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    from parcelorient.datasets.command import dataset
+    if args.dataset_command == "export":
+        return _export(args)
+    from parcelorient.datasets import convert
 
-    return dataset(args)
+    if args.dataset_command == "from-openimages":
+        summary = convert.from_open_images(Path(args.csv), Path(args.images), Path(args.out), args.label,
+                                           args.val_every)
+    else:
+        summary = convert.from_labelme(Path(args.folder), Path(args.out), args.val_every)
+    _print(summary)
+    if summary.skipped:
+        print(f"skipped: {summary.skipped} (images not found, or shapes that are not polygons)")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    from parcelorient.datasets.export import export, with_all_colours
+    from parcelorient.sim.suites import load, suite_scenarios
+
+    paths = list(args.scenario) or [str(p) for p in suite_scenarios(Suite(args.suite or Suite.ALL.value))]
+    scenarios = [load(p, args.seed) for p in paths]  # every file checked before anything is written
+    if args.all_colours:
+        scenarios = [with_all_colours(s) for s in scenarios]
+    console = Console(stderr=True)
+    with Progress(TextColumn("frames"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task("frames", total=None)
+        summary = export(scenarios, args.frames, Path(args.out), args.format, args.val_fraction,
+                         progress=lambda done, total: bar.update(task, completed=done, total=total))
+    _print(summary)
+    return 0
+
+
+def _print(summary: DatasetSummary) -> None:
+    for split in ("train", "val"):
+        print(f"{split}: {summary.images[split]} images, {summary.labels[split]} parcels labelled")
+    print(f"wrote {summary.out / 'data.yaml'}")

@@ -3,6 +3,8 @@
 from dataclasses import dataclass
 from pathlib import Path
 
+FORMATS = ("yolo", "yolo-obb")  # the label formats of `dataset export` (see datasets/export.py)
+
 
 @dataclass(frozen=True, slots=True)
 class DatasetSummary:

@@ -25,14 +25,13 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
-from parcelorient.datasets import DatasetError, DatasetSummary
+from parcelorient.datasets import FORMATS, DatasetError, DatasetSummary
 from parcelorient.evaluate.frames import MIN_VISIBLE, frame_indices
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import COLOURS, Scenario
 from parcelorient.sim.truth import ParcelViewTruth
 from parcelorient.types import View
 
-FORMATS = ("yolo", "yolo-obb")
 CLASS_NAMES = ("box",)
 
 
