@@ -196,7 +196,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path, tiny_scenario, capsy
 
 
 def test_a_bad_dataset_is_refused_before_the_simulator_runs(tmp_path, tiny_scenario, capsys, monkeypatch):
-    import parcelorient.evaluate.command as command
+    import parcelorient.evaluate.run as command
 
     monkeypatch.setattr(command, "run_scenarios", lambda *a, **k: pytest.fail("ran before checking --dataset"))
     assert main(["evaluate", "--scenario", str(tiny_scenario), "--dataset", str(tmp_path / "missing")]) == 2
@@ -206,7 +206,7 @@ def test_a_bad_dataset_is_refused_before_the_simulator_runs(tmp_path, tiny_scena
 def test_report_without_matplotlib_is_refused_before_any_work(tmp_path, tiny_scenario, capsys, monkeypatch):
     import builtins
 
-    import parcelorient.evaluate.command as command
+    import parcelorient.evaluate.run as command
 
     real_import = builtins.__import__
 

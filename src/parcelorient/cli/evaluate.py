@@ -1,5 +1,5 @@
 """`parcelorient evaluate`: the thesis's lab and field tests on the simulator, and labelled real images
-(parcelorient.evaluate.command)."""
+(parcelorient.evaluate.run); the summary tables on the console."""
 
 from __future__ import annotations
 
@@ -13,9 +13,21 @@ from parcelorient.sim.suites import Suite
 from parcelorient.types import Method
 
 if TYPE_CHECKING:
-    from parcelorient.evaluate.command import EvaluationRequest
+    from rich.console import Console
+
+    from parcelorient.evaluate.run import EvaluationRequest
 
 BOTH = "both"  # --method: every method
+STAGE_ROWS = (  # label, the figure of one method, its key in the thesis's Table 7.1
+    ("parcel detection", lambda f: f["stages"]["detection"], "detection"),
+    ("angle within 5 deg", lambda f: f["stages"]["angle"], "angle"),
+    ("arrow position + direction", lambda f: f["stages"]["arrow"], "arrow"),
+    ("overall (mean of the three)", lambda f: f["overall"], "overall"),
+    ("top/side association (tracked)", lambda f: f["association"]["accuracy"], None),
+    ("good (end to end)", lambda f: f["good"], None),
+    ("medium", lambda f: f["medium"], None), ("bad", lambda f: f["bad"], None))
+PARCEL_COLUMNS = ("", "parcels", "missed", "duplicated", "id switches", "spurious", "top/side association",
+                  "record right", "unknown (expected)")
 
 
 def add_parser(subparsers) -> None:
@@ -46,7 +58,7 @@ def command(args: argparse.Namespace) -> int:
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
-    from parcelorient.evaluate.command import evaluate, print_summary
+    from parcelorient.evaluate.run import evaluate
 
     request = _request(args)
     config = with_detector(load_config(args.config), args)
@@ -63,8 +75,8 @@ def command(args: argparse.Namespace) -> int:
 
 def _request(args: argparse.Namespace) -> EvaluationRequest:
     """The EvaluationRequest the options ask for (every suite unless scenarios or a dataset are named)."""
-    from parcelorient.evaluate.command import EvaluationRequest
     from parcelorient.evaluate.frames import STEP_MM
+    from parcelorient.evaluate.run import EvaluationRequest
     from parcelorient.evaluate.simrun import DEFAULT_GROUPS
 
     suite = args.suite or (None if args.scenario or args.dataset else Suite.ALL.value)
@@ -75,3 +87,62 @@ def _request(args: argparse.Namespace) -> EvaluationRequest:
         step_mm=STEP_MM if args.step_mm is None else args.step_mm,
         groups=DEFAULT_GROUPS if args.groups is None else args.groups, workers=args.workers,
         json_path=Path(args.json) if args.json else None, report_dir=Path(args.report) if args.report else None)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f}%"
+
+
+def print_summary(result: dict, console: Console) -> None:
+    """The stage accuracies of each method beside the thesis's Table 7.1, then the worst buckets;
+    the per-parcel figures; the labelled images' figures."""
+    if result.get("per_method"):
+        _print_stages(result, console)
+    for m, f in result.get("per_parcel", {}).items():
+        _print_parcels(m, f, result["run"]["groups_per_scenario"], console)
+    for m, f in result.get("dataset", {}).get("per_method", {}).items():
+        d, a, r = f["detection"], f["angle"], f["arrow"]
+        console.print(f"dataset, {m}: detection precision {_pct(d['precision'])} recall {_pct(d['recall'])}; "
+                      f"angle within 5 deg {_pct(a['within_5deg'])}; arrows on crops {_pct(r['accuracy'])} "
+                      f"of {r['n']}")
+
+
+def _print_stages(result: dict, console: Console) -> None:
+    from rich.table import Table
+
+    from parcelorient.evaluate.thesis import TABLE_7_1
+
+    per_method, run = result["per_method"], result["run"]
+    table = Table(caption="thesis: its algorithms on these frames, tracked as in a run; Table 7.1: as published",
+                  title=f"simulated conveyor: {len(run['scenarios'])} scenarios, {run['passages']} passages, "
+                        f"{run['judged_frames']} pairs of frames judged")
+    table.add_column("")
+    for m in per_method:
+        table.add_column(m, justify="right")
+    table.add_column("thesis, Table 7.1", justify="right")
+    for label, get, key in STAGE_ROWS:
+        table.add_row(label, *[_pct(get(f)) for f in per_method.values()],
+                      _pct(TABLE_7_1["final"][key]) if key else "-")
+    table.add_row("parcels judged", *[str(f["parcels"]) for f in per_method.values()], "")
+    console.print(table)
+    for m, f in per_method.items():
+        worst = sorted(f["per_bucket"].items(), key=lambda kv: kv[1]["good"] if kv[1]["good"] is not None else 2)[:3]
+        console.print(f"{m}: weakest buckets by good share: " +
+                      ", ".join(f"{b} {_pct(v['good'])}" for b, v in worst))
+
+
+def _print_parcels(method: str, f: dict, groups: int, console: Console) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"per parcel ({method}): {groups} passages per scenario, every frame")
+    for col in PARCEL_COLUMNS:
+        table.add_column(col, justify="left" if not col else "right")
+    for name, g in [("all", f)] + sorted(f["per_suite"].items()):
+        table.add_row(name, str(g["parcels"]), str(g["missed"]), str(g["duplicated"]), str(g["id_switches"]),
+                      str(g["spurious"]), _pct(g["association_accuracy"]), _pct(g["record_accuracy"]),
+                      f"{_pct(g['unknown'])} ({_pct(g['unknown_expected'])})")
+    console.print(table)
+    worst = sorted(f["per_bucket"].items(),
+                   key=lambda kv: kv[1]["record_accuracy"] if kv[1]["record_accuracy"] is not None else 2)[:3]
+    console.print(f"{method}: weakest buckets by per-parcel record accuracy: " +
+                  ", ".join(f"{b} {_pct(v['record_accuracy'])}" for b, v in worst))

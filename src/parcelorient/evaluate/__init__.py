@@ -6,7 +6,7 @@ simrun.py   scenarios on the simulator, both methods on the same frames, in work
 dataset.py  labelled real images (YOLO-OBB, labelme, arrows.csv)
 report.py   report.md with the thesis-style plots
 thesis.py   the thesis's published figures
-command.py  `parcelorient evaluate`: runs the above and prints the summary
+run.py      the evaluation as one call: an EvaluationRequest in, every figure (and the JSON, the report) out
 """
 
 
