@@ -1,6 +1,7 @@
 # Two commands do all the set-up on a fresh machine:
 #   make run    install, then run the main job on the simulated conveyor (Ctrl-C to stop)
-#   make test   install with the test extras, then run every test (but the training smoke test)
+#   make test   install with the test extras, lint (make lint: ruff and mypy), then run every test
+#               (but the training smoke test)
 # Training needs PyTorch and Ultralytics (about 6 GB): `make test-train` installs them into a
 # venv of their own, .venv-train, and runs the training smoke test there.
 PYTHON ?= python3
@@ -10,12 +11,18 @@ TRAIN_VENV ?= .venv-train
 TRAIN_BIN := $(TRAIN_VENV)/bin
 ARGS ?=
 
-.PHONY: run test test-train bench evaluate snapshot dashboard-screenshot setup setup-dev setup-train system-deps clean
+.PHONY: run lint test test-train bench evaluate snapshot dashboard-screenshot setup setup-dev setup-train system-deps clean
 
 run: setup
 	$(BIN)/parcelorient run $(ARGS)
 
+# ruff and mypy read their settings from pyproject.toml (mypy checks src/)
+lint: setup-dev
+	$(BIN)/ruff check src tests
+	$(BIN)/mypy
+
 test: setup-dev
+	$(MAKE) --no-print-directory lint
 	$(BIN)/python -m pytest -q $(ARGS)
 
 # the training smoke test, in its own venv (opencv-python-headless only: Ultralytics is installed
@@ -76,4 +83,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) $(TRAIN_VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) $(TRAIN_VENV) .pytest_cache .hypothesis .ruff_cache .mypy_cache
