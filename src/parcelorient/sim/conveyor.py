@@ -15,7 +15,8 @@ from parcelorient.sim import textures
 from parcelorient.sim.render import (CODE_BELT, CODE_PARCEL0, CODE_STATIC, Canvas, DepthModel, NoiseBank, Quad,
                                      box_quads, motion_blur, stereo_depth)
 from parcelorient.sim.scenario import Scenario
-from parcelorient.sim.scene import FACE_NAMES, FLOOR_Z_MM, RAIL_HEIGHT_MM, Parcel, ParcelStream, make_cameras, view_span_x_mm
+from parcelorient.sim.scene import (FACE_NAMES, FLOOR_Z_MM, RAIL_HEIGHT_MM, Parcel, ParcelStream, make_cameras,
+                                    view_span_x_mm)
 from parcelorient.sim.truth import FrameTruth, parcel_view_truth
 from parcelorient.types import Frame, View
 
@@ -148,7 +149,8 @@ class ViewRenderer:
         # the belt is warped at half resolution and scaled up: its texture is fine grain that the
         # lens and the motion blur soften anyway, and this halves the renderer's biggest cost
         half = np.array([[0.5, 0, -x0 / 2], [0, 0.5, -y0 / 2], [0, 0, 1]], dtype=np.float64)
-        small = cv2.warpPerspective(quad.texture, half @ canvas.homography(quad), ((x1 - x0 + 1) // 2, (y1 - y0 + 1) // 2),
+        small = cv2.warpPerspective(quad.texture, half @ canvas.homography(quad),
+                                    ((x1 - x0 + 1) // 2, (y1 - y0 + 1) // 2),
                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         warped = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
         cv2.copyTo(warped, self.belt_mask[y0:y1, x0:x1], canvas.color[y0:y1, x0:x1])
@@ -187,7 +189,8 @@ def _static_world(scenario: Scenario, rng: np.random.Generator, gain: float) -> 
     def plane(origin, u_dir, v_dir, w_mm, h_mm, bgr, mm_px, **kw) -> Quad:
         t = tex(bgr, w_mm, h_mm, mm_px, **kw)
         th, tw = t.shape[:2]
-        return Quad(np.asarray(origin, float), np.asarray(u_dir, float) * (w_mm / tw), np.asarray(v_dir, float) * (h_mm / th), t)
+        return Quad(np.asarray(origin, float), np.asarray(u_dir, float) * (w_mm / tw),
+                    np.asarray(v_dir, float) * (h_mm / th), t)
 
     quads = [
         plane((-wall / 2, 3000.0, FLOOR_Z_MM), (1, 0, 0), (0, -1, 0), wall, 4200.0, (118, 122, 120), 16.0, blotch=14.0),
@@ -195,12 +198,13 @@ def _static_world(scenario: Scenario, rng: np.random.Generator, gain: float) -> 
     ]
     for sgn in (-1.0, 1.0):
         y_out = sgn * (half_w + 45.0)
-        quads.append(plane((-length / 2, y_out, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length, 320.0, (92, 98, 104), 6.0))
+        quads.append(plane((-length / 2, y_out, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length, 320.0,
+                           (92, 98, 104), 6.0))
         rail_lo, rail_hi = half_w + 10.0, half_w + 45.0
-        quads.append(plane((-length / 2, sgn * rail_hi, RAIL_HEIGHT_MM), (1, 0, 0), (0, -sgn, 0), length, rail_hi - rail_lo,
-                           (176, 178, 182), 4.0, grain=3.0))
-        quads.append(plane((-length / 2, sgn * rail_lo, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length, RAIL_HEIGHT_MM + 5.0,
-                           (150, 152, 156), 4.0, grain=3.0))
+        quads.append(plane((-length / 2, sgn * rail_hi, RAIL_HEIGHT_MM), (1, 0, 0), (0, -sgn, 0), length,
+                           rail_hi - rail_lo, (176, 178, 182), 4.0, grain=3.0))
+        quads.append(plane((-length / 2, sgn * rail_lo, RAIL_HEIGHT_MM), (1, 0, 0), (0, 0, -1), length,
+                           RAIL_HEIGHT_MM + 5.0, (150, 152, 156), 4.0, grain=3.0))
     n_objects = {"clean": 0, "medium": 2, "hard": 6}[scenario.scene.noise]
     for _ in range(n_objects):
         size = rng.uniform(250, 650, 3)

@@ -129,7 +129,8 @@ class Canvas:
         zroi = self.depth[y0:y1, x0:x1]
         nearer = cv2.compare(z, zroi, cv2.CMP_LT)  # NaN/negative depths compare false or lie behind
         cv2.bitwise_and(mask, nearer, dst=mask)
-        cv2.bitwise_and(mask, cv2.compare(z, 0.0, cv2.CMP_GT), dst=mask)
+        in_front = cv2.compare(z, 0.0, cv2.CMP_GT)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
+        cv2.bitwise_and(mask, in_front, dst=mask)
         cv2.copyTo(warped, mask, self.color[y0:y1, x0:x1])
         cv2.copyTo(z, mask, zroi)
         self.codes[y0:y1, x0:x1][mask > 0] = code
@@ -186,7 +187,7 @@ def motion_blur(img: np.ndarray, length_px: int, static_img: np.ndarray, codes: 
     if length_px < 2:
         return
     blurred = cv2.blur(img, (length_px, 1))
-    still = cv2.compare(codes, CODE_STATIC, cv2.CMP_EQ)
+    still = cv2.compare(codes, CODE_STATIC, cv2.CMP_EQ)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
     cv2.copyTo(static_img, still, blurred)
     img[...] = blurred
 
@@ -202,7 +203,8 @@ def stereo_depth(z: np.ndarray, unit_noise: np.ndarray, model: DepthModel, band_
         # the right imager cannot, so the matcher gives up there.
         kernel = np.ones((1, band_px), np.uint8)
         nearest_right = cv2.erode(z, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-        cv2.bitwise_or(invalid, cv2.compare(cv2.subtract(z, nearest_right), model.jump_mm, cv2.CMP_GT), dst=invalid)
+        jump = cv2.compare(cv2.subtract(z, nearest_right), model.jump_mm, cv2.CMP_GT)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
+        cv2.bitwise_or(invalid, jump, dst=invalid)
     out = noisy.astype(np.uint16)  # values lie in [0, max_mm + noise]: no overflow; truncation = z16 quantisation
     cv2.subtract(out, out, dst=out, mask=invalid)  # no data there
     return out

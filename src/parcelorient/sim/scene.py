@@ -43,6 +43,7 @@ def rot_z(deg: float) -> np.ndarray:
 def base_rotation(family: str, flip: bool) -> np.ndarray:
     """Parcel-to-belt rotation before yaw for an orientation family (columns: images of x_p, y_p, z_p)."""
     s = -1.0 if flip else 1.0
+    cols: tuple[list[float], list[float], list[float]]
     if family == "z-horizontal":
         cols = ([1, 0, 0], [0, s, 0], [0, 0, s])
     elif family == "vertical":
@@ -179,8 +180,8 @@ class ParcelStream:
         marked = MARKED_FACES[spec.marks] if rng.random() >= spec.unmarked_fraction else ()
         dims = SIZE_CLASSES_MM[size_class]
         jitter = rng.uniform(0.97, 1.03, 3)
-        size = tuple(float(d * j) for d, j in zip(dims, jitter))
-        return Parcel(pid, size, size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked))
+        dx, dy, dz = (float(d * j) for d, j in zip(dims, jitter, strict=True))
+        return Parcel(pid, (dx, dy, dz), size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked))
 
     def groups(self, n: int) -> list[list[Parcel]]:
         """The first `n` groups of the stream, each placed as at t = 0 (for judging passages)."""
@@ -232,4 +233,5 @@ def make_parcel(pid: int, size_class: str = "medium", family: str = "z-horizonta
 
 
 def _moved(p: Parcel, x0: float, y: float) -> Parcel:
-    return Parcel(p.id, p.size_mm, p.size_class, p.colour, p.family, p.yaw_deg, p.rotation, float(x0), float(y), p.marked_faces)
+    return Parcel(p.id, p.size_mm, p.size_class, p.colour, p.family, p.yaw_deg, p.rotation, float(x0), float(y),
+                  p.marked_faces)

@@ -43,7 +43,7 @@ def belt_texture(rng: np.random.Generator, width_px: int, length_px: int, mm_per
     img = np.empty((h, w, 3), np.float32)
     img[:] = base
     grain = rng.normal(0, 7.0, (h, w)).astype(np.float32)
-    streaks = np.repeat(rng.normal(0, 6.0, (h, 1)).astype(np.float32), w, axis=1)
+    streaks: np.ndarray = np.repeat(rng.normal(0, 6.0, (h, 1)).astype(np.float32), w, axis=1)
     streaks = cv2.GaussianBlur(streaks, (0, 0), 1.2)
     wear = smooth_noise(rng, h, w, 120.0 / mm_per_px) * 9.0
     img += (grain + streaks + wear)[..., None]

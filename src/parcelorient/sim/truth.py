@@ -157,14 +157,15 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
     box = (bx + x0, by + y0, bx + bw + x0, by + bh + y0)
     visible = tuple(face for f, face in enumerate(FACE_NAMES)
                     if parcel.face_in_belt(face)[0] @ (camera.centre_mm - parcel.face_centre(face, centre)) > 0
-                    and cv2.countNonZero(cv2.compare(roi, first + f, cv2.CMP_EQ)) > 0)
+                    and cv2.countNonZero(cv2.compare(roi, first + f, cv2.CMP_EQ)) > 0)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
     projected = 0.0
     for face in FACE_NAMES:
         n, right, up, hw, hh = parcel.face_in_belt(face)
         fc = parcel.face_centre(face, centre)
         if n @ (camera.centre_mm - fc) <= 0:
             continue
-        quad = np.array([fc - right * hw + up * hh, fc + right * hw + up * hh, fc + right * hw - up * hh, fc - right * hw - up * hh])
+        quad = np.array([fc - right * hw + up * hh, fc + right * hw + up * hh,
+                         fc + right * hw - up * hh, fc - right * hw - up * hh])
         q, _ = camera.project(quad)
         projected += 0.5 * abs(float(np.dot(q[:, 0], np.roll(q[:, 1], 1)) - np.dot(q[:, 1], np.roll(q[:, 0], 1))))
     top = parcel.top_face
@@ -174,9 +175,10 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
                                          fc + right * hw - up * hh, fc - right * hw - up * hh]))
     angle, symmetry = rotate_angle(parcel)
     position, direction = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places)
+    cx, cy, cz = (float(c) for c in centre)
     return ParcelViewTruth(
         parcel_id=parcel.id, size_mm=parcel.size_mm, size_class=parcel.size_class, colour=parcel.colour,
-        centre_mm=tuple(float(c) for c in centre), rotation=tuple(tuple(float(x) for x in r) for r in parcel.rotation),
+        centre_mm=(cx, cy, cz), rotation=tuple(tuple(float(x) for x in r) for r in parcel.rotation),
         yaw_deg=parcel.yaw_deg, rotate_angle_deg=round(angle, 4), angle_symmetry_deg=symmetry,
         box_xyxy=box, visible_fraction=round(min(1.0, count / max(projected, 1.0)), 4),
         top_face_uv=tuple((round(float(a), 2), round(float(b), 2)) for a, b in top_uv),
@@ -185,12 +187,12 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
     )
 
 
-A, O = ArrowDirection, OrientationType
+A, T = ArrowDirection, OrientationType
 TRUE_TYPES: dict[tuple[ArrowPosition, ArrowDirection], OrientationType] = {
-    (ArrowPosition.TOP, A.LEFT): O.VERTICAL_LEFT, (ArrowPosition.TOP, A.RIGHT): O.VERTICAL_RIGHT,
-    (ArrowPosition.TOP, A.UP): O.VERTICAL_UP, (ArrowPosition.TOP, A.DOWN): O.VERTICAL_DOWN,
-    (ArrowPosition.SIDE, A.LEFT): O.HORIZONTAL_LEFT, (ArrowPosition.SIDE, A.RIGHT): O.HORIZONTAL_RIGHT,
-    (ArrowPosition.SIDE, A.UP): O.Z_HORIZONTAL_UP, (ArrowPosition.SIDE, A.DOWN): O.Z_HORIZONTAL_DOWN,
+    (ArrowPosition.TOP, A.LEFT): T.VERTICAL_LEFT, (ArrowPosition.TOP, A.RIGHT): T.VERTICAL_RIGHT,
+    (ArrowPosition.TOP, A.UP): T.VERTICAL_UP, (ArrowPosition.TOP, A.DOWN): T.VERTICAL_DOWN,
+    (ArrowPosition.SIDE, A.LEFT): T.HORIZONTAL_LEFT, (ArrowPosition.SIDE, A.RIGHT): T.HORIZONTAL_RIGHT,
+    (ArrowPosition.SIDE, A.UP): T.Z_HORIZONTAL_UP, (ArrowPosition.SIDE, A.DOWN): T.Z_HORIZONTAL_DOWN,
 }
 
 
