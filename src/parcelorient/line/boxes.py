@@ -37,6 +37,12 @@ def sticks_out(a_low: np.ndarray, a_high: np.ndarray, b_low: np.ndarray, b_high:
             + np.where(b_open_high, 0.0, np.maximum(0.0, a_high - b_high - tol)))
 
 
+def placement_of(obs: ParcelObservation) -> BeltPlacement:
+    """The belt placement of an observation a track holds (only placed observations are tracked)."""
+    assert obs.belt is not None, "an unplaced observation is never tracked"
+    return obs.belt
+
+
 def box_of(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(low, high, open low, open high) of a placement as arrays."""
     return (np.asarray(p.low_mm, dtype=np.float64), np.asarray(p.high_mm, dtype=np.float64),
@@ -46,9 +52,10 @@ def box_of(p: BeltPlacement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
 def coverage(low: np.ndarray, high: np.ndarray, obs: ParcelObservation) -> float | None:
     """How much of the parcel's extent along the belt and of its height (its box low..high at the
     observation's time) the observation spans."""
-    if obs.belt.size_mm is not None:
+    belt = placement_of(obs)
+    if belt.size_mm is not None:
         return 1.0
-    lo, hi = obs.belt.low_mm, obs.belt.high_mm
+    lo, hi = belt.low_mm, belt.high_mm
     length = high[0] - low[0]
     height = high[2]
     if length <= 0 or height <= 0:

@@ -34,7 +34,8 @@ def _arrow(obs: ParcelObservation | None) -> Arrow:
     return (obs.arrow.position, obs.arrow.direction) if obs is not None else NO_ARROW
 
 
-def decide_frame(top: FrameObservations | None, side: FrameObservations | None, angle_types: AngleTypes) -> list[Decision]:
+def decide_frame(top: FrameObservations | None, side: FrameObservations | None,
+                 angle_types: AngleTypes) -> list[Decision]:
     """One Decision per box number seen by either camera in a pair of frames (thesis merging)."""
     tops = {p.box_number: p for p in top.parcels} if top else {}
     sides = {p.box_number: p for p in side.parcels} if side else {}

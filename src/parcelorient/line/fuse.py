@@ -67,13 +67,15 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes) -> ParcelRecord:
     size = _size(usable_top)
     symmetry = 90.0 if size is not None and size[0] / max(size[1], 1e-6) < SQUARE_RATIO else 180.0
     angle, spread, angle_reason = fuse_angle(usable_top, symmetry)
-    arrows = {View.TOP: camera_arrow(usable_top, View.TOP), View.SIDE: camera_arrow([s for s in side if s.usable], View.SIDE)}
+    arrows = {View.TOP: camera_arrow(usable_top, View.TOP),
+              View.SIDE: camera_arrow([s for s in side if s.usable], View.SIDE)}
     kind, position, direction, chosen, arrow_reason = decide_orientation(arrows)
     side_y = track.cameras_mm.get(View.SIDE, (0.0, -1.0, 0.0))[1]
     up = UpDirection.UNKNOWN if chosen is None else UpDirection.of(arrows[chosen].up, side_y)
     up_reason = ""
     if up is UpDirection.UNKNOWN and not arrow_reason:
-        up_reason = "up: no mark seen" if kind is OrientationType.NONE else "up: the mark's direction on the belt was not measured"
+        up_reason = ("up: no mark seen" if kind is OrientationType.NONE
+                     else "up: the mark's direction on the belt was not measured")
     reasons = [r for r in (angle_reason, arrow_reason, up_reason) if r]
     if size is None:
         reasons.append("size: the top camera never saw the whole top face with depth")
@@ -90,7 +92,8 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes) -> ParcelRecord:
 
 def fuse_angle(sightings: list[Sighting], symmetry_deg: float) -> tuple[float | None, float | None, str]:
     """(angle in [0, 180), spread, reason when unknown) from the top camera's usable sightings."""
-    readings = [(s.observation.angle_deg, s.observation.confidence) for s in sightings if s.observation.angle_deg is not None]
+    readings = [(s.observation.angle_deg, s.observation.confidence) for s in sightings
+                if s.observation.angle_deg is not None]
     if not readings:
         return None, None, "angle: the top camera never saw the whole top face"
     k = 360.0 / symmetry_deg
@@ -134,25 +137,30 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
     direction, count = votes.most_common(1)[0]
     if count < AGREEMENT * len(found):
         told = ", ".join(f"{c} {d.value}" for d, c in votes.most_common())
-        return CameraArrow(None, BeltDirection.NONE, None, f"the {view.value} camera's arrow readings disagree ({told})")
+        return CameraArrow(None, BeltDirection.NONE, None,
+                           f"the {view.value} camera's arrow readings disagree ({told})")
     ups = Counter(up for d, up in found if d is direction and up is not BeltDirection.NONE)
     up = ups.most_common(1)[0][0] if ups else BeltDirection.NONE
     return CameraArrow(direction, up, round(count / n, 3))
 
 
-def decide_orientation(arrows: dict[View, CameraArrow]) -> tuple[OrientationType, ArrowPosition, ArrowDirection, View | None, str]:
+def decide_orientation(
+    arrows: dict[View, CameraArrow],
+) -> tuple[OrientationType, ArrowPosition, ArrowDirection, View | None, str]:
     """The thesis's rule on both cameras' fused arrows: (type, position, direction, deciding camera, reason)."""
     top, side = arrows[View.TOP], arrows[View.SIDE]
     if top.direction is None:
         return OrientationType.UNKNOWN, ArrowPosition.NONE, ArrowDirection.NONE, None, "arrow: " + top.reason
     if top.direction is not ArrowDirection.NONE:
-        kind, position, direction = orientation_type((ArrowPosition.TOP, top.direction), (ArrowPosition.NONE, ArrowDirection.NONE))
+        kind, position, direction = orientation_type((ArrowPosition.TOP, top.direction),
+                                                     (ArrowPosition.NONE, ArrowDirection.NONE))
         return kind, position, direction, View.TOP, ""
     if side.direction is None:
         return OrientationType.UNKNOWN, ArrowPosition.NONE, ArrowDirection.NONE, None, "arrow: " + side.reason
     if side.direction is ArrowDirection.NONE:
         return OrientationType.NONE, ArrowPosition.NONE, ArrowDirection.NONE, None, ""
-    kind, position, direction = orientation_type((ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, side.direction))
+    kind, position, direction = orientation_type((ArrowPosition.NONE, ArrowDirection.NONE),
+                                                 (ArrowPosition.SIDE, side.direction))
     return kind, position, direction, View.SIDE, ""
 
 
@@ -160,7 +168,8 @@ def _size(sightings: list[Sighting]) -> tuple[float, float, float] | None:
     sizes = [s.observation.belt.size_mm for s in sightings if s.observation.belt and s.observation.belt.size_mm]
     if not sizes:
         return None
-    return tuple(round(float(statistics.median(v)), 1) for v in zip(*sizes))  # type: ignore[return-value]
+    x, y, z = (round(float(statistics.median(v)), 1) for v in zip(*sizes, strict=True))
+    return x, y, z
 
 
 def _mean_confidence(sightings: list[Sighting]) -> float | None:

@@ -33,8 +33,9 @@ it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at
 `min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
 not a parcel), and, on a line where a camera places parcels by their whole top faces, if one
 placed it (a parcel crosses that camera's view; a track no top face ever placed is a part of a
-parcel hidden behind others, or of two seen as one, not a parcel of its own). Observations without a placement (an uncalibrated camera) are not tracked and
-keep the thesis's per-frame number.
+parcel hidden behind others, or of two seen as one, not a parcel of its own). Observations
+without a placement (an uncalibrated camera) are not tracked and keep the thesis's per-frame
+number.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from parcelorient.line.boxes import TrackState, box_of, coverage, sticks_out
+from parcelorient.line.boxes import TrackState, box_of, coverage, placement_of, sticks_out
 from parcelorient.line.sightings import FinishedTrack, Sighting
 from parcelorient.types import FrameObservations, ParcelObservation, Point3, View
 
@@ -124,7 +125,7 @@ class Tracker:
         t = frame.timestamp_s
         self._now_s = t if self._now_s is None else max(self._now_s, t)
         placed = [i for i, p in enumerate(frame.parcels) if p.belt is not None]
-        numbered = list(frame.parcels)
+        numbered: list[ParcelObservation | None] = list(frame.parcels)
         if placed:
             updated = []
             for i, track, usable, merged in self._assign(frame, placed):
@@ -137,8 +138,9 @@ class Tracker:
                 updated.append(track)
             renamed = self._join_twins(updated, t)
             for i in placed:
-                if numbered[i] is not None and numbered[i].box_number in renamed:
-                    numbered[i] = replace(numbered[i], box_number=renamed[numbered[i].box_number])
+                o = numbered[i]
+                if o is not None and o.box_number in renamed:
+                    numbered[i] = replace(o, box_number=renamed[o.box_number])
         out = replace(frame, parcels=tuple(p for p in numbered if p is not None))
         return out, self._finished()
 
@@ -162,8 +164,9 @@ class Tracker:
             if a.id in renamed or id(a) not in index:
                 continue
             k = index[id(a)]
-            inside = np.minimum(sticks_out(low[k], high[k], low, high, open_low, open_high, tol),
-                                sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol))[:, :2].sum(axis=1) == 0
+            apart = np.minimum(sticks_out(low[k], high[k], low, high, open_low, open_high, tol),
+                               sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol))  # (K, 3)
+            inside = apart[:, :2].sum(axis=1) == 0
             inside[k] = False
             candidates = [tracks[j] for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
             if not candidates:
@@ -198,7 +201,7 @@ class Tracker:
         s = self.settings
         tracks = self._tracks
         obs = [frame.parcels[i] for i in placed]
-        boxes = [box_of(o.belt) for o in obs]
+        boxes = [box_of(placement_of(o)) for o in obs]
         o_low, o_high, o_open_low, o_open_high = (np.array([b[n] for b in boxes])[:, None, None, :] for n in range(4))
         if tracks:
             shifts = self._shifts(np.array([frame.timestamp_s - tr.t_s for tr in tracks]))  # (K, S)
@@ -208,8 +211,9 @@ class Tracker:
             t_high = np.array([tr.high for tr in tracks])[:, None, :] + step
             t_open_low = np.array([tr.open_low for tr in tracks])[:, None, :]
             t_open_high = np.array([tr.open_high for tr in tracks])[:, None, :]
-            a = sticks_out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)  # (J, K, S, 3): obs out of track
-            b = sticks_out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)  # track out of observation
+            # (J, K, S, 3): observation out of track, and track out of observation
+            a = sticks_out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)
+            b = sticks_out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)
             centre = np.abs(o_low[..., 0] + o_high[..., 0] - t_low[..., 0] - t_high[..., 0]) / 2
             total = np.minimum(a, b).sum(axis=-1) + 0.1 * centre  # (J, K, S)
             best = np.argmin(total, axis=2)[..., None]
@@ -230,7 +234,7 @@ class Tracker:
             free = np.where(gated, cost, 1e9)
             free[sorted(merged)] = 1e9
             rows, cols = linear_sum_assignment(free)
-            pairs = {int(j): int(k) for j, k in zip(rows, cols) if free[j, k] < 1e9}
+            pairs = {int(j): int(k) for j, k in zip(rows, cols, strict=True) if free[j, k] < 1e9}
         out: list[tuple[int, TrackState | None, bool, bool]] = []
         matched = set(pairs.values())
         for j, i in enumerate(placed):
@@ -272,8 +276,9 @@ class Tracker:
             dx = speed * (t - track.t_s) if speed is not None else self._fitted_shift(track, obs)
             track.low, track.high = track.shifted(dx)
             track.t_s = t
-        o_low, o_high, o_open_low, o_open_high = box_of(obs.belt)
-        if usable and obs.belt.size_mm is not None:  # the whole top face: it says where the parcel is
+        belt = placement_of(obs)
+        o_low, o_high, o_open_low, o_open_high = box_of(belt)
+        if usable and belt.size_mm is not None:  # the whole top face: it says where the parcel is
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
@@ -294,9 +299,10 @@ class Tracker:
         face taken in, nor a piece of it), at least SPEED_BASELINE_S before (a longer baseline, a
         smaller error). Other views are left out: what is seen of a parcel cut by the image's
         edge, or of its sides in perspective, does not move with it."""
-        if not usable or obs.belt.size_mm is None:
+        belt = placement_of(obs)
+        if not usable or belt.size_mm is None:
             return
-        x, size = obs.belt.centre_mm[0], np.asarray(obs.belt.size_mm[:2])
+        x, size = belt.centre_mm[0], np.asarray(belt.size_mm[:2])
         seen = track.whole.setdefault(view, deque(maxlen=WHOLE_KEPT))
         for t0, x0, size0 in seen:  # the earliest sighting of the same face
             if t - t0 < SPEED_BASELINE_S:
@@ -309,7 +315,8 @@ class Tracker:
     def _fitted_shift(self, track: TrackState, obs: ParcelObservation) -> float:
         """Without a known speed: the move that best lays the track's box over the observation."""
         centre_t = (track.low[0] + track.high[0]) / 2
-        centre_o = (obs.belt.low_mm[0] + obs.belt.high_mm[0]) / 2
+        belt = placement_of(obs)
+        centre_o = (belt.low_mm[0] + belt.high_mm[0]) / 2
         return float(np.clip(centre_o - centre_t, 0.0, None))
 
     # -- ending -----------------------------------------------------------------------------------
