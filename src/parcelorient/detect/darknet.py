@@ -228,9 +228,9 @@ def convert(cfg_path: Path, weights_path: Path):
             h, w = (h + total - size) // stride + 1, (w + total - size) // stride + 1
         elif s.kind == "upsample":
             k = s.integer("stride", 2)
-            nodes.append(helper.make_node("Resize", [x, "", const(f"{name}.scales", np.array([1, 1, k, k], np.float32))],
-                                          [name], mode="nearest", coordinate_transformation_mode="asymmetric",
-                                          nearest_mode="floor"))
+            scales = const(f"{name}.scales", np.array([1, 1, k, k], np.float32))
+            nodes.append(helper.make_node("Resize", [x, "", scales], [name], mode="nearest",
+                                          coordinate_transformation_mode="asymmetric", nearest_mode="floor"))
             y, h, w = name, h * k, w * k
         elif s.kind == "route":
             refs = [_ref(i, r, s) for r in s.integers("layers")]
@@ -254,11 +254,13 @@ def convert(cfg_path: Path, weights_path: Path):
     nodes.append(helper.make_node("Concat", heads, ["output0"], axis=1))
     n_out = 5 + len(names)
     graph = helper.make_graph(
-        nodes, cfg_path.stem, [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, p.channels, p.height, p.width])],
+        nodes, cfg_path.stem,
+        [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, p.channels, p.height, p.width])],
         [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, None, n_out])], inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="parcelorient")
     model.ir_version = 8
-    for key, value in (("names", repr(dict(enumerate(names)))), ("task", "detect"), ("imgsz", repr([p.height, p.width])),
+    for key, value in (("names", repr(dict(enumerate(names)))), ("task", "detect"),
+                       ("imgsz", repr([p.height, p.width])),
                        ("source", f"darknet {cfg_path.name} + {weights_path.name}")):
         model.metadata_props.append(onnx.StringStringEntryProto(key=key, value=value))
     onnx.checker.check_model(model)
@@ -300,7 +302,8 @@ def _decode(nodes, const, name: str, x: str, s: Section, c: int, h: int, w: int,
     nodes += [
         helper.make_node("Reshape", [x, const(f"{name}.s1", np.array([1, na, 5 + nc, h, w], np.int64))], [f"{name}.r"]),
         helper.make_node("Transpose", [f"{name}.r"], [f"{name}.t"], perm=[0, 1, 3, 4, 2]),
-        helper.make_node("Reshape", [f"{name}.t", const(f"{name}.s2", np.array([1, -1, 5 + nc], np.int64))], [f"{name}.p"]),
+        helper.make_node("Reshape", [f"{name}.t", const(f"{name}.s2", np.array([1, -1, 5 + nc], np.int64))],
+                         [f"{name}.p"]),
         helper.make_node("Split", [f"{name}.p", const(f"{name}.split", np.array([2, 2, 1 + nc], np.int64))],
                          [f"{name}.xy", f"{name}.wh", f"{name}.rest"], axis=2),
         helper.make_node("Sigmoid", [f"{name}.xy"], [f"{name}.sxy"]),

@@ -269,6 +269,7 @@ class YoloDetector:
         self.input_wh = _input_size(list(inputs[0].shape), meta, self.settings.imgsz)
         self.output_name = outputs[0].name
         shape = tuple(d if isinstance(d, int) else -1 for d in outputs[0].shape)
+        self.layout: Layout | None
         if self.settings.layout != "auto":
             self.layout = Layout(self.settings.layout)
         elif all(d > 0 for d in shape):
@@ -291,7 +292,8 @@ class YoloDetector:
         h, w = image.shape[:2]
         box = Letterbox.fit((w, h), self.input_wh)
         blob = cv2.cvtColor(box.apply(image, self.pad_grey), cv2.COLOR_BGR2RGB).transpose(2, 0, 1)[None]
-        blob = blob.astype(np.float16 if self.half else np.float32) / 255.0
+        dtype: type[np.floating] = np.float16 if self.half else np.float32
+        blob = blob.astype(dtype) / 255.0
         output = self.session.run([self.output_name], {self.input_name: blob})[0]
         if self.layout is None:
             self.layout = recognise_layout(output.shape, None if self.names is None else len(self.names), self._task)
@@ -369,7 +371,8 @@ class YoloDetector:
             return d
         pct = SURFACE_PCT[Face.HORIZONTAL if self.horizontal_face else Face.VERTICAL]
         centre, extent = seen_surface(frame.camera.from_depth(uv[seen], depth[seen]), pct)
-        return replace(d, centre_mm=centre, extent_mm=extent, face_height_mm=centre[2] if self.horizontal_face else None)
+        return replace(d, centre_mm=centre, extent_mm=extent,
+                       face_height_mm=centre[2] if self.horizontal_face else None)
 
 
 def _outline_box(d: Detection) -> tuple[float, float, float, float]:

@@ -24,7 +24,8 @@ SURFACE_PCT = {Face.HORIZONTAL: 2.0, Face.VERTICAL: 8.0, Face.ANY: 8.0}
 def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[Point3, tuple[Point3, Point3]]:
     """The centre (median) and the box (`pct` to 100 - `pct` percentile per axis) of a parcel's
     seen points (N x 3, belt frame)."""
-    low, mid, high = (tuple(float(c) for c in row) for row in np.percentile(points, (pct, 50.0, 100.0 - pct), axis=0))
+    low, mid, high = ((float(x), float(y), float(z))
+                      for x, y, z in np.percentile(points, (pct, 50.0, 100.0 - pct), axis=0))
     return mid, (low, high)
 
 
@@ -38,6 +39,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
         return None
     face, face_height, centre, extent, seen = comp, None, None, None, None
     if points is not None:
+        assert frame.camera is not None, "belt-frame points come with the camera that placed them"
         measured = comp & valid
         if np.count_nonzero(measured) < 4:
             return None
@@ -54,7 +56,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
     if found is None:
         return None
     hull, face_area_px = found
-    others = ()
+    others: tuple[np.ndarray, ...] = ()
     if seen is not None and seen.other is not None and seen.other.sum() >= 0.15 * face.sum():
         second = outline(seen.other, offset, grid, s.scale)
         others = () if second is None else (second[0],)
@@ -63,6 +65,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
     confidence = float(np.clip(0.35 + 0.65 * rectangularity, 0.0, 1.0))
     mask = None
     if points is not None and face_height is None:  # vertical faces: the rectangles they are
+        assert seen is not None and frame.camera is not None, "with points, the face was seen above"
         hull, others = as_rectangles(seen, points, measured, frame.camera, hull, others)
         mask = _full_mask(comp, offset, box, s.scale)  # a rectangle may reach over a nearer parcel
     return Detection(box_xyxy=box, outline_uv=hull, confidence=round(confidence, 4), mask=mask,

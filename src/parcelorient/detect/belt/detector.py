@@ -35,6 +35,8 @@ class BeltDetector:
         s = self.settings.scale
         small = np.ascontiguousarray(frame.color[s // 2::s, s // 2::s])
         roi = grid.roi & grid.inside
+        points: np.ndarray | None
+        valid: np.ndarray | None
         if frame.depth_mm is not None and frame.camera is not None:
             labels, points, valid = self._depth_labels(frame, grid, small, roi)
         else:
@@ -42,7 +44,7 @@ class BeltDetector:
             labels = self._colour_labels(small, roi)
         out = []
         for k in range(1, int(labels.max()) + 1):
-            comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+            comp8 = cv2.compare(labels, k, cv2.CMP_EQ)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
             x, y, w, h = cv2.boundingRect(comp8)
             if w == 0:
                 continue
@@ -59,6 +61,7 @@ class BeltDetector:
         """The parcels' label image from depth, the grid's belt-frame points and the grid pixels
         with a depth measurement."""
         s = self.settings
+        assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
         depth = frame.depth_mm[s.scale // 2::s.scale, s.scale // 2::s.scale].astype(np.float32)
         centre_mm = frame.camera.centre_mm.astype(np.float32)
         points = centre_mm + depth[..., None] * grid.rays

@@ -49,13 +49,15 @@ def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face) -> 
         return None if pixels is None else SeenFace(pixels, True, None, (None, None))
     n, to_cam = _normals(c, p, camera)
     vertical = np.abs(n[:, 2]) < 0.45
+    second: np.ndarray | None
     (best, second), is_h = _best_vertical(vertical, n, to_cam), False
     if face is Face.ANY:
         top_sel = horizontal[c]
         f_top, f_best = _facings(n, to_cam, np.stack([top_sel, best]))
         if top_sel.sum() * f_top > best.sum() * f_best:
             best, second, is_h = top_sel, None, True
-    facing = tuple(None if is_h or sel is None or not sel.any() else n[sel].sum(axis=0) for sel in (best, second))
+    best_normal, second_normal = (None if is_h or sel is None or not sel.any() else n[sel].sum(axis=0)
+                                  for sel in (best, second))
 
     def image_of(sel: np.ndarray | None) -> np.ndarray | None:
         if sel is None or not sel.any():
@@ -65,7 +67,7 @@ def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face) -> 
         return _largest_piece(mask)
 
     pixels = image_of(best)
-    return None if pixels is None else SeenFace(pixels, is_h, image_of(second), facing)
+    return None if pixels is None else SeenFace(pixels, is_h, image_of(second), (best_normal, second_normal))
 
 
 def _normals(c: np.ndarray, p: np.ndarray, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
@@ -146,8 +148,11 @@ def as_rectangles(seen: SeenFace, points: np.ndarray, measured: np.ndarray, came
     measurement `measured`; `hull` and `other_hulls` are their convex outlines."""
     parcel = _sample(points, measured)
     rect = vertical_outline(_sample(points, seen.pixels), seen.normals[0], parcel, camera, hull)
-    others = tuple(vertical_outline(_sample(points, seen.other), seen.normals[1], parcel, camera, o)
-                   for o in other_hulls)
+    others: tuple[np.ndarray, ...] = ()
+    if other_hulls:
+        assert seen.other is not None, "the other face's hull is outlined from its pixels"
+        others = tuple(vertical_outline(_sample(points, seen.other), seen.normals[1], parcel, camera, o)
+                       for o in other_hulls)
     return rect, others
 
 
@@ -171,7 +176,8 @@ def vertical_outline(face: np.ndarray, normal: np.ndarray | None, parcel: np.nda
     spread, evecs = np.linalg.eigh(np.cov(on.T))
     vx, vy = evecs[:, 1]  # the direction of the largest spread: the face's horizontal edge
     across = 0.0 if normal is None else math.hypot(float(normal[0]), float(normal[1]))
-    if spread[1] < LINE_SPREAD ** 2 * spread[0] and across > 1e-6:  # the points make no clear line
+    if spread[1] < LINE_SPREAD ** 2 * spread[0] and normal is not None and across > 1e-6:
+        # the points make no clear line: the line through them across their normal
         vx, vy = -float(normal[1]) / across, float(normal[0]) / across
     along = (parcel[:, 0] - x0) * vx + (parcel[:, 1] - y0) * vy
     s0, s1 = _ends(along)

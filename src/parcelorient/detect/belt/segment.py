@@ -96,8 +96,8 @@ def extend_down(labels: np.ndarray, depth: np.ndarray, points: np.ndarray, roi: 
                 s: BeltDetectorSettings, focal_px: float) -> np.ndarray:
     """Grow each parcel into the band just above the belt (below min_height_mm) that touches it,
     so boxes and side faces reach down to the belt; flat things on their own stay out."""
-    z, y = points[..., 2], points[..., 1]
-    low = (depth > 0) & (z >= LOW_BAND_MM) & (z < s.min_height_mm) & (np.abs(y) <= s.belt_width_mm / 2) & roi
+    z, y_mm = points[..., 2], points[..., 1]
+    low = (depth > 0) & (z >= LOW_BAND_MM) & (z < s.min_height_mm) & (np.abs(y_mm) <= s.belt_width_mm / 2) & roi
     if not low.any() or labels.max() == 0:
         return labels
     cell_mm = float(np.median(depth[depth > 0])) * s.scale / focal_px

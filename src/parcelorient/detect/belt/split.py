@@ -92,7 +92,8 @@ def split_faces(mask: np.ndarray, min_side_px: float, seam: np.ndarray | None = 
     rotated rectangle's shorter side) and holds at least that squared. `nearer`: optional mask of
     what lies nearer the camera than the region: a notch it fills is a part of one face hidden
     behind something, not a corner between two faces, and is not cut at."""
-    todo, done = [mask.astype(bool)], []
+    todo: list[np.ndarray] = [mask.astype(bool)]
+    done: list[np.ndarray] = []
     while todo:
         region = todo.pop()
         if len(todo) + len(done) + 1 >= MAX_PIECES:
@@ -183,7 +184,7 @@ def _hidden(pts: np.ndarray, first: int, last: int, far: int, nearer: np.ndarray
     notch = np.zeros(nearer.shape, np.uint8)
     cv2.fillPoly(notch, [pts[idx].astype(np.int32)], 1)
     inside = notch > 0
-    return bool(np.count_nonzero(inside & nearer) > HIDDEN * max(1, np.count_nonzero(inside)))
+    return bool(np.count_nonzero(inside & nearer) > HIDDEN * max(1, int(np.count_nonzero(inside))))
 
 
 def _turned(direction: np.ndarray, turns_deg: tuple[float, ...]) -> list[np.ndarray]:
@@ -237,7 +238,7 @@ def _cut(region: np.ndarray, corner: np.ndarray, direction: np.ndarray,
         return None
     line = np.zeros((h, w), np.uint8)
     cv2.line(line, (round(corner[0]), round(corner[1])), end, 1, 1, lineType=cv2.LINE_8)
-    cut = region.astype(np.uint8) & (1 - line)
+    cut: np.ndarray = region.astype(np.uint8) & (1 - line)
     cut = cv2.morphologyEx(cut, cv2.MORPH_OPEN, KERNEL)  # no one-pixel slivers along the cut
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=4)
     if n < 3:
@@ -246,4 +247,5 @@ def _cut(region: np.ndarray, corner: np.ndarray, direction: np.ndarray,
     pieces = [labels == k for k in big]
     if len(pieces) < 2 or min(_thickness(q) for q in pieces) < min_side_px:
         return None
-    return pieces, np.nonzero(line)
+    rows, cols = np.nonzero(line)
+    return pieces, (rows, cols)

@@ -32,7 +32,7 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
     out, n = labels, int(labels.max())
     frame_maps = None
     for k in range(1, n + 1):
-        comp8 = cv2.compare(labels, k, cv2.CMP_EQ)
+        comp8 = cv2.compare(labels, k, cv2.CMP_EQ)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
         x, y, w, h = cv2.boundingRect(comp8)
         win = (slice(y, y + h), slice(x, x + w))
         comp = (comp8[win] > 0) & valid[win]
