@@ -25,7 +25,8 @@ class AngleMeasure(Protocol):
 
 
 class ArrowFinder(Protocol):
-    def find(self, frame: Frame, detection: Detection) -> tuple[ArrowDirection, float, float | None, tuple[float, float] | None]:
+    def find(self, frame: Frame,
+             detection: Detection) -> tuple[ArrowDirection, float, float | None, tuple[float, float] | None]:
         """(direction, confidence in [0, 1], direction_deg, tip_uv) of the mark on the parcel.
 
         direction_deg follows parcelorient.types.ArrowReading; (ArrowDirection.NONE, c, None, None)
@@ -52,7 +53,8 @@ def belt_angle_deg(p0_uv, p1_uv, camera: CameraModel | None, plane_z_mm: float, 
 
 
 def image_direction_deg(du: float, dv: float) -> float:
-    """The image vector (du right, dv down) as an angle counter-clockwise from +u with image-up positive, in [0, 360)."""
+    """The image vector (du right, dv down) as an angle counter-clockwise from +u with image-up
+    positive, in [0, 360)."""
     return math.degrees(math.atan2(-dv, du)) % 360.0
 
 

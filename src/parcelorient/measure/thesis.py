@@ -115,7 +115,7 @@ class ThesisAngle:
 
     def __init__(self, hsv_lower: tuple[int, int, int] = (5, 60, 60), hsv_upper: tuple[int, int, int] = (30, 255, 255),
                  min_area_px: float = 100.0, belt_axis_deg: float = 0.0) -> None:
-        if any(lo > hi for lo, hi in zip(hsv_lower, hsv_upper)):
+        if any(lo > hi for lo, hi in zip(hsv_lower, hsv_upper, strict=True)):
             raise ValueError(f"hsv_lower {hsv_lower} must not exceed hsv_upper {hsv_upper} in any channel")
         if min_area_px < 0:
             raise ValueError(f"min_area_px {min_area_px} must be >= 0")

@@ -50,7 +50,7 @@ def _quarter_turns(template: np.ndarray, scale: float, gray: np.ndarray, region:
     for quarter in range(4):
         a = fit.a @ rotation(quarter * math.pi / 2)
         # template pixel x -> template frame (x - c) / scale -> window a p + b - origin
-        warp = np.hstack([a / scale, (fit.b - origin - a @ (c, c) / scale)[:, None]]).astype(np.float32)
+        warp: np.ndarray = np.hstack([a / scale, (fit.b - origin - a @ (c, c) / scale)[:, None]]).astype(np.float32)
         try:
             rho, warp = cv2.findTransformECC(template, gray, warp, cv2.MOTION_AFFINE, criteria, region, 1)
         except cv2.error:  # the alignment diverged or left the image
@@ -98,7 +98,7 @@ class Aligner:
         It is n x n pixels, n odd, the mark's centre at pixel (n - 1) / 2 each way."""
         n = int(round(1.5 * scale)) | 1  # the mark (0.44 of its side from the centre) with paper around it
         c = (n - 1) / 2
-        template = np.ones((n, n), np.float32)
+        template: np.ndarray = np.ones((n, n), np.float32)
         cv2.fillPoly(template, [np.round((p * scale + c) * 16).astype(np.int32) for p in self.mark.parts], 0.0,
                      lineType=cv2.LINE_AA, shift=4)
         template = cv2.GaussianBlur(template, (0, 0), _ALIGN_BLUR_PX * scale / size)

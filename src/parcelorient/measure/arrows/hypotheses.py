@@ -102,7 +102,9 @@ def _build_template(parts: Sequence[np.ndarray], n_rot: int = _N_ROT) -> Templat
     canvas = np.zeros((big, big), np.uint8)
     fill = [np.round((p * 0.7 * big + big / 2) * 16).astype(np.int32) for p in parts]
     cv2.fillPoly(canvas, fill, 1, shift=4)
-    w, _, c, _ = _whitening(cv2.moments(canvas, binaryImage=True))
+    whitened = _whitening(cv2.moments(canvas, binaryImage=True))
+    assert whitened is not None, "the mark's template is no thin line"
+    w, _, c, _ = whitened
     w_t, c_t = w * (0.7 * big), (c - big / 2) / (0.7 * big)  # back to template units
     sup, k = 8, _RASTER / (2 * _EXTENT)
     rasters = np.empty((n_rot, _RASTER * _RASTER), np.float32)
@@ -125,7 +127,7 @@ def canonical(mask: np.ndarray, origin: Vec) -> Canon | None:
     k = _RASTER / (2 * _EXTENT)
     m = k * w
     shrink = min(1.0, 2.0 * k / spread)  # keep the raster no finer than half a pixel of the mask
-    src = mask.astype(np.float32)
+    src: np.ndarray = mask.astype(np.float32)
     if shrink < 1.0:
         size = (max(1, round(mask.shape[1] * shrink)), max(1, round(mask.shape[0] * shrink)))
         src = cv2.resize(src, size, interpolation=cv2.INTER_AREA)
@@ -242,8 +244,7 @@ def _pairs(found: list[Blob], arrows: dict[int, tuple[np.ndarray, float]]) -> li
     for i, (d, similarity) in arrows.items():
         ratio = np.maximum(area, area[i]) / np.minimum(area, area[i])
         dist = np.linalg.norm(centre - centre[i], axis=1)
-        for j in np.flatnonzero((ratio <= 3.0) & (dist <= 0.9 * np.maximum(extent, extent[i]))):
-            j = int(j)
+        for j in np.flatnonzero((ratio <= 3.0) & (dist <= 0.9 * np.maximum(extent, extent[i]))).tolist():
             if j == i:
                 continue
             if j in arrows:

@@ -38,7 +38,7 @@ def face_of(frame: Frame, detection: Detection, erosion_frac: float) -> Face | N
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
     color = frame.color[y0:y1, x0:x1]
-    region = np.full(color.shape[:2], 255, np.uint8)
+    region: np.ndarray = np.full(color.shape[:2], 255, np.uint8)
     if detection.mask is not None:
         if detection.mask.shape != (by1 - by0, bx1 - bx0):
             raise ValueError(f"detection mask {detection.mask.shape} does not match its box {detection.box_xyxy}")
@@ -115,6 +115,7 @@ def ink_masks(face: Face, stroke_px: float, k_sigma: float, min_contrast: float,
     masks = []
     for c in (cv2.subtract(paper, smooth), cv2.subtract(smooth, paper)):
         strong = cv2.compare(c, cv2.multiply(cv2.dilate(c, window), ratio), cv2.CMP_GT)
-        ink = cv2.bitwise_and(strong, cv2.compare(c, floor, cv2.CMP_GT))
+        above = cv2.compare(c, floor, cv2.CMP_GT)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
+        ink = cv2.bitwise_and(strong, above)
         masks.append(cv2.bitwise_and(ink, face.region))
     return masks[0], masks[1]

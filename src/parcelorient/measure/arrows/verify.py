@@ -200,9 +200,9 @@ class Verifier:
         n_arrows = np.count_nonzero(model.arrows)
         cover = np.count_nonzero(win & model.arrows) / n_arrows
         stray = np.count_nonzero(win & (model.square | _attached(win, shape)) & ~model.near) / n_arrows
-        gap = np.count_nonzero(win & model.gap) / max(1, np.count_nonzero(model.gap))
-        bar = np.count_nonzero(win & model.bar) / max(1, np.count_nonzero(model.bar))
-        wings = np.count_nonzero(win & model.wings) / max(1, np.count_nonzero(model.wings))
+        gap = np.count_nonzero(win & model.gap) / max(1, int(np.count_nonzero(model.gap)))
+        bar = np.count_nonzero(win & model.bar) / max(1, int(np.count_nonzero(model.bar)))
+        wings = np.count_nonzero(win & model.wings) / max(1, int(np.count_nonzero(model.wings)))
         paper_gap = _paper_gap(face.gray[y0:y1, x0:x1], win, model)
         d = direction(model.fit)
         tip = model.fit.a @ self.mark.tip + model.fit.b
