@@ -55,13 +55,14 @@ def _camera_samples(method: str, bucket: str, suite: str, view: View, obs: Frame
                     truth: FrameTruth) -> tuple[list[Sample], dict[int, int]]:
     """One camera's detection and arrow samples; {truth parcel id: index of its observation}."""
     judged = [t for t in truth.parcels if t.box_xyxy is not None]
+    boxes = [t.box_xyxy for t in truth.parcels if t.box_xyxy is not None]  # the judged truths' boxes
     parcels = obs.parcels
-    m = match([t.box_xyxy for t in judged], [p.box_xyxy for p in parcels])
+    m = match(boxes, [p.box_xyxy for p in parcels])
     expected = [t.visible_fraction >= MIN_VISIBLE for t in judged]
     tp = [(ti, di) for ti, di in m.pairs if expected[ti]]
     # a detection mostly on a parcel that is hardly in view is ignored, like the parcel itself
-    fp = [di for di in m.extra if not any(not expected[ti] and covered(parcels[di].box_xyxy, t.box_xyxy) >= 0.5
-                                          for ti, t in enumerate(judged))]
+    fp = [di for di in m.extra if not any(not expected[ti] and covered(parcels[di].box_xyxy, box) >= 0.5
+                                          for ti, box in enumerate(boxes))]
     out: list[Sample] = [DetectionSample(method, bucket, view, tp=len(tp), fp=len(fp),
                                          fn=sum(1 for ti in m.missed if expected[ti]),
                                          confidences=tuple(parcels[di].confidence for _, di in tp), suite=suite)]
@@ -71,8 +72,9 @@ def _camera_samples(method: str, bucket: str, suite: str, view: View, obs: Frame
     return out, {judged[ti].parcel_id: di for ti, di in m.pairs}
 
 
-def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObservations], decisions: tuple[Decision, ...],
-                truths: dict[View, FrameTruth], top_intrinsics: Intrinsics) -> list[Sample]:
+def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObservations],
+                decisions: tuple[Decision, ...], truths: dict[View, FrameTruth],
+                top_intrinsics: Intrinsics) -> list[Sample]:
     """The samples of one merged pair of frames (see the module docstring for who is judged on what)."""
     out: list[Sample] = []
     matched: dict[View, dict[int, int]] = {}
@@ -90,8 +92,8 @@ def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObser
         if not _top_face_in_view(t, top_intrinsics.width, top_intrinsics.height):
             continue
         _, position, direction = true_type(_arrow(t), _arrow(side_truth.get(t.parcel_id)))
-        di = matched[View.TOP].get(t.parcel_id)
-        decision = by_number.get(top[di].box_number) if di is not None else None
+        top_di = matched[View.TOP].get(t.parcel_id)
+        decision = by_number.get(top[top_di].box_number) if top_di is not None else None
         predicted = ((decision.arrow_position, decision.arrow_direction) if decision is not None
                      else (ArrowPosition.NONE, ArrowDirection.NONE))
         out.append(ParcelSample(method, bucket, detected=decision is not None, actual_angle_deg=t.rotate_angle_deg,

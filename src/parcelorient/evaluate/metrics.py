@@ -9,9 +9,9 @@ face is 2 degrees off too.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Hashable, Sequence
 
 from parcelorient.detect.base import Box, iou  # noqa: F401  (iou is one of the metrics)
 
@@ -65,10 +65,10 @@ def angle_error_deg(detected_deg: float, actual_deg: float, symmetry_deg: float 
 
 @dataclass(slots=True)
 class Confusion:
-    """A confusion matrix over a closed set of labels: counts[truth][predicted]."""
+    """A confusion matrix over a closed set of labels (an enum's members): counts[truth][predicted]."""
 
-    labels: tuple[Hashable, ...]
-    counts: dict[Hashable, dict[Hashable, int]] = field(default_factory=dict)
+    labels: tuple[Enum, ...]
+    counts: dict[Enum, dict[Enum, int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for t in self.labels:
@@ -76,7 +76,7 @@ class Confusion:
             for p in self.labels:
                 self.counts[t].setdefault(p, 0)
 
-    def add(self, truth: Hashable, predicted: Hashable, n: int = 1) -> None:
+    def add(self, truth: Enum, predicted: Enum, n: int = 1) -> None:
         if truth not in self.counts or predicted not in self.counts:
             raise ValueError(f"label {truth!r} or {predicted!r} is not one of {self.labels}")
         self.counts[truth][predicted] += n
@@ -89,12 +89,12 @@ class Confusion:
         n = self.total
         return None if n == 0 else sum(self.counts[x][x] for x in self.labels) / n
 
-    def precision(self, label: Hashable) -> float | None:
+    def precision(self, label: Enum) -> float | None:
         """Of the samples predicted `label`, the share that truly are; None when none was predicted."""
         predicted = sum(self.counts[t][label] for t in self.labels)
         return None if predicted == 0 else self.counts[label][label] / predicted
 
-    def recall(self, label: Hashable) -> float | None:
+    def recall(self, label: Enum) -> float | None:
         """Of the samples that truly are `label`, the share predicted so; None when there are none."""
         actual = sum(self.counts[label].values())
         return None if actual == 0 else self.counts[label][label] / actual

@@ -122,7 +122,7 @@ class ParcelLedger:
     def _frame(self, obs: FrameObservations, truth: FrameTruth) -> None:
         k, view = self._k, obs.view
         judged = [t for t in truth.parcels if t.box_xyxy is not None]
-        m = match([t.box_xyxy for t in judged], [p.box_xyxy for p in obs.parcels])
+        m = match([t.box_xyxy for t in truth.parcels if t.box_xyxy is not None], [p.box_xyxy for p in obs.parcels])
         for ti, di in m.pairs:
             pid = judged[ti].parcel_id
             self._owner[(view, obs.frame_index, obs.parcels[di].box_number)] = pid
@@ -139,7 +139,8 @@ class ParcelLedger:
         made_of: dict[int, list[int]] = defaultdict(list)  # truth parcel -> its records
         spurious = side_joined = side_right = 0
         for rid, (_, track) in self._records.items():
-            parts = Counter(self._owner[key] for s in track.sightings if (key := (s.view, s.frame_index, rid)) in self._owner)
+            parts = Counter(self._owner[key] for s in track.sightings
+                            if (key := (s.view, s.frame_index, rid)) in self._owner)
             if not parts:
                 spurious += 1
                 continue
@@ -162,9 +163,11 @@ class ParcelLedger:
         up_physical = UpDirection.of(BeltDirection.from_vector(up_axis), self._side_y)
         marked_type = expected not in (OrientationType.NONE, OrientationType.UNKNOWN)
         return ParcelOutcome(
-            self.bucket, self.suite, records=len(mine), id_switches=sum(a != b for a, b in zip(ids, ids[1:])),
+            self.bucket, self.suite, records=len(mine),
+            id_switches=sum(a != b for a, b in zip(ids, ids[1:], strict=False)),  # each id and the next
             expected=expected, got=None if record is None else record.orientation_type,
-            angle_error_deg=_angle_error(record, truth), up_expected=up_physical if marked_type else UpDirection.UNKNOWN,
+            angle_error_deg=_angle_error(record, truth),
+            up_expected=up_physical if marked_type else UpDirection.UNKNOWN,
             up_physical=up_physical, up_near=up_directions(up_axis, self._side_y),
             up_got=None if record is None else record.up, size_error_mm=_size_error(record, truth),
             marked=bool(truth.marked_faces))
@@ -181,6 +184,7 @@ def up_directions(axis, side_camera_y_mm: float) -> frozenset[UpDirection]:
 
 def _inside(t: ParcelViewTruth, width: int, height: int) -> bool:
     """Not cut by the image's edge."""
+    assert t.box_xyxy is not None, "only views with a box are judged"
     x0, y0, x1, y1 = t.box_xyxy
     return x0 > 1 and y0 > 1 and x1 < width - 2 and y1 < height - 2
 
@@ -201,7 +205,8 @@ def _expected(views: dict[tuple[View, int], list[ParcelViewTruth]], pid: int) ->
     camera could really read of the parcel, voted over its views by the fusion's rule (how many
     views it takes to tell a mark, or no mark); Unknown where the camera the type rests on could
     not tell."""
-    arrows = {v: arrow_vote([(t.arrow_direction, BeltDirection.NONE) for t in views.get((v, pid), [])], v) for v in View}
+    arrows = {v: arrow_vote([(t.arrow_direction, BeltDirection.NONE) for t in views.get((v, pid), [])], v)
+              for v in View}
     top, side = arrows[View.TOP], arrows[View.SIDE]
     if top.direction is None or (top.direction is ArrowDirection.NONE and side.direction is None):
         return OrientationType.UNKNOWN
@@ -225,7 +230,7 @@ def lying_size_mm(truth: ParcelViewTruth) -> tuple[float, float, float]:
 def _size_error(record: ParcelRecord | None, truth: ParcelViewTruth) -> float | None:
     if record is None or record.size_mm is None:
         return None
-    return float(max(abs(a - b) for a, b in zip(record.size_mm, lying_size_mm(truth))))
+    return float(max(abs(a - b) for a, b in zip(record.size_mm, lying_size_mm(truth), strict=True)))
 
 
 def _ratio(a: float, b: float) -> float | None:

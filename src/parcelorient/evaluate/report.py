@@ -94,7 +94,8 @@ def _summary_table(per_method: dict) -> list[str]:
     methods = list(per_method)
     head = "| | " + " | ".join(f"{_label(m)}, {s}" for m in methods for s in _suites_of(per_method)) + \
            " | thesis published, lab | published, field | published, final |"
-    lines = ["## Accuracy (thesis Table 7.1)", "", "Stage accuracies in percent: detection = TP / (TP + FP + FN) on the "
+    lines = ["## Accuracy (thesis Table 7.1)", "",
+             "Stage accuracies in percent: detection = TP / (TP + FP + FN) on the "
              "top camera, angle = share within 5 degrees, arrow = share with position and direction right; "
              "overall = their mean, as in the thesis; good = the strict end-to-end share.", "",
              head, "|" + "---|" * (1 + len(methods) * len(_suites_of(per_method)) + 3)]
@@ -124,7 +125,7 @@ def _accuracy_plot(plt, per_method: dict, path: Path) -> None:
     suites = _suites_of(per_method)
     keys = ("detection", "angle", "arrow", "overall")
     fig, axes = plt.subplots(1, len(suites), figsize=(5.5 * len(suites), 3.8), squeeze=False)
-    for ax, suite in zip(axes[0], suites):
+    for ax, suite in zip(axes[0], suites, strict=True):
         series = {m: [f["per_suite"][suite]["stages"].get(k, f["per_suite"][suite].get(k)) or 0.0 for k in keys]
                   for m, f in per_method.items() if suite in f["per_suite"]}
         if suite in TABLE_7_1:
@@ -161,14 +162,15 @@ def _suite_section(plt, suite: str, per_method: dict, out: Path) -> list[str]:
                 miss = "no parcel wholly in the top camera's view: only detection and per-camera arrows judged"
             lines.append(f"| {b} | {m} | {_pct(d['precision'])} / {_pct(d['recall'])} | {_pct(a['within_5deg'])} / "
                          f"{_deg(a['mae_deg'])} | {_pct(r['position_accuracy'])} / "
-                         f"{_pct(r['direction_accuracy'])} | {_pct(f['good'])} / {_pct(f['medium'])} / {_pct(f['bad'])} "
-                         f"| {miss} |")
+                         f"{_pct(r['direction_accuracy'])} | {_pct(f['good'])} / {_pct(f['medium'])} / "
+                         f"{_pct(f['bad'])} | {miss} |")
     lines.append("")
     lines += _arrow_classes_table(suite, per_method)
     stem = suite.replace("/", "_")
     plots = [(_grades_plot, "grades", "Good / Medium / Bad per parameter (thesis Figs 6.2, 6.10)"),
              (_angle_plot, "angle", "Angle: spread of detected and actual angles, and MAPE (Figs 6.4, 6.11)"),
-             (_arrow_counts_plot, "arrows", "Arrows: actual against detected positions and directions (Figs 6.5, 6.12)"),
+             (_arrow_counts_plot, "arrows",
+              "Arrows: actual against detected positions and directions (Figs 6.5, 6.12)"),
              (_confusion_plot, "confusion", "Arrow confusion matrices (Figs 6.6, 6.13)"),
              (_detection_mape_plot, "detection_mape", "Detection confidence MAPE per parameter (Figs 6.7, 6.14)")]
     for draw, name, caption in plots:
@@ -191,9 +193,10 @@ def _arrow_classes_table(suite: str, per_method: dict) -> list[str]:
             for f in per_method.values():
                 c = f["arrow"][f"{which}_confusion"]
                 cells.append(f"{_pct(c['precision'][label])} / {_pct(c['recall'][label])}")
-            if published[which]:
+            pub = published[which]
+            if pub:
                 key = label.lower()
-                cells.append(f"{_pct(published[which]['precision'].get(key))} / {_pct(published[which]['recall'].get(key))}")
+                cells.append(f"{_pct(pub['precision'].get(key))} / {_pct(pub['recall'].get(key))}")
             lines.append(f"| {which} {label} | " + " | ".join(cells) + " |")
     return lines + [""]
 
@@ -212,10 +215,11 @@ def _grades_plot(plt, per_method: dict, buckets: list[str], path: Path) -> None:
             values = [100 * (f["per_bucket"].get(b, {}).get(g) or 0.0) for b in buckets]
             ax.bar(xs, values, width * 0.95, bottom=bottom, color=GRADE_COLOURS[g], edgecolor="white",
                    label=g if i == 0 else None, hatch=None if m == "default" else "//")
-            bottom = [a + v for a, v in zip(bottom, values)]
+            bottom = [a + v for a, v in zip(bottom, values, strict=True)]
     ax.set_xticks([k + 0.4 - width / 2 for k in range(len(buckets))], buckets, rotation=35, ha="right", fontsize=8)
     ax.set_ylabel("% of parcels")
-    ax.set_title("good / medium / bad: " + ", ".join(f"{m}{' (hatched)' if m != 'default' else ''}" for m in per_method))
+    ax.set_title("good / medium / bad: "
+                 + ", ".join(f"{m}{' (hatched)' if m != 'default' else ''}" for m in per_method))
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -226,8 +230,8 @@ def _angle_plot(plt, per_method: dict, buckets: list[str], path: Path) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4))
     width = 0.8 / (len(per_method) + 1)
     first = next(iter(per_method.values()))
-    left.bar([k for k in range(len(buckets))], [first["per_bucket"].get(b, {}).get("angle", {}).get("actual_std_deg") or 0
-                                                for b in buckets], width, label="actual", color="#757575")
+    actual_std = [first["per_bucket"].get(b, {}).get("angle", {}).get("actual_std_deg") or 0 for b in buckets]
+    left.bar([k for k in range(len(buckets))], actual_std, width, label="actual", color="#757575")
     for i, (m, f) in enumerate(per_method.items(), start=1):
         xs = [k + i * width for k in range(len(buckets))]
         left.bar(xs, [f["per_bucket"].get(b, {}).get("angle", {}).get("std_deg") or 0 for b in buckets], width,
@@ -255,7 +259,7 @@ def _totals(f: dict, which: str) -> tuple[list[str], list[int], list[int]]:
 
 def _arrow_counts_plot(plt, per_method: dict, buckets: list[str], path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, which in zip(axes, ("position", "direction")):
+    for ax, which in zip(axes, ("position", "direction"), strict=True):
         labels, actual, _ = _totals(next(iter(per_method.values())), which)
         width = 0.8 / (len(per_method) + 1)
         ax.bar(range(len(labels)), actual, width, label="actual", color="#757575")
@@ -273,8 +277,8 @@ def _arrow_counts_plot(plt, per_method: dict, buckets: list[str], path: Path) ->
 
 def _confusion_plot(plt, per_method: dict, buckets: list[str], path: Path) -> None:
     fig, axes = plt.subplots(len(per_method), 2, figsize=(10, 4.2 * len(per_method)), squeeze=False)
-    for row, (m, f) in zip(axes, per_method.items()):
-        for ax, which in zip(row, ("position", "direction")):
+    for row, (m, f) in zip(axes, per_method.items(), strict=True):
+        for ax, which in zip(row, ("position", "direction"), strict=True):
             c = f["arrow"][f"{which}_confusion"]
             labels, counts = c["labels"], c["counts"]
             ax.imshow(counts, cmap="Blues")
@@ -332,8 +336,9 @@ def _parcel_section(plt, method: str, f: dict, groups: int | None, out: Path) ->
     rows = [("**all**", f)] + [(f"**{suite}**", g) for suite, g in sorted(f["per_suite"].items())]
     rows += [(f"{suite}: {b}", v) for suite, g in sorted(f["per_suite"].items()) for b, v in g["per_bucket"].items()]
     for name, g in rows:
-        lines.append(f"| {name} | " + " | ".join("-" if g.get(k) is None else (fmt(g[k]) if fmt is not str else str(g[k]))
-                                                for _, k, fmt in PARCEL_COLUMNS) + " |")
+        cells = ("-" if g.get(k) is None else (fmt(g[k]) if fmt is not str else str(g[k]))
+                 for _, k, fmt in PARCEL_COLUMNS)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     buckets = [(f"{suite}: {b}", v) for suite, g in sorted(f["per_suite"].items()) for b, v in g["per_bucket"].items()
                if v["parcels"]]
     fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(buckets)), 3.8))

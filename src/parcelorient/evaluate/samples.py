@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import statistics
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any
 
 from parcelorient.evaluate.metrics import WITHIN_DEG, Confusion, Grade, angle_error_deg, grade
 from parcelorient.types import ArrowDirection, ArrowPosition, View
@@ -126,20 +127,22 @@ def angle_figures(parcels: list[ParcelSample]) -> dict:
     """Over the detected parcels whose top face was in full view of the top camera."""
     detected = [p for p in parcels if p.detected]
     measured = [p for p in detected if p.angle_deg is not None]
-    errors = [p.angle_error_deg for p in measured]
+    errors = [e for p in measured if (e := p.angle_error_deg) is not None]  # one per measured parcel
     actual = [p.actual_angle_deg for p in measured]
     # detected angles unwrapped next to the actual ones, so that 179 and 1 average to 0, not 90
-    unwrapped = [a + e for a, e in zip(actual, errors)]
+    unwrapped = [a + e for a, e in zip(actual, errors, strict=True)]
     within = sum(1 for e in errors if abs(e) <= WITHIN_DEG)
     return {"n": len(detected), "measured": _ratio(len(measured), len(detected)),
             "within_5deg": _ratio(within, len(detected)),
             "mae_deg": _mean([abs(e) for e in errors]),
-            "mape": _mean([abs(e) / max(a, WITHIN_DEG) for e, a in zip(errors, actual)]),
+            "mape": _mean([abs(e) / max(a, WITHIN_DEG) for e, a in zip(errors, actual, strict=True)]),
             "mean_deg": _mean(unwrapped), "actual_mean_deg": _mean(actual),
             "std_deg": _std(unwrapped), "actual_std_deg": _std(actual), "error_std_deg": _std(errors)}
 
 
-def arrow_figures(pairs: list[tuple[tuple[ArrowPosition, ArrowDirection], tuple[ArrowPosition, ArrowDirection]]]) -> dict:
+def arrow_figures(
+    pairs: list[tuple[tuple[ArrowPosition, ArrowDirection], tuple[ArrowPosition, ArrowDirection]]],
+) -> dict:
     position, direction = Confusion(POSITIONS), Confusion(DIRECTIONS)
     both = 0
     for truth, predicted in pairs:
@@ -159,7 +162,7 @@ def figures(samples: Iterable[Sample]) -> dict:
     parcels = [s for s in samples if isinstance(s, ParcelSample)]
     joins = [s.joined for s in samples if isinstance(s, AssociationSample)]
     grades = [p.grade for p in parcels]
-    out = {
+    out: dict[str, Any] = {
         "detection": detection_figures([s for s in det if s.view is View.TOP]),
         "detection_per_camera": {v.value: detection_figures([s for s in det if s.view is v]) for v in View},
         "angle": angle_figures(parcels),

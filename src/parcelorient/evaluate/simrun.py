@@ -119,7 +119,8 @@ def run_passage(job: Passage, config: Config) -> PassageRun:
             run.push(rendered, truths)
     for run in runs:
         run.take(run.line.finish(), truths)
-    return PassageRun(tuple(s for r in runs for s in r.samples), {m: r.ledger.result() for m, r in zip(job.methods, runs)})
+    return PassageRun(tuple(s for r in runs for s in r.samples),
+                      {m: r.ledger.result() for m, r in zip(job.methods, runs, strict=True)})
 
 
 def run_scenarios(scenarios: list[Scenario], groups: int, methods: tuple[Method, ...], config: Config,

@@ -14,7 +14,8 @@ TABLE_7_1 = {
 
 ARROW_POSITION = {
     "lab": {"precision": {"side": 0.56, "top": 0.96, "none": 0.0}, "recall": {"side": 0.98, "top": 0.59, "none": 0.0}},
-    "field": {"precision": {"side": 0.63, "top": 0.98, "none": 0.0}, "recall": {"side": 0.99, "top": 0.87, "none": 0.0}},
+    "field": {"precision": {"side": 0.63, "top": 0.98, "none": 0.0},
+              "recall": {"side": 0.99, "top": 0.87, "none": 0.0}},
 }
 
 ARROW_DIRECTION = {
