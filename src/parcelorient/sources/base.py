@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from typing import Protocol
+from typing import Protocol, Self
 
 from parcelorient.types import Frame, View
 
@@ -53,7 +53,13 @@ class Source(Protocol):
 class SourceBase:
     """Context-manager plumbing shared by the concrete sources."""
 
-    def __enter__(self):
+    def open(self) -> None:
+        raise NotImplementedError  # each source opens (and closes) in its own way
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
         self.open()
         return self
 

@@ -94,12 +94,13 @@ def select_serials(wanted: tuple[str | None, str | None]) -> tuple[str, str]:
         raise SourceError(f"top and side must be two different cameras, both are {named[0]}")
     spare = iter(s for s in connected if s not in named)
     chosen = [serial if serial is not None else next(spare, None) for serial in named]
-    if None in chosen:
+    top, side = chosen
+    if top is None or side is None:
         raise SourceError(
             f"the top and side views need two RealSense cameras, only {', '.join(connected)} is connected; "
             "plug in a second one or use --source sim / --top PATH --side PATH"
         )
-    return chosen[0], chosen[1]
+    return top, side
 
 
 def intrinsics_of(video_profile: Any) -> Intrinsics:
@@ -241,13 +242,12 @@ class RealSenseSource(SourceBase):
         if self._given is not None:
             self._frames = self._given
         elif self.bag_path is not None:
-            self._open_bag(rs)
+            self._open_bag(rs, self.bag_path)
         else:
             self._open_camera(rs)
         log.info("opened %s", self.description)
 
-    def _open_bag(self, rs: ModuleType) -> None:
-        path = self.bag_path
+    def _open_bag(self, rs: ModuleType, path: Path) -> None:
         if not path.is_file():
             raise SourceError(f"RealSense recording {path} does not exist; check the path")
         config = rs.config()
@@ -313,6 +313,7 @@ class RealSenseSource(SourceBase):
 
     def _next_frameset(self) -> Any:
         """The next frameset with both streams, aligned; None at the end of a recording."""
+        assert self._frames is not None, "read() checks that the source is open"
         deadline = time.monotonic() + self.frame_timeout_s
         ended_at: float | None = None
         while True:
@@ -350,7 +351,10 @@ class RealSenseSource(SourceBase):
         return abs(color.get_timestamp() - depth.get_timestamp()) < 500.0 / self.fps
 
     def _ended(self) -> bool:
-        return self._playback is not None and self._playback.current_status() == self._rs.playback_status.stopped
+        if self._playback is None:
+            return False
+        assert self._rs is not None, "a recording plays once the SDK is imported (open)"
+        return self._playback.current_status() == self._rs.playback_status.stopped
 
     def close(self) -> None:
         pipeline, self._pipeline, self._frames, self._playback = self._pipeline, None, None, None

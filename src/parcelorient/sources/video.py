@@ -195,14 +195,15 @@ class VideoSource(SourceBase):
             raise SourceError(f"{self.path} does not exist; give a video file or a folder of images")
         self._reader = _ImageFolder(self.path, self.fps) if self.path.is_dir() else _VideoFile(self.path, self.fps)
         self._length = self._reader.length
-        self._index, self._offset_s, self._last_s = 0, 0.0, None
+        self._index, self._offset_s = 0, 0.0
+        self._last_s: float | None = None  # the timestamp of the last frame read
         log.info("opened %s (%s frames)", self.description, self._length or "unknown")
 
     def read(self) -> Frame | None:
         if self._reader is None:
             raise SourceError(f"{self.description} is not open; use it as `with source: ...`")
         raw = self._reader.read()
-        if raw is None and self.loop and self._index > 0:
+        if raw is None and self.loop and self._last_s is not None:  # its end, after at least one frame
             self._reader.rewind()
             self._offset_s = self._last_s + 1.0 / self._reader.fps
             raw = self._reader.read()
