@@ -83,6 +83,7 @@ class Access:
             return 400, "unknown Host header; add the name to dashboard.allowed_hosts to reach the dashboard by it"
         if not self.origin_ok(headers.get("origin"), host):
             return 403, "cross-origin request refused"
-        if (changes or not self.loopback) and not self.token_ok(headers.get("authorization"), query_token, cookie_token):
+        if (changes or not self.loopback) and not self.token_ok(headers.get("authorization"), query_token,
+                                                                cookie_token):
             return 401, "access token missing or wrong: open the address printed at start (it carries ?token=)"
         return None

@@ -52,7 +52,7 @@ class LiveState:
         self.serials = {v.value: config.cameras[v].serial for v in View}
         self._views = {v: _View() for v in View}
         self._roi = {v: tuple(tuple(p) for p in config.cameras[v].roi) for v in View}
-        self._status = None
+        self._status: Status | None = None
         self._queue_depth = 0
         self._rows: deque[dict] = deque(maxlen=KEPT_ROWS)
         self._records: deque[dict] = deque(maxlen=KEPT_RECORDS)
@@ -92,10 +92,10 @@ class LiveState:
 
     def on_decided(self, d: Decided) -> None:
         with self._lock:
-            self._rows.extend(dict(zip(COLUMNS, decision_row(x))) for x in d.decisions)
+            self._rows.extend(dict(zip(COLUMNS, decision_row(x), strict=True)) for x in d.decisions)
             now = time.monotonic()
             for r in d.records:
-                self._records.append(dict(zip(PARCEL_COLUMNS, record_row(r))))
+                self._records.append(dict(zip(PARCEL_COLUMNS, record_row(r), strict=True)))
                 self._types[r.orientation_type.value] += 1
                 self._record_times.append(now)
 

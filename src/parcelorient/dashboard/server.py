@@ -88,7 +88,8 @@ def create_app(live: LiveState, access: Access, history: Path | None, parcels: P
             return JSONResponse({"error": f"{path} does not exist yet"}, status_code=404)
         # a snapshot of the file as it is now: it is appended to while the line runs
         return Response(path.read_bytes(), media_type="text/csv",
-                        headers={"Content-Disposition": f'attachment; filename="{path.name}"', "Cache-Control": "no-store"})
+                        headers={"Content-Disposition": f'attachment; filename="{path.name}"',
+                                 "Cache-Control": "no-store"})
 
     @app.get("/api/history.csv")
     def history_csv():

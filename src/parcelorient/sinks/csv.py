@@ -81,7 +81,8 @@ class CsvFile:
                 self._check_header()
             self._file = open(self.path, "a", newline="", encoding="utf-8")
         except OSError as e:
-            raise HistoryError(f"cannot open {self.path}: {e.strerror or e}; choose another with {self.option}") from None
+            raise HistoryError(f"cannot open {self.path}: {e.strerror or e}; "
+                               f"choose another with {self.option}") from None
         self._writer = csv.writer(self._file)
         if fresh:
             self._writer.writerow(self.columns)
