@@ -118,7 +118,8 @@ class CameraModel:
         return pc @ self.rotation + self.centre_mm
 
     def belt_plane_depth(self, z_mm: float = 0.0) -> np.ndarray:
-        """Depth image (H x W, float32 mm) the camera would read of an endless plane z = z_mm; 0 where it does not see it."""
+        """Depth image (H x W, float32 mm) the camera would read of an endless plane z = z_mm; 0 where
+        it does not see it."""
         k = self.intrinsics
         u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
         d = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)  # camera frame, z = 1

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from types import TracebackType
+
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
 from parcelorient.messages import Status
 from parcelorient.types import Decision, ParcelRecord
@@ -24,7 +26,8 @@ def record_text(r: ParcelRecord) -> str:
 def status_line(s: Status) -> str:
     parts = []
     for view, c in s.cameras.items():
-        parts.append(f"{view.value} {c.fps:4.1f} fps {c.process_ms:4.1f} ms" + (f" ({c.dropped} dropped)" if c.dropped else ""))
+        parts.append(f"{view.value} {c.fps:4.1f} fps {c.process_ms:4.1f} ms"
+                     + (f" ({c.dropped} dropped)" if c.dropped else ""))
     line = s.line
     parts.append(f"in view {line.in_view}")
     parts.append(f"rows {line.decisions}")
@@ -44,10 +47,11 @@ class LiveStatus:
     def __init__(self, total_frames: int | None, console: Console | None = None) -> None:
         self.console = console or Console(stderr=True)
         self.total = total_frames
-        self._progress = Progress(TextColumn("{task.description}"), BarColumn(bar_width=24) if total_frames else TextColumn(""),
-                                  TextColumn("{task.completed}/{task.total}" if total_frames else ""), TimeElapsedColumn(),
-                                  console=self.console, transient=False, refresh_per_second=5)
-        self._task = None
+        self._progress = Progress(TextColumn("{task.description}"),
+                                  BarColumn(bar_width=24) if total_frames else TextColumn(""),
+                                  TextColumn("{task.completed}/{task.total}" if total_frames else ""),
+                                  TimeElapsedColumn(), console=self.console, transient=False, refresh_per_second=5)
+        self._task: TaskID | None = None
 
     def __enter__(self) -> LiveStatus:
         self._progress.__enter__()
@@ -56,7 +60,9 @@ class LiveStatus:
 
     def update(self, s: Status) -> None:
         done = min(c.frames for c in s.cameras.values())
+        assert self._task is not None, "update() inside the with block"
         self._progress.update(self._task, description=status_line(s), completed=done)
 
-    def __exit__(self, *exc: object) -> None:
-        self._progress.__exit__(*exc)
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self._progress.__exit__(exc_type, exc, tb)

@@ -28,7 +28,8 @@ class CameraStage:
     """Detect, order by position along the belt (downstream first, as the thesis numbers its
     boxes), then measure each parcel."""
 
-    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowMemory, camera: CameraConfig) -> None:
+    def __init__(self, detector: Detector, angle: AngleMeasure | None, arrows: ArrowMemory,
+                 camera: CameraConfig) -> None:
         self.detector, self.angle = detector, angle
         self.arrows = arrows
         self.camera = camera
@@ -51,7 +52,8 @@ class CameraStage:
         start = time.perf_counter()
         detections = sorted(self.detector.detect(frame), key=_downstream_key, reverse=True)
         answers = self.arrows.find_all(frame, detections)
-        parcels = tuple(self._observe(frame, i + 1, d, a) for i, (d, a) in enumerate(zip(detections, answers, strict=True)))
+        parcels = tuple(self._observe(frame, i + 1, d, a)
+                        for i, (d, a) in enumerate(zip(detections, answers, strict=True)))
         ms = (time.perf_counter() - start) * 1000.0
         camera_mm, span = self._where(frame)
         return FrameObservations(frame.view, frame.index, frame.timestamp_s, parcels, round(ms, 3), camera_mm,
@@ -76,7 +78,8 @@ class CameraStage:
             up = (arrow_in_belt(frame, detection, tip_uv, direction_deg)
                   if tip_uv is not None and direction_deg is not None else BeltDirection.NONE)
             arrow = ArrowReading(self.camera.arrow_position, direction, float(confidence), direction_deg, tip_uv, up)
-        outline = tuple((round(float(u), 1), round(float(v), 1)) for u, v in np.asarray(detection.outline_uv).reshape(-1, 2))
+        outline = tuple((round(float(u), 1), round(float(v), 1))
+                        for u, v in np.asarray(detection.outline_uv).reshape(-1, 2))
         return ParcelObservation(
             box_number=number, box_xyxy=detection.box_xyxy, confidence=detection.confidence,
             angle_deg=None if angle is None else round(float(angle), 2) % 180.0, arrow=arrow, outline_uv=outline,

@@ -80,7 +80,7 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
     reason = "end of source"
     try:
         stage = CameraStage.from_config(config, config.cameras[view])
-        roi = tuple(tuple(p) for p in config.cameras[view].roi)
+        roi = tuple((u, v) for u, v in config.cameras[view].roi)
         pictures = None if picture_q is None else PicturePublisher(picture_q, config.dashboard.frames_per_s,
                                                                       config.dashboard.width)
         with open_source(config, view, serial) as source:

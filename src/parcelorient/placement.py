@@ -40,6 +40,7 @@ def place(frame: Frame, d: Detection) -> BeltPlacement | None:
     open_low, open_high = open_sides(camera, d)
     size, face = footprint(camera, d)
     if face is not None:  # the whole top face: the parcel's own centre and extent across the belt plane
+        assert d.face_height_mm is not None, "footprint() finds a whole top face only at its height"
         (fx0, fy0), (fx1, fy1) = face.min(axis=0), face.max(axis=0)
         centre = ((fx0 + fx1) / 2.0, (fy0 + fy1) / 2.0, centre[2])
         low = (fx0, fy0, min(low[2], d.face_height_mm))

@@ -19,7 +19,8 @@ from pathlib import Path
 from parcelorient.datasets import DatasetError
 
 # Ultralytics without its dependencies: it asks for opencv-python, which would overwrite opencv-python-headless
-INSTALL = "pip install 'parcelorient[train]' && pip install --no-deps 'ultralytics>=8.3,<8.5' (make setup-train does both)"
+INSTALL = ("pip install 'parcelorient[train]' && pip install --no-deps 'ultralytics>=8.3,<8.5' "
+           "(make setup-train does both)")
 ARCHITECTURES = ("yolo11n-obb", "yolo11s-obb", "yolo11n", "yolo11s", "yolov8n-obb", "yolov8n")
 
 
@@ -106,7 +107,8 @@ def train(data: Path, out: Path, model: str = "yolo11n-obb", epochs: int = 30, i
     if not best.is_file():
         raise TrainingError(f"training ended without weights in {run / 'weights'}")
     results = getattr(yolo.trainer, "metrics", None)
-    metrics = {k: float(v) for k, v in results.items() if isinstance(v, (int, float))} if isinstance(results, dict) else {}
+    metrics = ({k: float(v) for k, v in results.items() if isinstance(v, (int, float))}
+               if isinstance(results, dict) else {})
     trained = ultralytics.YOLO(str(best))
     onnx_path = Path(trained.export(format="onnx", imgsz=imgsz, opset=17, simplify=True, dynamic=False, device="cpu"))
     return TrainResult(best, onnx_path, epochs, seconds, metrics)

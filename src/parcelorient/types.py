@@ -228,7 +228,8 @@ class ArrowReading:
 
     def __post_init__(self) -> None:
         if (self.position is ArrowPosition.NONE) != (self.direction is ArrowDirection.NONE):
-            raise ValueError(f"arrow position {self.position} and direction {self.direction} must both be NONE or neither")
+            raise ValueError(f"arrow position {self.position} and direction {self.direction} must both be NONE "
+                             "or neither")
 
     @property
     def found(self) -> bool:
@@ -260,7 +261,7 @@ class BeltPlacement:
     open_high: tuple[bool, bool, bool] = (False, False, False)
 
     def __post_init__(self) -> None:
-        if any(lo > hi for lo, hi in zip(self.low_mm, self.high_mm)):
+        if any(lo > hi for lo, hi in zip(self.low_mm, self.high_mm, strict=True)):
             raise ValueError(f"placement low {self.low_mm} must not exceed high {self.high_mm}")
 
 

@@ -57,6 +57,7 @@ def face_towards(t: ParcelViewTruth, camera: CameraModel) -> np.ndarray:
                 best = np.array([face_centre - da - db, face_centre + da - db, face_centre + da + db,
                                  face_centre - da + db])
                 best_score = score
+    assert best is not None, "one of the four side faces turns most to the camera"
     return best
 
 
