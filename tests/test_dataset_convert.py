@@ -12,7 +12,8 @@ from parcelorient.datasets import DatasetError
 from parcelorient.datasets.convert import from_labelme, from_open_images
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata-dev" / "cartons-side"
-HEADER = "ImageID,Source,LabelName,Confidence,XMin,XMax,YMin,YMax,IsOccluded,IsTruncated,IsGroupOf,IsDepiction,IsInside\n"
+HEADER = ("ImageID,Source,LabelName,Confidence,XMin,XMax,YMin,YMax,IsOccluded,IsTruncated,IsGroupOf,IsDepiction,"
+          "IsInside\n")
 
 
 def image(path: Path, w: int = 200, h: int = 100) -> Path:
@@ -85,4 +86,5 @@ def test_converting_into_a_used_folder_is_refused(tmp_path, capsys):
 @pytest.mark.skipif(not REALDATA.is_dir(), reason="needs ../shared/realdata-dev beside the clone")
 def test_the_real_cartons_convert_every_face(tmp_path):
     summary = from_labelme(REALDATA, tmp_path / "out")
-    assert sum(summary.images.values()) == 25 and sum(summary.labels.values()) == 133  # the faces `evaluate --dataset` reads
+    # the faces `evaluate --dataset` reads
+    assert sum(summary.images.values()) == 25 and sum(summary.labels.values()) == 133

@@ -16,7 +16,8 @@ from parcelorient.types import View
 def labels(sim, view, fmt):
     frame, truth = sim.render(view, 0)
     h, w = frame.color.shape[:2]
-    rows = [np.array(line.split()[1:], float) for line in label_lines(truth.parcels, sim.cameras[view], view, fmt, w, h)]
+    rows = [np.array(line.split()[1:], float)
+            for line in label_lines(truth.parcels, sim.cameras[view], view, fmt, w, h)]
     return rows, truth, (w, h)
 
 
@@ -80,7 +81,8 @@ def test_export_writes_splits_and_data_yaml(tmp_path):
 
 def test_the_cli_refuses_bad_input_in_one_line(tmp_path, capsys):
     assert main(["dataset", "export", "--scenario", "no/such.toml", "--out", str(tmp_path / "x")]) == 2
-    assert main(["dataset", "export", "--frames", "0", "--scenario", "lab/parcels_1", "--out", str(tmp_path / "y")]) == 2
+    assert main(["dataset", "export", "--frames", "0", "--scenario", "lab/parcels_1",
+                 "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
     assert "not found" in err and "--frames" in err and "Traceback" not in err
     assert load_scenario("lab/parcels_1")  # the built-in names it takes

@@ -37,8 +37,9 @@ def test_arrow_on_rendered_faces_in_all_four_directions(pose, view, direction, c
     assert p.arrow.direction is direction
 
 
+# no marks, or marks turned away from the side camera
 @pytest.mark.parametrize("pose", [{"family": "z-horizontal", "marks": "none"}, {"family": "vertical", "marks": "none"},
-                                  {"family": "z-horizontal", "yaw_deg": 90.0}])  # marks turned away from the side camera
+                                  {"family": "z-horizontal", "yaw_deg": 90.0}])
 @pytest.mark.parametrize("view", list(View))
 def test_no_arrow_is_said_when_there_is_none(pose, view):
     sim = sim_with(pose)

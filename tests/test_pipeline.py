@@ -35,7 +35,8 @@ def passed_parcels(scenario, frames):
         sides = side.by_id()
         for p in top.parcels:
             if p.visible_fraction > 0.95:
-                seen[p.parcel_id].append((p.rotate_angle_deg, p.angle_symmetry_deg, true_orientation(p, sides.get(p.parcel_id))))
+                seen[p.parcel_id].append((p.rotate_angle_deg, p.angle_symmetry_deg,
+                                          true_orientation(p, sides.get(p.parcel_id))))
     return {pid: (v[0][0], v[0][1], Counter(o for _, _, o in v).most_common(1)[0][0], len(v))
             for pid, v in seen.items() if len(v) >= 10}
 
@@ -54,7 +55,8 @@ def test_end_to_end_run_agrees_with_the_simulator(tmp_path, capsys):
     assert len(truth) >= 3 and len(rows) >= 100
     for pid, (angle, sym, kind, frames) in truth.items():
         mine = [r for r in rows if r[1] and err(float(r[1]), angle, sym) < 2.0]
-        assert len(mine) >= 0.8 * frames, f"parcel {pid}: {len(mine)} rows near its angle {angle:.1f} of {frames} frames"
+        assert len(mine) >= 0.8 * frames, \
+            f"parcel {pid}: {len(mine)} rows near its angle {angle:.1f} of {frames} frames"
         kinds = Counter(r[4] for r in mine)
         assert kinds.most_common(1)[0][0] == kind.value, f"parcel {pid}: {kinds} but truth {kind.value}"
     with_angle = [r for r in rows if r[1]]
@@ -118,8 +120,8 @@ def test_a_history_that_is_not_ours_is_kept_and_refused(tmp_path, capsys):
 def test_rows_append_across_runs(tmp_path):
     history = tmp_path / "h.csv"
     for _ in range(2):
-        assert main(["run", "--scenario", "lab/parcels_2", "--duration", "3", "--history", str(history), "--no-realtime",
-                     "--quiet"]) == 0
+        assert main(["run", "--scenario", "lab/parcels_2", "--duration", "3", "--history", str(history),
+                     "--no-realtime", "--quiet"]) == 0
     text = history.read_text().splitlines()
     assert text.count(",".join(COLUMNS)) == 1 and len(text) > 20
 

@@ -11,7 +11,8 @@ K = Intrinsics.from_hfov(1280, 720, 69.0)
 TOP = CameraModel.look_at(K, (0.0, 0.0, 1200.0), (0.0, 0.0, 0.0))
 
 
-@pytest.mark.parametrize("vector, expected", [((1, 0.2, 0), BeltDirection.DOWNSTREAM), ((-1, 0, 0.5), BeltDirection.UPSTREAM),
+@pytest.mark.parametrize("vector, expected", [((1, 0.2, 0), BeltDirection.DOWNSTREAM),
+                                              ((-1, 0, 0.5), BeltDirection.UPSTREAM),
                                               ((0, 2, 1), BeltDirection.LEFT), ((0.1, -1, 0), BeltDirection.RIGHT),
                                               ((0, 0, 1), BeltDirection.UP), ((0.3, 0.3, -1), BeltDirection.DOWN),
                                               ((0, 0, 0), BeltDirection.NONE)])

@@ -8,8 +8,9 @@ LOCAL = Access("token-1234", loopback=True)
 OPEN = Access("token-1234", loopback=False, allowed_hosts=("line3.example",))
 
 
-@pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("127.3.2.1", True), ("::1", True), ("localhost", True),
-                                            ("0.0.0.0", False), ("192.168.1.20", False), ("::", False), ("line3", False)])
+@pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("127.3.2.1", True), ("::1", True),
+                                            ("localhost", True), ("0.0.0.0", False), ("192.168.1.20", False),
+                                            ("::", False), ("line3", False)])
 def test_loopback_addresses(host, loopback):
     assert is_loopback(host) is loopback
 

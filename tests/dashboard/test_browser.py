@@ -125,7 +125,8 @@ def test_a_region_drawn_on_the_top_view_is_applied_by_the_camera_and_saved(page,
                            timeout=15000)
     roi = load_config(line.config).cameras[View.TOP].roi
     assert len(roi) == 4
-    assert abs(roi[0][0] - 128) < 3 and abs(roi[0][1] - 72) < 3 and abs(roi[2][0] - 1152) < 3 and abs(roi[2][1] - 648) < 3
+    assert abs(roi[0][0] - 128) < 3 and abs(roi[0][1] - 72) < 3
+    assert abs(roi[2][0] - 1152) < 3 and abs(roi[2][1] - 648) < 3
     assert "[queue]" in line.config.read_text()  # the rest of the file is kept
     assert "saved to" in page.text_content("#help-top")
     before = shown_frame(page, "top")

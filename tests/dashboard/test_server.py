@@ -80,7 +80,8 @@ def test_a_region_of_interest_is_checked_saved_and_passed_on(live, tmp_path):
     assert load_config(tmp_path / "line.toml").cameras[View.TOP].roi == ((100, 80), (1200, 80), (1200, 700), (100, 700))
     change = live.roi_changes.popleft()
     assert change.view is View.TOP and len(change.roi_uv) == 4
-    for bad in ([[1, 1], [2, 2]], [[0, 0], [1300, 0], [1300, 700]], [[0, 0], [50, 0], [0, 50]], "x", [[0, "a"], [1, 1], [2, 2]]):
+    for bad in ([[1, 1], [2, 2]], [[0, 0], [1300, 0], [1300, 700]], [[0, 0], [50, 0], [0, 50]], "x",
+                [[0, "a"], [1, 1], [2, 2]]):
         with pytest.raises(ValueError):
             live.set_roi(View.TOP, bad)
     assert not live.roi_changes  # nothing bad was passed on
@@ -97,7 +98,8 @@ def test_pictures_are_offered_at_the_rate_asked_for_and_scaled_to_the_width():
     sent = [publisher.offer(frame, (), now=k / 30.0) for k in range(30)]  # one second of a 30 fps camera
     assert sum(sent) == 5
     p = q.get_nowait()
-    assert p.size == (1280, 720) and cv2.imdecode(np.frombuffer(p.jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (180, 320, 3)
+    assert p.size == (1280, 720)
+    assert cv2.imdecode(np.frombuffer(p.jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (180, 320, 3)
 
 
 def client(live, tmp_path, loopback: bool = True):
@@ -150,7 +152,8 @@ def test_off_loopback_every_request_needs_the_token(live, tmp_path):
         with c.websocket_connect("ws://127.0.0.1:8000/ws") as ws:
             ws.receive_json()
     with pytest.raises(WebSocketDisconnect):  # a page elsewhere, even with the token
-        with c.websocket_connect("ws://127.0.0.1:8000/ws?token=token-1234", headers={"Origin": "http://evil.example"}) as ws:
+        with c.websocket_connect("ws://127.0.0.1:8000/ws?token=token-1234",
+                                 headers={"Origin": "http://evil.example"}) as ws:
             ws.receive_json()
     with c.websocket_connect("ws://127.0.0.1:8000/ws?token=token-1234") as ws:
         assert "header" in ws.receive_json()

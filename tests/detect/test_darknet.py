@@ -131,16 +131,19 @@ def reference(cfg_text: str, weights: np.ndarray, image: np.ndarray) -> np.ndarr
         if s.kind == "convolutional":
             f, k, stride = int(o["filters"]), int(o["size"]), int(o.get("stride", 1))
             pad = k // 2 if int(o.get("pad", 0)) else 0
-            bias = weights[pos:pos + f]; pos += f
+            bias = weights[pos:pos + f]
+            pos += f
             bn = int(o.get("batch_normalize", 0))
             if bn:
                 scale, mean, var = weights[pos:pos + f], weights[pos + f:pos + 2 * f], weights[pos + 2 * f:pos + 3 * f]
                 pos += 3 * f
             n = f * x.shape[0] * k * k
-            w = weights[pos:pos + n].reshape(f, x.shape[0], k, k); pos += n
+            w = weights[pos:pos + n].reshape(f, x.shape[0], k, k)
+            pos += n
             y = conv(x, w, np.zeros(f) if bn else bias, stride, pad)
             if bn:
-                y = (y - mean[:, None, None]) / (np.sqrt(var[:, None, None]) + 1e-6) * scale[:, None, None] + bias[:, None, None]
+                y = ((y - mean[:, None, None]) / (np.sqrt(var[:, None, None]) + 1e-6) * scale[:, None, None]
+                     + bias[:, None, None])
             x = np.where(y > 0, y, 0.1 * y) if o["activation"] == "leaky" else y
         elif s.kind == "maxpool":
             x = maxpool(x, int(o["size"]), int(o["stride"]))
@@ -191,7 +194,8 @@ def test_the_converted_network_computes_what_darknet_defines(tiny):
 def test_the_weights_are_checked_against_the_cfg(tiny, tmp_path):
     cfg, weights = tiny
     p = plan(parse_cfg(TINY))
-    assert p.n_floats == (8 * 4 + 8 * 3 * 9) + (16 * 4 + 16 * 8 * 9) + (16 * 4 + 16 * 16) + (18 + 18 * 16) + (18 + 18 * 24)
+    assert p.n_floats == ((8 * 4 + 8 * 3 * 9) + (16 * 4 + 16 * 8 * 9) + (16 * 4 + 16 * 16) + (18 + 18 * 16)
+                          + (18 + 18 * 24))
     short = tmp_path / "short.weights"
     short.write_bytes(weights.read_bytes()[:-40])  # ten values missing
     with pytest.raises(ModelError, match="short"):
@@ -205,7 +209,8 @@ def test_the_weights_are_checked_against_the_cfg(tiny, tmp_path):
 def test_unsupported_and_broken_cfgs_are_refused(tmp_path):
     for text, words in [("[convolutional]\nfilters=2", r"starts with \[net\]"),
                         ("[net]\nwidth=32\nheight=32\n[dropout]\nprobability=.5", "not supported"),
-                        ("[net]\nwidth=32\nheight=32\n[convolutional]\nfilters=4\nsize=1\nactivation=leaky", r"no \[yolo\]"),
+                        ("[net]\nwidth=32\nheight=32\n[convolutional]\nfilters=4\nsize=1\nactivation=leaky",
+                         r"no \[yolo\]"),
                         ("[net]\nwidth=32\nheight=32\n[route]\nlayers=-3", "earlier layer")]:
         with pytest.raises(ModelError, match=words):
             plan(parse_cfg(text))

@@ -147,7 +147,8 @@ def test_bad_model_files_are_refused_with_what_to_do(tmp_path):
     with pytest.raises(ModelError, match="is it an ONNX file"):
         YoloDetector(junk)
     with pytest.raises(ModelError, match="onnxruntime-openvino"):
-        YoloDetector(fixed_model(tmp_path / "m.onnx", np.zeros((1, 5, 1), np.float32)), YoloSettings(provider="openvino"))
+        YoloDetector(fixed_model(tmp_path / "m.onnx", np.zeros((1, 5, 1), np.float32)),
+                     YoloSettings(provider="openvino"))
     with pytest.raises(ValueError, match="provider"):
         YoloSettings(provider="tpu")
 

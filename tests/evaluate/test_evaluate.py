@@ -35,7 +35,7 @@ def test_a_tiny_suite_runs_end_to_end_with_json_and_report(tmp_path, tiny_scenar
                  "--json", str(out), "--report", str(report)]) == 0
     result = json.loads(out.read_text())
     assert set(result["per_method"]) == {"default", "thesis"}
-    for method, f in result["per_method"].items():
+    for f in result["per_method"].values():
         assert set(f["per_bucket"]) == {"parcels=1"} and set(f["per_suite"]) == {"mine"}
         for key in ("precision", "recall"):
             assert 0.0 <= f["detection"][key] <= 1.0

@@ -145,5 +145,6 @@ def test_summary_splits_by_method_and_bucket():
                ParcelSample("b", "x=1", False, 10.0, 180.0, None, (P.TOP, D.UP), (P.NONE, D.NONE))]
     s = summarise(samples)["per_method"]
     assert set(s) == {"a", "b"}
-    assert s["a"]["good"] == 0.5 and s["a"]["per_bucket"]["x=1"]["good"] == 1.0 and s["a"]["per_bucket"]["x=2"]["medium"] == 1.0
+    assert s["a"]["good"] == 0.5
+    assert s["a"]["per_bucket"]["x=1"]["good"] == 1.0 and s["a"]["per_bucket"]["x=2"]["medium"] == 1.0
     assert s["b"]["bad"] == 1.0 and s["b"]["detection"]["precision"] is None  # no detection samples at all

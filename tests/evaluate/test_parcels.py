@@ -21,7 +21,8 @@ def outcome(records=1, expected=O.Z_HORIZONTAL_UP, got=O.Z_HORIZONTAL_UP, angle=
     (outcome(angle=6.0), False),  # the angle more than 5 degrees off
     (outcome(records=0), False),  # missed
     (outcome(got=O.Z_HORIZONTAL_DOWN, up=U.DOWN), False),  # upside down read as upright: wrong both ways
-    (outcome(expected=O.NONE, got=O.Z_HORIZONTAL_UP, up=U.UP, physical=U.UP), True),  # a real pose the truth rule missed
+    # a real pose the truth rule missed
+    (outcome(expected=O.NONE, got=O.Z_HORIZONTAL_UP, up=U.UP, physical=U.UP), True),
     (outcome(expected=O.NONE, got=O.Z_HORIZONTAL_UP, up=U.UP, physical=U.UP, marked=False), False),  # no mark: a guess
     (outcome(expected=O.NONE, got=O.VERTICAL_LEFT, up=U.UP, physical=U.UP), False),  # the type contradicts the up
     (outcome(expected=O.UNKNOWN, got=O.UNKNOWN, up=U.UNKNOWN), True),

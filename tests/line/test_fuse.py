@@ -16,7 +16,7 @@ from parcelorient.sim.scene import make_parcel
 from parcelorient.sim.truth import true_orientation
 from parcelorient.line.sightings import FinishedTrack, Sighting
 from parcelorient.line.track import Tracker
-from parcelorient.types import (NO_ARROW, AngleType, ArrowDirection, ArrowPosition, ArrowReading, BeltDirection,
+from parcelorient.types import (NO_ARROW, ArrowDirection, ArrowPosition, ArrowReading, BeltDirection,
                                 BeltPlacement, OrientationType, ParcelObservation, UpDirection, View)
 
 PLACE = BeltPlacement((0.0, 0.0, 250.0), (-200.0, -150.0, 245.0), (200.0, 150.0, 255.0), (400.0, 300.0, 250.0))
@@ -29,7 +29,8 @@ def sighting(view: View, i: int, *, angle=30.0, arrow=NO_ARROW, usable=True, cov
 
 
 def arrow(view: View, direction: ArrowDirection, up: BeltDirection) -> ArrowReading:
-    return ArrowReading(ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE, direction, 0.8, 90.0, (5.0, 5.0), up)
+    return ArrowReading(ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE, direction, 0.8, 90.0, (5.0, 5.0),
+                        up)
 
 
 def track(sightings, side_y=-1300.0) -> FinishedTrack:
@@ -94,7 +95,8 @@ def test_no_mark_seen_on_a_parcel_mostly_hidden_from_the_side_says_nothing():
     ([sighting(View.TOP, i, usable=False) for i in range(8)], "the top camera saw the parcel whole 0 times"),
     ([sighting(View.TOP, i, arrow=arrow(View.TOP, d, BeltDirection.UPSTREAM))
       for i, d in enumerate([ArrowDirection.LEFT, ArrowDirection.RIGHT] * 3)], "arrow readings disagree"),
-    ([sighting(View.TOP, i) for i in range(8)] + [sighting(View.SIDE, 0)], "the side camera saw the parcel whole 1 time"),
+    ([sighting(View.TOP, i) for i in range(8)] + [sighting(View.SIDE, 0)],
+     "the side camera saw the parcel whole 1 time"),
 ])
 def test_not_enough_evidence_gives_unknown_with_the_reason(sightings, reason):
     r = fuse(track(sightings), AngleTypes())

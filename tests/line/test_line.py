@@ -27,8 +27,8 @@ def _rows(path) -> list[list[str]]:
 
 def test_a_run_writes_what_the_line_makes_of_the_same_frames(tmp_path, capsys):
     history, parcels = tmp_path / "h.csv", tmp_path / "p.csv"
-    assert main(["run", "--scenario", SCENARIO, "--duration", str(SECONDS), "--no-realtime", "--quiet", "--no-dashboard",
-                 "--history", str(history), "--parcels", str(parcels)]) == 0
+    assert main(["run", "--scenario", SCENARIO, "--duration", str(SECONDS), "--no-realtime", "--quiet",
+                 "--no-dashboard", "--history", str(history), "--parcels", str(parcels)]) == 0
     err = capsys.readouterr().err
     # the same frames, measured by the same camera stages, pushed into a Line in this process
     config = Config()

@@ -12,7 +12,7 @@ TOP_SPAN = (-800.0, 800.0)
 
 
 def obs(low, high, *, angle=30.0, truncated=False, size=True, open_low=(False,) * 3, open_high=(False,) * 3):
-    centre = tuple((a + b) / 2 for a, b in zip(low, high))
+    centre = tuple((a + b) / 2 for a, b in zip(low, high, strict=True))
     size_mm = (high[0] - low[0], high[1] - low[1], high[2]) if size and not truncated else None
     return ParcelObservation(box_number=1, box_xyxy=(0, 0, 10, 10), confidence=0.9, angle_deg=angle,
                              arrow=NO_ARROW,
@@ -171,7 +171,8 @@ def test_top_and_side_are_joined_by_belt_position_when_they_see_the_parcel_at_di
     frames = []
     for i in range(90):
         xs = [-700 + speed * i / FPS, -1300 + speed * i / FPS]
-        frames.append(frame(View.TOP, i, [obs(*top_box(x)) for x in xs if TOP_SPAN[0] < x - 200 and x + 200 < TOP_SPAN[1]]))
+        frames.append(frame(View.TOP, i, [obs(*top_box(x)) for x in xs
+                                          if TOP_SPAN[0] < x - 200 and x + 200 < TOP_SPAN[1]]))
         t = i / FPS + 0.5 / FPS
         xs = [-700 + speed * t, -1300 + speed * t]
         frames.append(frame(View.SIDE, i, [obs(*side_box(x), angle=None, size=False) for x in xs

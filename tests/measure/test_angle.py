@@ -28,7 +28,8 @@ def test_long_edge_angle_of_a_rectangle(angle, length, aspect):
 @pytest.mark.parametrize("du,dv,expected", [(1, 0, 0.0), (0, -1, 90.0), (-1, -1, 135.0), (1, 1, 135.0), (1, -1, 45.0)])
 def test_uncalibrated_image_angles_are_counter_clockwise_with_image_up(du, dv, expected):
     assert belt_angle_deg((10, 10), (10 + du, 10 + dv), None, 0.0) == pytest.approx(expected)
-    assert belt_angle_deg((10, 10), (10 + du, 10 + dv), None, 0.0, belt_axis_deg=30.0) == pytest.approx((expected - 30) % 180)
+    assert (belt_angle_deg((10, 10), (10 + du, 10 + dv), None, 0.0, belt_axis_deg=30.0)
+            == pytest.approx((expected - 30) % 180))
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -49,7 +49,7 @@ def test_a_parcel_is_read_every_n_frames_and_its_tip_moves_with_it():
     moving = [(frame(i), [parcel(1000.0 / FPS * i)]) for i in range(9)]  # 1 m/s
     answers = run(ArrowMemory(finder, 4), moving)
     assert [i for i, _ in finder.reads] == [0, 4, 8]
-    for (f, (d,)), (answer,) in zip(moving, answers, strict=True):
+    for (_, (d,)), (answer,) in zip(moving, answers, strict=True):
         x0, y0, x1, y1 = d.box_xyxy
         assert answer[0] is ArrowDirection.LEFT
         assert answer[3] == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))  # carried tips follow the box

@@ -9,6 +9,8 @@ from parcelorient.sim.scenario import SIZE_CLASSES_MM
 from parcelorient.sim.snapshot import write_snapshot
 from parcelorient.types import ArrowDirection, ArrowPosition, View
 
+NO_MARK = (ArrowPosition.NONE, ArrowDirection.NONE)
+
 
 def test_same_seed_same_frames_and_truth():
     a, b = ConveyorSim(quiet_scenario(count_in_view=2)), ConveyorSim(quiet_scenario(count_in_view=2))
@@ -58,17 +60,17 @@ def test_truth_box_holds_the_parcel_pixels():
 
 @pytest.mark.parametrize("kwargs,top,side", [
     # upright: marks on the sides, the side camera sees arrows pointing up
-    ({"family": "z-horizontal", "yaw_deg": 0.0}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.UP)),
-    ({"family": "z-horizontal", "flip": True}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.DOWN)),
+    ({"family": "z-horizontal", "yaw_deg": 0.0}, NO_MARK, (ArrowPosition.SIDE, ArrowDirection.UP)),
+    ({"family": "z-horizontal", "flip": True}, NO_MARK, (ArrowPosition.SIDE, ArrowDirection.DOWN)),
     # a marked face on top: arrows along the belt plane, seen by the top camera
-    ({"family": "vertical", "yaw_deg": 0.0}, (ArrowPosition.TOP, ArrowDirection.DOWN), (ArrowPosition.NONE, ArrowDirection.NONE)),
-    ({"family": "vertical", "yaw_deg": 180.0}, (ArrowPosition.TOP, ArrowDirection.UP), (ArrowPosition.NONE, ArrowDirection.NONE)),
-    ({"family": "vertical", "yaw_deg": 90.0}, (ArrowPosition.TOP, ArrowDirection.RIGHT), (ArrowPosition.NONE, ArrowDirection.NONE)),
-    ({"family": "vertical", "yaw_deg": 270.0}, (ArrowPosition.TOP, ArrowDirection.LEFT), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    ({"family": "vertical", "yaw_deg": 0.0}, (ArrowPosition.TOP, ArrowDirection.DOWN), NO_MARK),
+    ({"family": "vertical", "yaw_deg": 180.0}, (ArrowPosition.TOP, ArrowDirection.UP), NO_MARK),
+    ({"family": "vertical", "yaw_deg": 90.0}, (ArrowPosition.TOP, ArrowDirection.RIGHT), NO_MARK),
+    ({"family": "vertical", "yaw_deg": 270.0}, (ArrowPosition.TOP, ArrowDirection.LEFT), NO_MARK),
     # standing on its end: marked faces to the sides, arrows along the belt
-    ({"family": "horizontal", "yaw_deg": 0.0}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.LEFT)),
-    ({"family": "horizontal", "flip": True}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.SIDE, ArrowDirection.RIGHT)),
-    ({"family": "z-horizontal", "marks": "none"}, (ArrowPosition.NONE, ArrowDirection.NONE), (ArrowPosition.NONE, ArrowDirection.NONE)),
+    ({"family": "horizontal", "yaw_deg": 0.0}, NO_MARK, (ArrowPosition.SIDE, ArrowDirection.LEFT)),
+    ({"family": "horizontal", "flip": True}, NO_MARK, (ArrowPosition.SIDE, ArrowDirection.RIGHT)),
+    ({"family": "z-horizontal", "marks": "none"}, NO_MARK, NO_MARK),
 ])
 def test_arrow_truth_by_pose(kwargs, top, side):
     sim = sim_with(kwargs)
@@ -85,7 +87,8 @@ def test_rotation_angle_truth_follows_the_convention():
 
 
 def test_an_occluded_parcel_has_a_small_visible_fraction():
-    sim = sim_with({"x0_mm": 0.0, "y_mm": -200.0, "size_class": "large"}, {"x0_mm": 0.0, "y_mm": 200.0, "size_class": "small"})
+    sim = sim_with({"x0_mm": 0.0, "y_mm": -200.0, "size_class": "large"},
+                   {"x0_mm": 0.0, "y_mm": 200.0, "size_class": "small"})
     _, t = sim.render(View.SIDE, 0)
     frac = {p.parcel_id: p.visible_fraction for p in t.parcels}
     assert frac[1] > 0.95 and frac.get(2, 0.0) < 0.5

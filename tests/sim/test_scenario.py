@@ -12,7 +12,8 @@ def test_every_builtin_scenario_loads():
 
 def test_a_scenario_overrides_its_base(tmp_path):
     (tmp_path / "base.toml").write_text('seed = 4\n[parcels]\nsizes = ["small"]\ncount_in_view = 2\n')
-    (tmp_path / "one.toml").write_text('base = "base.toml"\n[parcels]\ncount_in_view = 3\n[belt]\nspeed_mm_s = "high"\n')
+    (tmp_path / "one.toml").write_text('base = "base.toml"\n[parcels]\ncount_in_view = 3\n'
+                                       '[belt]\nspeed_mm_s = "high"\n')
     s = load_scenario(tmp_path / "one.toml")
     assert (s.seed, s.parcels.sizes, s.parcels.count_in_view, s.belt.speed_mm_s) == (4, ("small",), 3, 2000.0)
 

@@ -16,20 +16,20 @@ from parcelorient.sim.scene import make_parcel
 from parcelorient.sim.truth import true_orientation, true_type
 from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
 
-O = OrientationType
+OT = OrientationType
 
 # The default rig: the top camera's image runs right along the belt (+x, downstream) and down
 # towards the belt's right side (-y); the side camera stands at the belt's right (y < 0), its
 # image right downstream and up nearly straight up. A parcel's "this way up" axis then shows as:
 POSES = [
-    ("z-horizontal", False, 0.0, O.Z_HORIZONTAL_UP),  # upright: the side camera sees the arrows point up
-    ("z-horizontal", True, 0.0, O.Z_HORIZONTAL_DOWN),  # upside down
-    ("vertical", False, 0.0, O.VERTICAL_DOWN),  # on its side, up axis to the belt's right: image down, from above
-    ("vertical", True, 0.0, O.VERTICAL_UP),  # up axis to the belt's left
-    ("vertical", False, 90.0, O.VERTICAL_RIGHT),  # up axis downstream
-    ("vertical", True, 90.0, O.VERTICAL_LEFT),  # up axis upstream
-    ("horizontal", False, 0.0, O.HORIZONTAL_LEFT),  # marked side to the side camera, up axis upstream
-    ("horizontal", True, 0.0, O.HORIZONTAL_RIGHT),  # up axis downstream
+    ("z-horizontal", False, 0.0, OT.Z_HORIZONTAL_UP),  # upright: the side camera sees the arrows point up
+    ("z-horizontal", True, 0.0, OT.Z_HORIZONTAL_DOWN),  # upside down
+    ("vertical", False, 0.0, OT.VERTICAL_DOWN),  # on its side, up axis to the belt's right: image down, from above
+    ("vertical", True, 0.0, OT.VERTICAL_UP),  # up axis to the belt's left
+    ("vertical", False, 90.0, OT.VERTICAL_RIGHT),  # up axis downstream
+    ("vertical", True, 90.0, OT.VERTICAL_LEFT),  # up axis upstream
+    ("horizontal", False, 0.0, OT.HORIZONTAL_LEFT),  # marked side to the side camera, up axis upstream
+    ("horizontal", True, 0.0, OT.HORIZONTAL_RIGHT),  # up axis downstream
 ]
 
 

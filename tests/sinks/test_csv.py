@@ -11,8 +11,8 @@ HEADER = ("box_number,rotate_angle,arrow_position,arrow_direction,orientation_ty
 
 
 def decision(n=1, angle=81.0):
-    return Decision(n, angle, ArrowPosition.TOP, ArrowDirection.RIGHT, OrientationType.VERTICAL_RIGHT, 0.9312, 0.9891, 1,
-                    AngleType.ACUTE, 0.0)
+    return Decision(n, angle, ArrowPosition.TOP, ArrowDirection.RIGHT, OrientationType.VERTICAL_RIGHT, 0.9312, 0.9891,
+                    1, AngleType.ACUTE, 0.0)
 
 
 def rows(path):
@@ -49,7 +49,8 @@ def test_appends_to_an_existing_history(tmp_path):
 
 
 def test_missing_values_are_empty_and_none_is_spelt_out():
-    d = Decision(4, None, ArrowPosition.NONE, ArrowDirection.NONE, OrientationType.NONE, None, 0.5, 2, AngleType.NONE, 0.0)
+    d = Decision(4, None, ArrowPosition.NONE, ArrowDirection.NONE, OrientationType.NONE, None, 0.5, 2, AngleType.NONE,
+                 0.0)
     assert decision_row(d)[:9] == ["4", "", "None", "None", "None", "", "50.00%", "2", "None"]
 
 
@@ -81,7 +82,7 @@ def test_parcels_csv_has_one_documented_row_per_record_and_refuses_a_history(tmp
     out.close()
     header, row = rows(tmp_path / "p.csv")
     assert tuple(header) == PARCEL_COLUMNS
-    got = dict(zip(header, row))
+    got = dict(zip(header, row, strict=True))
     assert (got["parcel_id"], got["rotate_angle"], got["orientation_type"], got["up"], got["upright"]) == \
         ("3", "81.0", "Z-Horizontal-Up", "up", "true")
     assert (got["length_mm"], got["width_mm"], got["height_mm"]) == ("401", "300", "250")
