@@ -50,7 +50,8 @@ def test_no_board_in_view_is_a_clear_error(sim):
         calibrate(frame.color, frame.camera.intrinsics, Board(), BoardPlacement())
 
 
-@pytest.mark.parametrize("kwargs", [dict(kind="dots"), dict(cols=2), dict(marker_mm=60.0), dict(dictionary="DICT_NOPE")])
+@pytest.mark.parametrize("kwargs", [dict(kind="dots"), dict(cols=2), dict(marker_mm=60.0),
+                                    dict(dictionary="DICT_NOPE")])
 def test_bad_boards_are_refused(kwargs):
     with pytest.raises(ValueError):
         Board(**kwargs)

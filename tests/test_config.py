@@ -26,7 +26,8 @@ def test_the_printed_defaults_are_the_defaults(tmp_path):
 
 def test_values_are_read():
     c = config_from_dict({"method": "thesis", "cameras": {"top": {"roi": [[0, 0], [10, 0], [10, 10]], "serial": "123"}},
-                          "detect": {"min_height_mm": 40}, "measure": {"reread_every": 2}, "angle_types": {"acute": [[50, 80]], "right": [[80, 100]]}})
+                          "detect": {"min_height_mm": 40}, "measure": {"reread_every": 2},
+                          "angle_types": {"acute": [[50, 80]], "right": [[80, 100]]}})
     assert c.method is Method.THESIS and c.cameras[View.TOP].roi == ((0, 0), (10, 0), (10, 10))
     assert c.measure.reread_every == 2
     assert c.detect.min_height_mm == 40.0 and c.angle_types.classify(82.0).value == "Right"

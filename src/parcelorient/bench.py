@@ -26,6 +26,7 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -34,7 +35,7 @@ from parcelorient.config import Config
 from parcelorient.observe import CameraStage
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import Scenario
-from parcelorient.types import Method, View
+from parcelorient.types import Frame, Method, View
 
 
 def _pcts(ms: list[float]) -> dict[str, float]:
@@ -48,7 +49,7 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
     sim = ConveyorSim(scenario)
     for view in View:
         sim.renderer(view)
-    rendered = {v: [] for v in View}
+    rendered: dict[View, list[Frame]] = {v: [] for v in View}
     render_ms = []
     for i in range(frames):
         for view in View:
@@ -58,10 +59,11 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
             rendered[view].append(frame)
         if progress:
             progress("render", i + 1, frames)
-    result = {"scenario": scenario.name, "frames": frames, "render_fps": round(1000.0 / float(np.mean(render_ms)), 1),
-              "render_ms": _pcts(render_ms), "methods": {},
-              "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "opencv": cv2.__version__,
-                          "threads": 1}}
+    result: dict[str, Any] = {
+        "scenario": scenario.name, "frames": frames, "render_fps": round(1000.0 / float(np.mean(render_ms)), 1),
+        "render_ms": _pcts(render_ms), "methods": {},
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "opencv": cv2.__version__,
+                    "threads": 1}}
     for method in Method:
         cfg = replace(config, method=method)
         per_view = {}
@@ -96,7 +98,7 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
     from parcelorient.sinks.dashboard import DashboardSink, PicturePublisher
 
     cfg = replace(config, method=Method.DEFAULT)
-    out = queue_mod.Queue(maxsize=64)
+    out: queue_mod.Queue = queue_mod.Queue(maxsize=64)
     done = threading.Event()
 
     def drain() -> None:
@@ -162,7 +164,7 @@ def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
             ms.append((time.perf_counter() - t0) * 1000)
             counts.append(len(f.parcels) + line.tracks)
     by_load: dict[int, list[float]] = {}
-    for n, t in zip(counts, ms):
+    for n, t in zip(counts, ms, strict=True):
         by_load.setdefault(n, []).append(t)
     return {"scenario": scenario.name, "camera_frames": len(frames),
             "parcels_per_frame": round(float(np.mean([len(f.parcels) for f in frames])), 1),

@@ -74,7 +74,7 @@ def _table(name: str, values: Any, base: Any) -> Any:
         raise ConfigError(f"[{name}] must be a table")
     keys = {toml_name(f): (f, spec) for f, spec in key_fields(type(base)) if not spec.entries}
     entries = {entry_name(m): (f, spec, m) for f, spec in key_fields(type(base)) if spec.entries
-               for m in f.default_factory()}
+               for m in getattr(base, f.name)}
     changes: dict[str, Any] = {}
     for k, v in values.items():
         if k in keys:

@@ -7,7 +7,7 @@ import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from parcelorient import __version__
 from parcelorient.cli.options import add_detector_arguments, choices, with_detector
@@ -98,9 +98,10 @@ def run_config(args: argparse.Namespace) -> Config:
             if path:
                 cams[view] = replace(cams[view], path=path)
         config = config.with_overrides(cameras=cams)
-    dashboard = replace(config.dashboard, **{k: v for k, v in (
+    given: dict[str, Any] = {k: v for k, v in (
         ("enabled", False if args.no_dashboard else None), ("port", args.dashboard_port),
-        ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None})
+        ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None}
+    dashboard = replace(config.dashboard, **given)
     return with_detector(config, args).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         duration_s=args.duration, history=Path(args.history) if args.history else None,

@@ -7,6 +7,7 @@ lower bound and excludes its upper one ([50, 85) and so on), and an angle in no 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,8 +44,8 @@ class AngleTypes:
             for lo, hi in spans:
                 if not (0.0 <= lo < hi <= 180.0):
                     raise ValueError(f"angle range {lo}-{hi} for {kind.value} must satisfy 0 <= low < high <= 180")
-        spans = sorted((lo, hi, kind.value) for kind, ss in self.ranges.items() for lo, hi in ss)
-        for (lo0, hi0, k0), (lo1, hi1, k1) in zip(spans, spans[1:]):
+        named = sorted((lo, hi, kind.value) for kind, ss in self.ranges.items() for lo, hi in ss)
+        for (lo0, hi0, k0), (lo1, hi1, k1) in itertools.pairwise(named):
             if lo1 < hi0:
                 raise ValueError(f"angle ranges overlap: {k0} {lo0}-{hi0} and {k1} {lo1}-{hi1}")
 

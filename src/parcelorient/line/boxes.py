@@ -29,8 +29,8 @@ class TrackState:
         return self.low + step, self.high + step
 
 
-def sticks_out(a_low: np.ndarray, a_high: np.ndarray, b_low: np.ndarray, b_high: np.ndarray, b_open_low: np.ndarray,
-         b_open_high: np.ndarray, tol: float) -> np.ndarray:
+def sticks_out(a_low: np.ndarray, a_high: np.ndarray, b_low: np.ndarray, b_high: np.ndarray,
+               b_open_low: np.ndarray, b_open_high: np.ndarray, tol: float) -> np.ndarray:
     """Per axis, how far box a sticks out of box b beyond `tol` (0 where it lies inside, or
     where b is open on that side: the parcel may reach further than b shows)."""
     return (np.where(b_open_low, 0.0, np.maximum(0.0, b_low - tol - a_low))

@@ -82,7 +82,8 @@ class TrackSettings:
                                ("max_speed_mm_s", self.max_speed_mm_s > 0, "> 0"),
                                ("tolerance_mm", self.tolerance_mm >= 0, ">= 0"), ("gate_mm", self.gate_mm > 0, "> 0"),
                                ("lost_after_s", self.lost_after_s > 0, "> 0"),
-                               ("min_observations", isinstance(self.min_observations, int) and self.min_observations >= 1,
+                               ("min_observations",
+                                isinstance(self.min_observations, int) and self.min_observations >= 1,
                                 "an integer >= 1")):
             if not ok:
                 raise ValueError(f"{name} = {getattr(self, name)!r} must be {what}")
@@ -195,7 +196,7 @@ class Tracker:
 
     def finish(self) -> list[FinishedTrack]:
         """Every track still open (the end of the run), handed out as if it had left the views."""
-        done = [self._handsticks_out(tr, "end of run") for tr in self._tracks]
+        done = [self._hand_out(tr, "end of run") for tr in self._tracks]
         self._tracks = []
         return [d for d in done if d is not None]
 
@@ -339,9 +340,9 @@ class Tracker:
             else:
                 keep.append(tr)
         self._tracks = keep
-        return [f for f in (self._handsticks_out(tr, why) for tr, why in done) if f is not None]
+        return [f for f in (self._hand_out(tr, why) for tr, why in done) if f is not None]
 
-    def _handsticks_out(self, track: TrackState, reason: str) -> FinishedTrack | None:
+    def _hand_out(self, track: TrackState, reason: str) -> FinishedTrack | None:
         if (len(track.sightings) < self.settings.min_observations or not any(s.usable for s in track.sightings)
                 or (self.measuring and not track.measured)):
             self.flickers += 1
