@@ -1,28 +1,28 @@
 """A configured camera calibrated from one image of a printed board (the board and its pose
 math: parcelorient.calibrate), and the result written into the config file.
 
-The image is, in this order:
-    a file, with the intrinsics given or else the config's cameras.<view>.intrinsics;
-    on the simulator, the board rendered into the camera's view: the simulator's own camera is
-    then the truth the result is compared with;
-    otherwise a frame of the configured source: a recording whose intrinsics are configured, or
-    a RealSense camera, which reports its own.
-The intrinsics stored with the pose are those of an image file or a recording; a RealSense camera
-and the simulator know theirs.
+The image is a file, with the intrinsics given or else the config's cameras.<view>.intrinsics;
+or else the configured source's view of the board, by its kind's rule
+(parcelorient.sources.factory.calibration_frame): on the simulator the board rendered into the
+camera's view (the simulator's own camera is then the truth the result is compared with), a
+recording's first frame with its configured intrinsics, a RealSense camera's frame with the
+intrinsics it reports. The intrinsics stored with the pose are those of an image file or a
+recording; a RealSense camera and the simulator know theirs.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from parcelorient.calibrate import Board, BoardPlacement, calibrate, pose_error, render_board
+from parcelorient.calibrate import Board, BoardPlacement, calibrate, pose_error
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config, ConfigError, write_pose
-from parcelorient.sources.base import SourceError, SourceKind
+from parcelorient.sources.base import SourceError
+from parcelorient.sources.factory import calibration_frame, kind_of
 from parcelorient.types import View
 
 
@@ -48,14 +48,12 @@ def calibrate_camera(config: Config, view: View, board: Board, placement: BoardP
     truth = None
     if image_path is not None:
         image, k = _image_file(config, view, image_path, intrinsics)
-    elif config.source is SourceKind.SIM:
-        image, truth = _simulated(config, view, board, placement)
-        k = truth.intrinsics
+        store = kind_of(config).INTRINSICS_FROM_CONFIG
     else:
-        image, k = _source_frame(config, view)
+        frame = calibration_frame(config, view, board, placement)
+        image, k, truth, store = frame.image, frame.intrinsics, frame.truth, frame.store_intrinsics
     found = calibrate(image, k, board, placement)
     centre_error, angle_error = (None, None) if truth is None else pose_error(found.camera, truth)
-    store = config.source is not SourceKind.REALSENSE and (image_path is not None or config.source is SourceKind.VIDEO)
     return CameraCalibration(view, found.camera, found.corners, found.rms_px, centre_error, angle_error,
                              k if store else None)
 
@@ -78,30 +76,3 @@ def _image_file(config: Config, view: View, path: Path, intrinsics: Intrinsics |
         raise ConfigError(f"--image needs the camera's intrinsics: --intrinsics W H FX FY CX CY, or "
                           f"cameras.{view.value}.intrinsics in the config")
     return image, Intrinsics.from_values(config.cameras[view].intrinsics)
-
-
-def _simulated(config: Config, view: View, board: Board, placement: BoardPlacement) -> tuple[np.ndarray, CameraModel]:
-    """The board rendered into the simulator's view of an empty belt, and the simulator's camera."""
-    from parcelorient.sim.conveyor import ConveyorSim
-    from parcelorient.sim.scenario import load_scenario
-
-    sim = ConveyorSim(load_scenario(config.scenario), parcels=[])
-    camera = sim.cameras[view]
-    return render_board(camera, board, placement, sim.render(view, 0)[0].color), camera
-
-
-def _source_frame(config: Config, view: View) -> tuple[np.ndarray, Intrinsics]:
-    """A frame of the configured source, with the intrinsics it carries."""
-    from parcelorient.sources.factory import open_source
-
-    if config.source is SourceKind.REALSENSE:  # a placeholder pose: the frame then carries the device's intrinsics
-        config = replace(config, cameras={**config.cameras, view: replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0),
-                                                                          target_mm=(0.0, 0.0, 0.0), rotation=())})
-    with open_source(config, view) as source:
-        frame = source.read()
-    if frame is None:
-        raise SourceError(f"the {view.value} camera gave no frame to calibrate from")
-    if frame.camera is None:
-        raise ConfigError(f"the {view.value} recording has no intrinsics: set cameras.{view.value}.intrinsics "
-                          "(and a placeholder eye_mm/target_mm), or use --image with --intrinsics")
-    return frame.color, frame.camera.intrinsics

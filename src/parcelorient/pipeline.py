@@ -36,8 +36,8 @@ from parcelorient.sinks import close_sinks, open_sinks
 from parcelorient.sinks.base import Sink
 from parcelorient.sinks.csv import HistoryError
 from parcelorient.detect.kinds import check_detector
-from parcelorient.sources.base import SourceError, SourceKind
-from parcelorient.sources.factory import Serials
+from parcelorient.sources.base import SourceError
+from parcelorient.sources.factory import Serials, kind_of
 from parcelorient.sources.factory import preflight as source_preflight
 from parcelorient.types import View
 
@@ -221,7 +221,8 @@ def run(config: Config, on_status: Callable[[Status], None] | None = None, live=
     start = time.monotonic()
     last = Status()
     error = None
-    wall_limit = config.duration_s if config.duration_s > 0 and config.source is not SourceKind.SIM else None
+    on_wall_clock = kind_of(config).duration_frames(config) is None  # the simulator counts its own frames
+    wall_limit = config.duration_s if config.duration_s > 0 and on_wall_clock else None
     try:
         decider.start()
         for w in workers:

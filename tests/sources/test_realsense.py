@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from parcelorient.camera import Intrinsics
-from parcelorient.sources import realsense
+from parcelorient.sources import realsense, realsense_devices
 from parcelorient.sources.base import SourceError
-from parcelorient.sources.realsense import CameraInfo, RealSenseSource, depth_to_mm, select_serials
+from parcelorient.sources.realsense import RealSenseSource, depth_to_mm, select_serials
+from parcelorient.sources.realsense_devices import CameraInfo
 from parcelorient.types import View
 
 W, H, FPS = 1280, 720, 30
@@ -299,7 +300,7 @@ def _cameras(*serials: str) -> list[CameraInfo]:
     ],
 )
 def test_select_serials(monkeypatch, connected, wanted, expected):
-    monkeypatch.setattr(realsense, "list_cameras", lambda: _cameras(*connected))
+    monkeypatch.setattr(realsense_devices, "list_cameras", lambda: _cameras(*connected))
     assert select_serials(wanted) == expected
 
 
@@ -314,7 +315,7 @@ def test_select_serials(monkeypatch, connected, wanted, expected):
     ],
 )
 def test_select_serials_errors(monkeypatch, connected, wanted, message):
-    monkeypatch.setattr(realsense, "list_cameras", lambda: _cameras(*connected))
+    monkeypatch.setattr(realsense_devices, "list_cameras", lambda: _cameras(*connected))
     with pytest.raises(SourceError, match=message) as err:
         select_serials(wanted)
     assert "\n" not in str(err.value)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 from parcelorient import __version__
 from parcelorient.cli.options import add_detector_arguments, choices, with_detector
 from parcelorient.config import Config, load_config, parse_method
-from parcelorient.sim.scenario import load_scenario
+from parcelorient.sources.factory import kind_of
 from parcelorient.sources.base import SourceKind
 from parcelorient.types import Method, View
 
@@ -54,9 +54,7 @@ def command(args: argparse.Namespace) -> int:
 
     config = run_config(args)
     serials = preflight(config)  # a bad scenario, missing camera, recording or model, or unusable CSV file fails here
-    total = None
-    if config.source is SourceKind.SIM and config.duration_s > 0:
-        total = int(round(config.duration_s * load_scenario(config.scenario).cameras.fps))
+    total = kind_of(config).duration_frames(config)  # the progress bar's end, where the source counts frames
     log.info("parcelorient %s: source %s, method %s, history %s", __version__, config.source.value, config.method.value,
              config.history)
     board, server = _dashboard(config)

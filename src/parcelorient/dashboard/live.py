@@ -19,7 +19,7 @@ import numpy as np
 
 from parcelorient.config import Config, ConfigError, write_roi
 from parcelorient.messages import Decided, Picture, RoiChange, Status, Tracked
-from parcelorient.sources.base import SourceKind
+from parcelorient.sources.factory import kind_of
 from parcelorient.sinks.csv import COLUMNS, PARCEL_COLUMNS, decision_row, record_row
 from parcelorient.types import View
 
@@ -48,7 +48,7 @@ class LiveState:
         self._lock = threading.Lock()
         self.config_file = config.config_path or Path("parcelorient.toml")
         self.line = line or socket.gethostname()
-        self.source = config.source.value if config.source is not SourceKind.SIM else f"sim ({config.scenario})"
+        self.source = kind_of(config).describe(config)
         self.serials = {v.value: config.cameras[v].serial for v in View}
         self._views = {v: _View() for v in View}
         self._roi = {v: tuple(tuple(p) for p in config.cameras[v].roi) for v in View}

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
@@ -18,89 +17,21 @@ import numpy as np
 
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.sources.base import SourceBase, SourceError
+from parcelorient.sources.realsense_devices import NO_CAMERA, import_rs, list_cameras, select_serials
 from parcelorient.types import Frame, View
 
 if TYPE_CHECKING:
+    from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
+    from parcelorient.sources.factory import CalibrationFrame
 
 log = logging.getLogger(__name__)
 
-NO_CAMERA = "no RealSense camera connected; plug in two cameras or use --source sim / --top PATH --side PATH"
 FRAME_TIMEOUT_S = 5.0  # a live camera that sends nothing for this long is treated as lost
 _POLL_MS = 100  # how long one wait for a frameset lasts before the end of a recording is checked
 _END_GRACE_S = 1.0  # after a recording is read to its end, how long its last frames may take to come out
 
 _COLOR_TO_BGR = {"bgr8": None, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR, "rgba8": cv2.COLOR_RGBA2BGR}
-
-
-def _import_rs() -> ModuleType:
-    """pyrealsense2, or a SourceError saying what to install."""
-    try:
-        import pyrealsense2 as rs
-    except ModuleNotFoundError as e:
-        if e.name != "pyrealsense2":
-            raise SourceError(f"pyrealsense2 cannot be imported: {e}") from e
-        raise SourceError(
-            "pyrealsense2 is not installed; install the 'realsense' extra: pip install 'parcelorient[realsense]'"
-        ) from e
-    except ImportError as e:
-        if "libusb" in str(e):
-            raise SourceError(f"pyrealsense2 needs libusb ({e}); install it: apt-get install libusb-1.0-0") from e
-        raise SourceError(f"pyrealsense2 cannot be imported: {e}") from e
-    return rs
-
-
-@dataclass(frozen=True, slots=True)
-class CameraInfo:
-    """A connected RealSense device as the SDK describes it."""
-
-    name: str
-    serial: str
-    firmware: str
-    usb: str
-
-
-def list_cameras() -> list[CameraInfo]:
-    """The RealSense devices connected now, in the SDK's order."""
-    rs = _import_rs()
-    try:
-        devices = rs.context().query_devices()
-        return [_camera_info(rs, d) for d in devices]
-    except RuntimeError as e:
-        raise SourceError(f"cannot list RealSense cameras: {e}") from e
-
-
-def _camera_info(rs: ModuleType, device: Any) -> CameraInfo:
-    def info(key: Any) -> str:
-        return device.get_info(key) if device.supports(key) else ""
-
-    ci = rs.camera_info
-    return CameraInfo(info(ci.name), info(ci.serial_number), info(ci.firmware_version), info(ci.usb_type_descriptor))
-
-
-def select_serials(wanted: tuple[str | None, str | None]) -> tuple[str, str]:
-    """(top, side) serials: the ones named, the rest filled with the first connected cameras in order.
-
-    The thesis (4.3.1) uses the serial numbers of the first two cameras found.
-    """
-    connected = [c.serial for c in list_cameras()]
-    if not connected:
-        raise SourceError(NO_CAMERA)
-    named = [w or None for w in wanted]
-    for serial in named:
-        if serial is not None and serial not in connected:
-            raise SourceError(f"RealSense camera {serial} is not connected; connected: {', '.join(connected)}")
-    if named[0] is not None and named[0] == named[1]:
-        raise SourceError(f"top and side must be two different cameras, both are {named[0]}")
-    spare = iter(s for s in connected if s not in named)
-    chosen = [serial if serial is not None else next(spare, None) for serial in named]
-    top, side = chosen
-    if top is None or side is None:
-        raise SourceError(
-            f"the top and side views need two RealSense cameras, only {', '.join(connected)} is connected; "
-            "plug in a second one or use --source sim / --top PATH --side PATH"
-        )
-    return top, side
 
 
 def intrinsics_of(video_profile: Any) -> Intrinsics:
@@ -236,7 +167,7 @@ class RealSenseSource(SourceBase):
         self._camera: CameraModel | None = None
 
     def open(self) -> None:
-        rs = self._rs = _import_rs()
+        rs = self._rs = import_rs()
         self._reset()
         self._align = rs.align(rs.stream.color)
         if self._given is not None:
@@ -366,7 +297,10 @@ class RealSenseSource(SourceBase):
             log.warning("stopping %s: %s", self.description, e)
 
 
-# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+# -- the kind's entries (parcelorient.sources.factory) ------------------------------------------------
+INTRINSICS_FROM_CONFIG = False  # a RealSense camera reports its own
+
+
 def preflight(config: Config) -> dict[View, str | None]:
     """Two RealSense cameras are connected (the serials the config names, or the first ones found)."""
     top, side = select_serials((config.cameras[View.TOP].serial or None, config.cameras[View.SIDE].serial or None))
@@ -377,3 +311,24 @@ def open_camera(config: Config, view: View, serial: str | None = None) -> RealSe
     from parcelorient.sources.poses import pose_of
 
     return RealSenseSource(view, serial=serial or config.cameras[view].serial or None, pose=pose_of(config, view))
+
+
+def duration_frames(config: Config) -> int | None:
+    return None  # live: duration_s is wall-clock time
+
+
+def describe(config: Config) -> str:
+    return "realsense"
+
+
+def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
+    """A frame of the camera, opened with a placeholder pose: the frame then carries the device's intrinsics."""
+    from dataclasses import replace
+
+    from parcelorient.sources.factory import CalibrationFrame, first_frame
+
+    placeholder = replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0), target_mm=(0.0, 0.0, 0.0), rotation=())
+    frame = first_frame(replace(config, cameras={**config.cameras, view: placeholder}), view)
+    if frame.camera is None:
+        raise SourceError(f"the {view.value} camera reported no intrinsics")
+    return CalibrationFrame(frame.color, frame.camera.intrinsics)

@@ -12,7 +12,9 @@ from parcelorient.sources.base import SourceBase
 from parcelorient.types import Frame, View
 
 if TYPE_CHECKING:
+    from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
+    from parcelorient.sources.factory import CalibrationFrame
 
 
 class SimSource(SourceBase):
@@ -68,7 +70,10 @@ class SimSource(SourceBase):
         self._sim = None
 
 
-# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+# -- the kind's entries (parcelorient.sources.factory) ------------------------------------------------
+INTRINSICS_FROM_CONFIG = True  # an image of the board with intrinsics given: a camera of one's own
+
+
 def preflight(config: Config) -> dict[View, str | None]:
     """The scenario loads (a bad one raises ScenarioError, which says what to do)."""
     load_scenario(config.scenario)
@@ -77,5 +82,24 @@ def preflight(config: Config) -> dict[View, str | None]:
 
 def open_camera(config: Config, view: View, serial: str | None = None) -> SimSource:
     scenario = load_scenario(config.scenario)
-    frames = int(round(config.duration_s * scenario.cameras.fps)) if config.duration_s > 0 else None
-    return SimSource(view, scenario, realtime=config.realtime, frames=frames)
+    return SimSource(view, scenario, realtime=config.realtime, frames=duration_frames(config))
+
+
+def duration_frames(config: Config) -> int | None:
+    """`duration_s` is simulated time: exactly duration x fps frames."""
+    return int(round(config.duration_s * load_scenario(config.scenario).cameras.fps)) if config.duration_s > 0 else None
+
+
+def describe(config: Config) -> str:
+    return f"sim ({config.scenario})"
+
+
+def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
+    """The board rendered into the simulator's view of an empty belt; the simulator's own camera is the truth."""
+    from parcelorient.calibrate import render_board
+    from parcelorient.sources.factory import CalibrationFrame
+
+    sim = ConveyorSim(load_scenario(config.scenario), parcels=[])
+    camera = sim.cameras[view]
+    image = render_board(camera, board, placement, sim.render(view, 0)[0].color)
+    return CalibrationFrame(image, camera.intrinsics, truth=camera)

@@ -21,7 +21,9 @@ from parcelorient.sources.base import SourceBase, SourceError
 from parcelorient.types import Frame, View
 
 if TYPE_CHECKING:
+    from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
+    from parcelorient.sources.factory import CalibrationFrame
 
 log = logging.getLogger(__name__)
 
@@ -232,7 +234,8 @@ class VideoSource(SourceBase):
             reader.close()
 
 
-# -- the kind's two entries (parcelorient.sources.factory) ------------------------------------------
+# -- the kind's entries (parcelorient.sources.factory) ------------------------------------------------
+INTRINSICS_FROM_CONFIG = True  # a recording's intrinsics are cameras.<view>.intrinsics
 BAG_SUFFIXES = (".bag", ".db3")  # RealSense recordings: played through the SDK's path for a live camera
 
 
@@ -259,3 +262,23 @@ def open_camera(config: Config, view: View, serial: str | None = None) -> Source
 
         return RealSenseSource(view, bag_path=Path(path), pose=pose_of(config, view))
     return VideoSource(view, Path(path), camera=recorded_camera(config, view))
+
+
+def duration_frames(config: Config) -> int | None:
+    return None  # duration_s is wall-clock time, as for a live camera
+
+
+def describe(config: Config) -> str:
+    return "video"
+
+
+def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
+    """The recording's first frame, with the intrinsics the config gives it (stored with the pose)."""
+    from parcelorient.config import ConfigError
+    from parcelorient.sources.factory import CalibrationFrame, first_frame
+
+    frame = first_frame(config, view)
+    if frame.camera is None:
+        raise ConfigError(f"the {view.value} recording has no intrinsics: set cameras.{view.value}.intrinsics "
+                          "(and a placeholder eye_mm/target_mm), or use --image with --intrinsics")
+    return CalibrationFrame(frame.color, frame.camera.intrinsics, store_intrinsics=True)
