@@ -190,6 +190,7 @@ def detector_costs(config: Config, rendered: dict, frames: int, progress=None) -
     as configured): the shipped model, and the thesis's YOLOv3-416 (darknet's architecture with
     random weights: its cost does not depend on them), converted and run the same way."""
     from parcelorient.detect import darknet
+    from parcelorient.detect.darknet_files import write_weights, yolov3_cfg
     from parcelorient.detect.yolo import SHIPPED_MODEL, YoloDetector
 
     sample = [f for v in View for f in rendered[v][:frames]]
@@ -200,8 +201,8 @@ def detector_costs(config: Config, rendered: dict, frames: int, progress=None) -
                           **_time_detector(shipped, sample, progress, "shipped model")}
     with tempfile.TemporaryDirectory() as tmp:
         cfg, weights = Path(tmp) / "yolov3.cfg", Path(tmp) / "yolov3.weights"
-        cfg.write_text(darknet.yolov3_cfg(classes=1, size=416))
-        darknet.write_weights(weights, cfg.read_text(), np.random.default_rng(0))
+        cfg.write_text(yolov3_cfg(classes=1, size=416))
+        write_weights(weights, cfg.read_text(), np.random.default_rng(0))
         session = darknet.darknet_session(cfg, weights, config.model)
         thesis = YoloDetector(cfg, config.model, session=session, pad_grey=darknet.PAD_GREY)
         out["yolov3_416"] = {"model": "darknet YOLOv3-416, 1 class, random weights", "input_wh": [416, 416],

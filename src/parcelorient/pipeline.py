@@ -26,6 +26,7 @@ import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 from parcelorient.config import Config
 from parcelorient.health import Meter
@@ -193,81 +194,116 @@ def preflight(config: Config) -> Serials:
     return serials
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class _Processes:
+    """The processes of one run and the queues between them (the dashboard's only with one)."""
+
+    stop: Any
+    observations: Any
+    status: Any
+    pictures: Any
+    events: Any
+    control: dict[View, Any]
+    workers: tuple[Any, ...]
+    decider: Any
+
+    @classmethod
+    def make(cls, config: Config, serials: Serials, dashboard: bool) -> _Processes:
+        ctx = mp.get_context("spawn")
+        stop = ctx.Event()
+        obs_q, status_q = ctx.Queue(maxsize=config.queue.size), ctx.Queue(maxsize=STATUS_QUEUE)
+        picture_q = ctx.Queue(maxsize=PICTURE_QUEUE) if dashboard else None
+        events_q = ctx.Queue(maxsize=EVENTS_QUEUE) if dashboard else None
+        control = {v: ctx.Queue(maxsize=CONTROL_QUEUE) if dashboard else None for v in View}
+        workers = tuple(ctx.Process(target=camera_worker, name=f"camera-{v.value}", daemon=True,
+                                    args=(config, v, obs_q, stop, serials[v], picture_q, control[v])) for v in View)
+        decider = ctx.Process(target=decision_worker, args=(config, obs_q, status_q, stop, events_q), name="decision",
+                              daemon=True)
+        return cls(stop, obs_q, status_q, picture_q, events_q, control, workers, decider)
+
+    def start(self) -> None:
+        self.decider.start()
+        for w in self.workers:
+            w.start()
+
+    def join(self) -> None:
+        """Stop every process: the cameras first, then the decision process, which writes what it has."""
+        self.stop.set()
+        for w in self.workers:
+            w.join(timeout=JOIN_CAMERA_S)
+            if w.is_alive():
+                w.terminate()
+        self.decider.join(timeout=JOIN_DECISION_S)
+        if self.decider.is_alive():
+            self.decider.terminate()
+
+
 def run(config: Config, on_status: Callable[[Status], None] | None = None, live=None,
         serials: Serials | None = None) -> RunSummary:
     """Run the pipeline until the sources end, --duration passes, or Ctrl-C / SIGTERM. `serials`:
     what `preflight` gave (it runs here when not given). `live`: a
     parcelorient.dashboard.live.LiveState to feed (pictures, tracked parcels, rows, records,
     status) and to take regions of interest from."""
-    serials = preflight(config) if serials is None else serials
-    ctx = mp.get_context("spawn")
-    stop = ctx.Event()
-    obs_q = ctx.Queue(maxsize=config.queue.size)
-    status_q = ctx.Queue(maxsize=STATUS_QUEUE)
-    picture_q = ctx.Queue(maxsize=PICTURE_QUEUE) if live is not None else None
-    events_q = ctx.Queue(maxsize=EVENTS_QUEUE) if live is not None else None
-    control = {v: ctx.Queue(maxsize=CONTROL_QUEUE) if live is not None else None for v in View}
-    workers = [ctx.Process(target=camera_worker, args=(config, v, obs_q, stop, serials[v], picture_q, control[v]),
-                           name=f"camera-{v.value}", daemon=True) for v in View]
-    decider = ctx.Process(target=decision_worker, args=(config, obs_q, status_q, stop, events_q), name="decision",
-                          daemon=True)
+    p = _Processes.make(config, preflight(config) if serials is None else serials, live is not None)
     stopped_by = {"why": "end of source"}
 
     def on_signal(signum, _frame) -> None:
         stopped_by["why"] = signal.Signals(signum).name
-        stop.set()
+        p.stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     start = time.monotonic()
-    last = Status()
-    error = None
     on_wall_clock = kind_of(config).duration_frames(config) is None  # the simulator counts its own frames
     wall_limit = config.duration_s if config.duration_s > 0 and on_wall_clock else None
     try:
-        decider.start()
-        for w in workers:
-            w.start()
-        while True:
-            try:
-                msg = status_q.get(timeout=GET_TIMEOUT_S if live is None else GET_TIMEOUT_S / 4)
-            except queue.Empty:
-                msg = None
-            if live is not None:
-                try:
-                    _feed(live, picture_q, events_q, control)
-                except Exception:  # a fault of the dashboard's must never stop the line
-                    log.exception("dashboard feed failed; the pipeline goes on")
-            match msg:
-                case WorkerFailed():
-                    error = error or msg.message
-                    stop.set()
-                    if live is not None:
-                        live.on_error(msg.message)
-                case Status():
-                    last = msg
-                    if on_status:
-                        on_status(msg)
-                    if live is not None:
-                        live.on_status(msg, _depth(obs_q))
-                    if msg.done:
-                        break
-            if wall_limit is not None and time.monotonic() - start >= wall_limit and not stop.is_set():
-                stopped_by["why"] = "duration"
-                stop.set()
-            if msg is None and not decider.is_alive():
-                break
+        p.start()
+        last, error = _watch(p, live, on_status, lambda: _over(p, start, wall_limit, stopped_by))
     finally:
-        stop.set()
-        for w in workers:
-            w.join(timeout=JOIN_CAMERA_S)
-            if w.is_alive():
-                w.terminate()
-        decider.join(timeout=JOIN_DECISION_S)
-        if decider.is_alive():
-            decider.terminate()
+        p.join()
         for s, handler in old.items():
             signal.signal(s, handler)
     return RunSummary(last, error, time.monotonic() - start, stopped_by["why"])
+
+
+def _over(p: _Processes, start: float, wall_limit: float | None, stopped_by: dict[str, str]) -> None:
+    """Stop the run once --duration has passed on the wall clock."""
+    if wall_limit is not None and time.monotonic() - start >= wall_limit and not p.stop.is_set():
+        stopped_by["why"] = "duration"
+        p.stop.set()
+
+
+def _watch(p: _Processes, live, on_status: Callable[[Status], None] | None,
+           check_time: Callable[[], None]) -> tuple[Status, str | None]:
+    """The main process's loop: take the decision process's reports (and a worker's failure),
+    feed the dashboard, until the last report; (the last status, the first error)."""
+    last, error = Status(), None
+    while True:
+        try:
+            msg = p.status.get(timeout=GET_TIMEOUT_S if live is None else GET_TIMEOUT_S / 4)
+        except queue.Empty:
+            msg = None
+        if live is not None:
+            try:
+                _feed(live, p.pictures, p.events, p.control)
+            except Exception:  # a fault of the dashboard's must never stop the line
+                log.exception("dashboard feed failed; the pipeline goes on")
+        match msg:
+            case WorkerFailed():
+                error = error or msg.message
+                p.stop.set()
+                if live is not None:
+                    live.on_error(msg.message)
+            case Status():
+                last = msg
+                if on_status:
+                    on_status(msg)
+                if live is not None:
+                    live.on_status(msg, _depth(p.observations))
+                if msg.done:
+                    return last, error
+        check_time()
+        if msg is None and not p.decider.is_alive():
+            return last, error
 
 
 def _depth(q) -> int:

@@ -7,7 +7,8 @@ import pytest
 
 from parcelorient.cli import main
 from parcelorient.config import Config
-from parcelorient.detect.darknet import convert, parse_cfg, plan, write_weights, yolov3_cfg
+from parcelorient.detect.darknet import convert, parse_cfg, plan
+from parcelorient.detect.darknet_files import write_weights, yolov3_cfg
 from parcelorient.detect.yolo import Layout, ModelError
 from parcelorient.detect.base import DetectorKind
 from parcelorient.detect.kinds import build_detector, check_detector

@@ -22,7 +22,7 @@ from importlib import resources
 from pathlib import Path
 
 import uvicorn
-from fastapi import FastAPI, Request, WebSocket
+from fastapi import APIRouter, FastAPI, Request, WebSocket
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.base import BaseHTTPMiddleware
@@ -36,8 +36,25 @@ UPDATE_S = 0.25
 
 
 def create_app(live: LiveState, access: Access, history: Path | None, parcels: Path | None) -> FastAPI:
+    """The app: every request through the access guard, then the page, the reads, the changes
+    and the live socket (module docstring)."""
     app = FastAPI(title="parcelorient dashboard", docs_url=None, redoc_url=None, openapi_url=None)
     static = resources.files("parcelorient.dashboard") / "static"
+    app.add_middleware(_guard(access))
+
+    @app.get("/")
+    def page():
+        return FileResponse(str(static / "index.html"), headers={"Cache-Control": "no-store"})
+
+    app.mount("/static", StaticFiles(directory=str(static)), name="static")
+    for router in (_reads(live, history, parcels), _changes(live), _socket(live, access)):
+        app.include_router(router)
+    return app
+
+
+def _guard(access: Access) -> type[BaseHTTPMiddleware]:
+    """The middleware that refuses what parcelorient.dashboard.access refuses, and sets the cookie
+    and the safety headers."""
 
     class Guard(BaseHTTPMiddleware):
         async def dispatch(self, request: Request, call_next):
@@ -54,27 +71,27 @@ def create_app(live: LiveState, access: Access, history: Path | None, parcels: P
             response.headers["Referrer-Policy"] = "no-referrer"
             return response
 
-    app.add_middleware(Guard)
+    return Guard
 
-    @app.get("/")
-    def page():
-        return FileResponse(str(static / "index.html"), headers={"Cache-Control": "no-store"})
 
-    app.mount("/static", StaticFiles(directory=str(static)), name="static")
+def _view_of(name: str) -> View | None:
+    try:
+        return View(name)
+    except ValueError:
+        return None
 
-    @app.get("/api/state")
+
+def _reads(live: LiveState, history: Path | None, parcels: Path | None) -> APIRouter:
+    """The state, the cameras' pictures and the CSV files."""
+    router = APIRouter()
+
+    @router.get("/api/state")
     def state(rows: int = 100, records: int = 100):
         return live.snapshot(min(max(rows, 0), 300), min(max(records, 0), 300))
 
-    def view_of(name: str):
-        try:
-            return View(name)
-        except ValueError:
-            return None
-
-    @app.get("/api/frame/{name}")
+    @router.get("/api/frame/{name}")
     def frame(name: str, i: int | None = None):
-        view = view_of(name)
+        view = _view_of(name)
         picture = None if view is None else live.picture(view, i)
         if picture is None:
             return JSONResponse({"error": f"no picture from camera {name!r} yet"}, status_code=404)
@@ -91,17 +108,24 @@ def create_app(live: LiveState, access: Access, history: Path | None, parcels: P
                         headers={"Content-Disposition": f'attachment; filename="{path.name}"',
                                  "Cache-Control": "no-store"})
 
-    @app.get("/api/history.csv")
+    @router.get("/api/history.csv")
     def history_csv():
         return download(history, "history")
 
-    @app.get("/api/parcels.csv")
+    @router.get("/api/parcels.csv")
     def parcels_csv():
         return download(parcels, "parcels")
 
-    @app.post("/api/roi/{name}")
+    return router
+
+
+def _changes(live: LiveState) -> APIRouter:
+    """A camera's region of interest, drawn on the page."""
+    router = APIRouter()
+
+    @router.post("/api/roi/{name}")
     async def roi(name: str, request: Request):
-        view = view_of(name)
+        view = _view_of(name)
         if view is None:
             return JSONResponse({"error": f"no camera {name!r}: top or side"}, status_code=404)
         try:
@@ -113,7 +137,14 @@ def create_app(live: LiveState, access: Access, history: Path | None, parcels: P
         except ValueError as e:
             return JSONResponse({"error": str(e)}, status_code=422)
 
-    @app.websocket("/ws")
+    return router
+
+
+def _socket(live: LiveState, access: Access) -> APIRouter:
+    """The state pushed to the page UPDATE_S apart (a WebSocket, guarded like the rest)."""
+    router = APIRouter()
+
+    @router.websocket("/ws")
     async def ws(socket: WebSocket):
         refused = access.refusal(socket.headers, socket.query_params.get("token"),
                                  cookie_token=socket.cookies.get(COOKIE))
@@ -128,7 +159,7 @@ def create_app(live: LiveState, access: Access, history: Path | None, parcels: P
         except (WebSocketDisconnect, RuntimeError):
             return
 
-    return app
+    return router
 
 
 class DashboardServer:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -176,20 +177,12 @@ def check(cfg_path: Path, weights_path: Path) -> None:
 
 def convert(cfg_path: Path, weights_path: Path):
     """The darknet network as an onnx.ModelProto (see the module docstring)."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
+    from onnx import helper, numpy_helper
 
     if not cfg_path.is_file():
         raise ModelError(f"darknet cfg {cfg_path} does not exist; check cameras.<view>.model or --model")
     p = plan(parse_cfg(cfg_path.read_text(errors="replace")))
-    weights = read_weights(weights_path, p.n_floats)
-    nodes, inits = [], []
-    pos = 0
-
-    def const(name: str, value: np.ndarray) -> str:
-        inits.append(numpy_helper.from_array(np.asarray(value), name))
-        return name
-
+    g = _Graph(read_weights(weights_path, p.n_floats), helper, numpy_helper)
     outputs: list[str] = []  # the tensor name of each layer
     heads: list[str] = []
     names: list[str] = []
@@ -198,65 +191,97 @@ def convert(cfg_path: Path, weights_path: Path):
     for i, s in enumerate(p.layers):
         name = f"l{i}"
         if s.kind == "convolutional":
-            filters, size, stride = s.integer("filters"), s.integer("size"), s.integer("stride", 1)
-            groups, bn = s.integer("groups", 1), s.integer("batch_normalize", 0)
-            pad = size // 2 if s.integer("pad", 0) else s.integer("padding", 0)
-            bias = weights[pos:pos + filters]
-            pos += filters
-            if bn:
-                scale, mean, var = (weights[pos + k * filters:pos + (k + 1) * filters] for k in range(3))
-                pos += 3 * filters
-            n_w = filters * (c // groups) * size * size
-            kernel = weights[pos:pos + n_w].reshape(filters, c // groups, size, size)
-            pos += n_w
-            if bn:  # darknet: (x - mean) / (sqrt(var) + 1e-6) * scale + bias
-                k = scale / (np.sqrt(var) + 1e-6)
-                kernel, bias = kernel * k[:, None, None, None], bias - mean * k
-            nodes.append(helper.make_node("Conv", [x, const(f"{name}.w", kernel.astype(np.float32)),
-                                                   const(f"{name}.b", bias.astype(np.float32))], [f"{name}.conv"],
-                                          kernel_shape=[size, size], strides=[stride, stride], group=groups,
-                                          pads=[pad, pad, pad, pad]))
-            y = _activation(nodes, f"{name}.conv", name, s.text("activation", "logistic"), helper, const)
-            c, h, w = filters, (h + 2 * pad - size) // stride + 1, (w + 2 * pad - size) // stride + 1
+            y, c, h, w = _convolutional(g, s, name, x, c, h, w)
         elif s.kind == "maxpool":
-            size, stride = s.integer("size", s.integer("stride", 1)), s.integer("stride", 1)
-            total = s.integer("padding", size - 1)
-            before = total // 2
-            nodes.append(helper.make_node("MaxPool", [x], [name], kernel_shape=[size, size], strides=[stride, stride],
-                                          pads=[before, before, total - before, total - before]))
-            y = name
-            h, w = (h + total - size) // stride + 1, (w + total - size) // stride + 1
+            y, h, w = _maxpool(g, s, name, x, h, w)
         elif s.kind == "upsample":
             k = s.integer("stride", 2)
-            scales = const(f"{name}.scales", np.array([1, 1, k, k], np.float32))
-            nodes.append(helper.make_node("Resize", [x, "", scales], [name], mode="nearest",
-                                          coordinate_transformation_mode="asymmetric", nearest_mode="floor"))
+            scales = g.const(f"{name}.scales", np.array([1, 1, k, k], np.float32))
+            g.nodes.append(helper.make_node("Resize", [x, "", scales], [name], mode="nearest",
+                                            coordinate_transformation_mode="asymmetric", nearest_mode="floor"))
             y, h, w = name, h * k, w * k
         elif s.kind == "route":
             refs = [_ref(i, r, s) for r in s.integers("layers")]
-            if len(refs) == 1:
-                y = outputs[refs[0]]
-            else:
-                nodes.append(helper.make_node("Concat", [outputs[r] for r in refs], [name], axis=1))
-                y = name
+            y = outputs[refs[0]] if len(refs) == 1 else name
+            if len(refs) > 1:
+                g.nodes.append(helper.make_node("Concat", [outputs[r] for r in refs], [name], axis=1))
             c, (h, w) = p.out_channels[i], sizes[refs[0]]
         elif s.kind == "shortcut":
-            nodes.append(helper.make_node("Add", [x, outputs[_ref(i, s.integer("from"), s)]], [f"{name}.sum"]))
-            y = _activation(nodes, f"{name}.sum", name, s.text("activation", "linear"), helper, const)
+            g.nodes.append(helper.make_node("Add", [x, outputs[_ref(i, s.integer("from"), s)]], [f"{name}.sum"]))
+            y = _activation(g.nodes, f"{name}.sum", name, s.text("activation", "linear"), helper, g.const)
         else:  # yolo
             y = x
-            heads.append(_decode(nodes, const, name, x, s, c, h, w, p, helper))
+            heads.append(_decode(g.nodes, g.const, name, x, s, c, h, w, p, helper))
             n_classes = s.integer("classes")
             names = names or (["box"] if n_classes == 1 else [f"class{k}" for k in range(n_classes)])
         outputs.append(y)
         sizes.append((h, w))
         x = y
-    nodes.append(helper.make_node("Concat", heads, ["output0"], axis=1))
-    n_out = 5 + len(names)
+    g.nodes.append(helper.make_node("Concat", heads, ["output0"], axis=1))
+    return _model(g, p, names, cfg_path, weights_path)
+
+
+@dataclass(slots=True)
+class _Graph:
+    """The ONNX graph being built: its nodes and initialisers, and how far the weights are read."""
+
+    weights: np.ndarray
+    helper: Any
+    numpy_helper: Any
+    nodes: list = field(default_factory=list)
+    inits: list = field(default_factory=list)
+    pos: int = 0
+
+    def const(self, name: str, value: np.ndarray) -> str:
+        self.inits.append(self.numpy_helper.from_array(np.asarray(value), name))
+        return name
+
+    def take(self, n: int) -> np.ndarray:
+        """The next `n` floats of the weights file."""
+        part = self.weights[self.pos:self.pos + n]
+        self.pos += n
+        return part
+
+
+def _convolutional(g: _Graph, s: Section, name: str, x: str, c: int, h: int, w: int) -> tuple[str, int, int, int]:
+    """A [convolutional] layer, batch norm folded in: (its output, channels, height, width)."""
+    filters, size, stride = s.integer("filters"), s.integer("size"), s.integer("stride", 1)
+    groups, bn = s.integer("groups", 1), s.integer("batch_normalize", 0)
+    pad = size // 2 if s.integer("pad", 0) else s.integer("padding", 0)
+    bias = g.take(filters)
+    if bn:
+        scale, mean, var = g.take(filters), g.take(filters), g.take(filters)
+    kernel = g.take(filters * (c // groups) * size * size).reshape(filters, c // groups, size, size)
+    if bn:  # darknet: (x - mean) / (sqrt(var) + 1e-6) * scale + bias
+        k = scale / (np.sqrt(var) + 1e-6)
+        kernel, bias = kernel * k[:, None, None, None], bias - mean * k
+    g.nodes.append(g.helper.make_node("Conv", [x, g.const(f"{name}.w", kernel.astype(np.float32)),
+                                               g.const(f"{name}.b", bias.astype(np.float32))], [f"{name}.conv"],
+                                      kernel_shape=[size, size], strides=[stride, stride], group=groups,
+                                      pads=[pad, pad, pad, pad]))
+    y = _activation(g.nodes, f"{name}.conv", name, s.text("activation", "logistic"), g.helper, g.const)
+    return y, filters, (h + 2 * pad - size) // stride + 1, (w + 2 * pad - size) // stride + 1
+
+
+def _maxpool(g: _Graph, s: Section, name: str, x: str, h: int, w: int) -> tuple[str, int, int]:
+    size, stride = s.integer("size", s.integer("stride", 1)), s.integer("stride", 1)
+    total = s.integer("padding", size - 1)
+    before = total // 2
+    g.nodes.append(g.helper.make_node("MaxPool", [x], [name], kernel_shape=[size, size], strides=[stride, stride],
+                                      pads=[before, before, total - before, total - before]))
+    return name, (h + total - size) // stride + 1, (w + total - size) // stride + 1
+
+
+def _model(g: _Graph, p: Plan, names: list[str], cfg_path: Path, weights_path: Path):
+    """The checked ModelProto of the built graph, with the metadata the YOLO detector reads."""
+    import onnx
+    from onnx import TensorProto
+
+    helper = g.helper
     graph = helper.make_graph(
-        nodes, cfg_path.stem,
+        g.nodes, cfg_path.stem,
         [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, p.channels, p.height, p.width])],
-        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, None, n_out])], inits)
+        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, None, 5 + len(names)])], g.inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="parcelorient")
     model.ir_version = 8
     for key, value in (("names", repr(dict(enumerate(names)))), ("task", "detect"),
@@ -325,61 +350,3 @@ def darknet_session(cfg_path: Path, weights_path: Path, settings: YoloSettings):
 
 
 PAD_GREY = 127  # darknet letterboxes with grey 0.5
-
-
-def write_weights(path: Path, cfg_text: str, rng: np.random.Generator, scale: float = 0.05) -> int:
-    """A darknet weights file (header version 0.2, seen 0) of random values for a cfg: the thesis
-    network's cost does not depend on its weights (bench), and tests need weights to compare.
-    Batch-norm variances are made positive. Returns the number of values written."""
-    p = plan(parse_cfg(cfg_text))
-    parts = []
-    for s, n in zip(p.layers, p.weight_counts, strict=True):
-        if n == 0:
-            continue
-        values = rng.normal(0.0, scale, n).astype(np.float32)
-        if s.integer("batch_normalize", 0):
-            f = s.integer("filters")
-            values[f:2 * f] = 1.0 + values[f:2 * f]  # scales near 1
-            values[3 * f:4 * f] = np.abs(values[3 * f:4 * f]) + 0.5  # variances
-        parts.append(values)
-    data = np.concatenate(parts) if parts else np.zeros(0, np.float32)
-    path.write_bytes(np.array([0, 2, 0], np.int32).tobytes() + np.int64(0).tobytes() + data.tobytes())
-    return int(data.size)
-
-
-YOLOV3_ANCHORS = "10,13, 16,30, 33,23, 30,61, 62,45, 59,119, 116,90, 156,198, 373,326"
-
-
-def yolov3_cfg(classes: int = 1, size: int = 416) -> str:
-    """The cfg of darknet's YOLOv3 (Darknet-53 backbone and three yolo heads, thesis Figure 4.14),
-    layer for layer as darknet's yolov3.cfg, for `classes` classes (the thesis: 1, "Box")."""
-    out = [f"[net]\nwidth={size}\nheight={size}\nchannels=3\n"]
-
-    def conv(filters: int, k: int, stride: int = 1, activation: str = "leaky", bn: bool = True) -> None:
-        out.append(f"[convolutional]\n{'batch_normalize=1' if bn else ''}\nfilters={filters}\nsize={k}\n"
-                   f"stride={stride}\npad=1\nactivation={activation}\n")
-
-    def head(filters: int, mask: str) -> None:
-        for _ in range(3):  # 1x1, 3x3 three times; the route 4 layers back takes the last 1x1
-            conv(filters, 1)
-            conv(2 * filters, 3)
-        conv(3 * (5 + classes), 1, activation="linear", bn=False)
-        out.append(f"[yolo]\nmask={mask}\nanchors={YOLOV3_ANCHORS}\nclasses={classes}\nnum=9\n")
-
-    conv(32, 3)
-    for filters, blocks in ((64, 1), (128, 2), (256, 8), (512, 8), (1024, 4)):
-        conv(filters, 3, 2)
-        for _ in range(blocks):
-            conv(filters // 2, 1)
-            conv(filters, 3)
-            out.append("[shortcut]\nfrom=-3\nactivation=linear\n")
-    head(512, "6,7,8")
-    out.append("[route]\nlayers=-4\n")
-    conv(256, 1)
-    out.append("[upsample]\nstride=2\n[route]\nlayers=-1, 61\n")
-    head(256, "3,4,5")
-    out.append("[route]\nlayers=-4\n")
-    conv(128, 1)
-    out.append("[upsample]\nstride=2\n[route]\nlayers=-1, 36\n")
-    head(128, "0,1,2")
-    return "\n".join(out)

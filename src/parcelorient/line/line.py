@@ -21,7 +21,7 @@ the code that runs. It does no I/O: where the steps go is the sinks' business (p
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from parcelorient.line.angle_type import AngleTypes
 from parcelorient.line.decide import decide_frame
@@ -90,7 +90,10 @@ class Line:
         self._clock = clock
         self._stream_s = 0.0
         self._ended: frozenset[View] = frozenset()
-        self._stats = LineStats()
+        self._frames = {v: 0 for v in View}
+        self._pairs = self._decisions = self._records = self._in_view = 0
+        self._last_decision: Decision | None = None
+        self._last_record: ParcelRecord | None = None
 
     @classmethod
     def from_config(cls, config, clock: Callable[[], float] | None = None) -> Line:
@@ -100,15 +103,12 @@ class Line:
     def push(self, observations: FrameObservations) -> tuple[Step, ...]:
         """One camera's frame in; the steps it let out."""
         self._stream_s = max(self._stream_s, observations.timestamp_s)
-        frames = dict(self._stats.frames)
-        frames[observations.view] += 1
-        self._stats = replace(self._stats, frames=frames)
+        self._frames[observations.view] += 1
         return self._decide(self._pairing.add(observations, self._now(), self._ended))
 
     def end(self, view: View) -> tuple[Step, ...]:
         """The camera has no more frames: the other's waiting frames need not wait for it."""
         self._ended = self._ended | {view}
-        self._stats = replace(self._stats, ended=self._ended)
         return self._decide(self._pairing.flush(self._now(), self._ended))
 
     def tick(self, now_s: float | None = None) -> tuple[Step, ...]:
@@ -134,8 +134,10 @@ class Line:
     @property
     def stats(self) -> LineStats:
         t = self._tracker
-        return replace(self._stats, waiting=self._pairing.waiting, belt_speed_mm_s=t.estimated_speed_mm_s,
-                       merged=t.merged, pieces=t.pieces, flickers=t.flickers, joined=t.joined)
+        return LineStats(frames=dict(self._frames), pairs=self._pairs, decisions=self._decisions, records=self._records,
+                         in_view=self._in_view, waiting=self._pairing.waiting, belt_speed_mm_s=t.estimated_speed_mm_s,
+                         last_decision=self._last_decision, last_record=self._last_record, ended=self._ended,
+                         merged=t.merged, pieces=t.pieces, flickers=t.flickers, joined=t.joined)
 
     def _now(self) -> float:
         return self._stream_s if self._clock is None else self._clock()
@@ -157,10 +159,11 @@ class Line:
               finished: list[FinishedTrack]) -> Step:
         decisions = tuple(decide_frame(top, side, self.angle_types)) if top or side else ()
         records = tuple(fuse(track, self.angle_types) for track in finished)
-        s = self._stats
-        self._stats = replace(
-            s, pairs=s.pairs + (top is not None or side is not None), decisions=s.decisions + len(decisions),
-            records=s.records + len(records), last_decision=decisions[0] if decisions else s.last_decision,
-            last_record=records[-1] if records else s.last_record,
-            in_view=max(len(top.parcels) if top else 0, len(side.parcels) if side else 0) if top or side else s.in_view)
+        if top or side:
+            self._pairs += 1
+            self._in_view = max(len(top.parcels) if top else 0, len(side.parcels) if side else 0)
+        self._decisions += len(decisions)
+        self._records += len(records)
+        self._last_decision = decisions[0] if decisions else self._last_decision
+        self._last_record = records[-1] if records else self._last_record
         return Step(top, side, decisions, records, tuple(finished))
