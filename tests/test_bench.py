@@ -18,8 +18,8 @@ def test_bench_writes_its_schema(tmp_path, capsys):
     assert {"render_ms", "frames", "machine"} <= set(r) and {"p50", "p99"} <= set(r["render_ms"])
     thesis = r["detectors"]["yolov3_416"]
     assert thesis["input_wh"] == [416, 416] and thesis["frames"] == 2  # one frame of each camera
-    t = r["tracking"]  # the tracker replays one passage of both cameras
+    t = r["tracking"]  # the Line replays one passage of both cameras
     assert t["scenario"] == "tracking/parcels_10" and t["camera_frames"] > 0 and t["parcels_per_frame_max"] >= 5
     assert {"p50", "p99", "mean"} <= set(t["ms_per_frame"]) and t["ms_by_load"]
     out_text = capsys.readouterr().out
-    assert "YOLOv3-416" in out_text and "tracking + fusion" in out_text
+    assert "YOLOv3-416" in out_text and "line: pairing, tracking, decision, fusion" in out_text

@@ -61,7 +61,7 @@ def print_result(result: dict) -> None:
         print(f"the shipped model detects {detectors['speedup_shipped_over_yolov3']}x faster "
               "than the thesis's YOLOv3-416")
     t = result["tracking"]
-    print(f"tracking + fusion ({t['scenario']}, {t['parcels_per_frame']} parcels per frame, up to "
-          f"{t['parcels_per_frame_max']}): {t['ms_per_frame']['mean']} ms per camera frame, "
+    print(f"line: pairing, tracking, decision, fusion ({t['scenario']}, {t['parcels_per_frame']} parcels per "
+          f"frame, up to {t['parcels_per_frame_max']}): {t['ms_per_frame']['mean']} ms per camera frame, "
           f"p99 {t['ms_per_frame']['p99']} ms; by observations + tracks: "
           + ", ".join(f"{n}: {v} ms" for n, v in t["ms_by_load"].items()))
