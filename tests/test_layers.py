@@ -13,8 +13,8 @@ import parcelorient
 PACKAGE = Path(parcelorient.__file__).parent
 # the stages and wiring of a running line (the simulator's own source adapter is the one door to sim/)
 RUNTIME = ["types.py", "camera.py", "placement.py", "iso780.py", "observe.py", "messages.py", "health.py",
-           "pipeline.py", "config.py", "config_keys.py", "config_sections.py", "detect", "measure", "line", "sinks",
-           "sources"]
+           "pipeline.py", "config.py", "config_keys.py", "config_sections.py", "config_doc.py", "detect", "measure",
+           "line", "sinks", "sources"]
 ABOVE = ("parcelorient.sim", "parcelorient.evaluate", "parcelorient.dashboard", "parcelorient.cli",
          "parcelorient.bench", "parcelorient.datasets", "parcelorient.train")
 DOORS = {"sources/sim.py"}  # the simulated conveyor as a frame source
