@@ -39,10 +39,9 @@ def _imports(path: Path) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("path", _modules(RUNTIME), ids=lambda p: str(p.relative_to(PACKAGE)))
+@pytest.mark.parametrize("path", [p for p in _modules(RUNTIME) if str(p.relative_to(PACKAGE)) not in DOORS],
+                         ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_runtime_stages_import_nothing_above_them(path):
-    if str(path.relative_to(PACKAGE)) in DOORS:
-        pytest.skip("the simulator's source adapter")
     upward = sorted(m for m in _imports(path) if m.startswith(ABOVE))
     assert not upward, f"{path.relative_to(PACKAGE)} imports {upward}"
 
