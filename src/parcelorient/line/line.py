@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from parcelorient.line.angle_type import AngleTypes
 from parcelorient.line.decide import decide_frame
@@ -30,6 +31,9 @@ from parcelorient.line.pairing import Pair, Pairing
 from parcelorient.line.sightings import FinishedTrack
 from parcelorient.line.track import Tracker, TrackSettings
 from parcelorient.types import Decision, FrameObservations, ParcelRecord, View
+
+if TYPE_CHECKING:
+    from parcelorient.config import Config
 
 STALL_S = 1.0  # a camera silent this long (arrival time) is stalled: the other's frames are decided alone
 PAIR_TOLERANCE_S = 0.05
@@ -96,7 +100,7 @@ class Line:
         self._last_record: ParcelRecord | None = None
 
     @classmethod
-    def from_config(cls, config, clock: Callable[[], float] | None = None) -> Line:
+    def from_config(cls, config: Config, clock: Callable[[], float] | None = None) -> Line:
         """The line a parcelorient.config.Config describes."""
         return cls(config.tracking, config.angle_types, config.pair_tolerance_s, clock=clock)
 
