@@ -21,6 +21,7 @@ import numpy as np
 from parcelorient.calibrate import Board, BoardPlacement, calibrate, pose_error
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config, ConfigError, write_pose
+from parcelorient.pose_matrix import AxesConvention, Units, camera_pose, read_pose_matrix
 from parcelorient.sources.base import SourceError
 from parcelorient.sources.factory import calibration_frame, kind_of
 from parcelorient.types import View
@@ -39,6 +40,7 @@ class CameraCalibration:
     centre_error_mm: float | None = None
     angle_error_deg: float | None = None
     stored_intrinsics: Intrinsics | None = None
+    found_by: str = ""  # how, in words (the board's corners, the belt plane's points, a file)
 
 
 def calibrate_camera(config: Config, view: View, board: Board, placement: BoardPlacement,
@@ -55,7 +57,50 @@ def calibrate_camera(config: Config, view: View, board: Board, placement: BoardP
     found = calibrate(image, k, board, placement)
     centre_error, angle_error = (None, None) if truth is None else pose_error(found.camera, truth)
     return CameraCalibration(view, found.camera, found.corners, found.rms_px, centre_error, angle_error,
-                             k if store else None)
+                             k if store else None,
+                             f"{found.corners} corners, reprojection error {found.rms_px:.3f} px RMS")
+
+
+def calibrate_from_plane(config: Config, view: View, belt_axis_deg: float,
+                         camera_xy_mm: tuple[float, float] = (0.0, 0.0), depth_path: Path | None = None,
+                         intrinsics: Intrinsics | None = None) -> CameraCalibration:
+    """The camera's pose from the belt plane in a depth frame (parcelorient.belt_plane): a 16-bit
+    PNG in mm with its intrinsics (stored with the pose), or a frame of the configured source.
+    The search region is the camera's region of interest where one is set."""
+    from parcelorient.belt_plane import band_region, fit_belt_plane, pose_from_plane, region_points
+    from parcelorient.sources.factory import depth_view
+
+    truth, store = None, False
+    if depth_path is not None:
+        depth = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+        if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
+            raise SourceError(f"{depth_path} is not a 16-bit depth PNG (millimetres, 0 = no depth)")
+        k, store = _given_intrinsics(config, view, intrinsics, "--depth"), True
+    else:
+        seen = depth_view(config, view)
+        depth, k, truth = seen.depth_mm, seen.intrinsics, seen.truth
+    roi = config.cameras[view].roi
+    region = np.asarray(roi, dtype=np.float64) if roi else band_region(k, belt_axis_deg)
+    plane = fit_belt_plane(region_points(depth, k, region))
+    camera = pose_from_plane(plane, k, belt_axis_deg, camera_xy_mm)
+    centre_error, angle_error = (None, None) if truth is None else pose_error(camera, truth)
+    return CameraCalibration(view, camera, 0, float("nan"), centre_error, angle_error, k if store else None,
+                             f"the belt plane through {plane.inliers} of {plane.points} depth points, "
+                             f"{plane.rms_mm:.1f} mm RMS off it")
+
+
+def import_pose(config: Config, view: View, path: Path, units: Units, axes: AxesConvention,
+                intrinsics: Intrinsics | None = None) -> CameraCalibration:
+    """The camera's pose from a 4 x 4 camera-to-world matrix file (parcelorient.pose_matrix);
+    intrinsics given or configured are stored with it (a RealSense camera reports its own)."""
+    rotation, centre = camera_pose(read_pose_matrix(path), units, axes)
+    k = intrinsics
+    if k is None and config.cameras[view].intrinsics:
+        k = Intrinsics.from_values(config.cameras[view].intrinsics)
+    # only the pose is written; a camera whose intrinsics are not known yet gets a stand-in to hold it
+    camera = CameraModel(k or Intrinsics(1280, 720, 900.0, 900.0, 639.5, 359.5), rotation, centre)
+    return CameraCalibration(view, camera, 0, float("nan"), stored_intrinsics=intrinsics,
+                             found_by=f"imported from {path} (camera-to-world, {units.value}, {axes.value} axes)")
 
 
 def write_calibration(path: Path, calibration: CameraCalibration) -> None:
@@ -70,9 +115,13 @@ def _image_file(config: Config, view: View, path: Path, intrinsics: Intrinsics |
     image = cv2.imread(str(path))
     if image is None:
         raise SourceError(f"cannot read image {path}; give a PNG or JPEG of the board")
+    return image, _given_intrinsics(config, view, intrinsics, "--image")
+
+
+def _given_intrinsics(config: Config, view: View, intrinsics: Intrinsics | None, option: str) -> Intrinsics:
     if intrinsics is not None:
-        return image, intrinsics
+        return intrinsics
     if not config.cameras[view].intrinsics:
-        raise ConfigError(f"--image needs the camera's intrinsics: --intrinsics W H FX FY CX CY, or "
+        raise ConfigError(f"{option} needs the camera's intrinsics: --intrinsics W H FX FY CX CY, or "
                           f"cameras.{view.value}.intrinsics in the config")
-    return image, Intrinsics.from_values(config.cameras[view].intrinsics)
+    return Intrinsics.from_values(config.cameras[view].intrinsics)

@@ -148,10 +148,11 @@ def load_config(path: str | Path | None) -> Config:
 def write_pose(path: Path, view: View, eye_mm, rotation, intrinsics: tuple[float, ...] | None = None) -> None:
     """Set a camera's pose (and intrinsics, for recordings) in a config file, keeping the rest of
     the file and its comments as they are; the file is created if missing."""
-    values = {"eye_mm": [round(float(c), 2) for c in eye_mm], "target_mm": [],
-              "rotation": [[round(float(c), 6) for c in row] for row in np.asarray(rotation)]}
+    # full precision (a float's repr reads back to the same float): a rounded rotation is no longer quite one
+    values = {"eye_mm": [float(c) for c in eye_mm], "target_mm": [],
+              "rotation": [[float(c) for c in row] for row in np.asarray(rotation)]}
     if intrinsics is not None:
-        values["intrinsics"] = [round(float(c), 3) for c in intrinsics]
+        values["intrinsics"] = [float(c) for c in intrinsics]
     update_camera(path, view, values)
 
 

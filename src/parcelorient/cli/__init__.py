@@ -13,19 +13,21 @@ import sys
 from types import ModuleType
 
 from parcelorient import __version__
+from parcelorient.belt_plane import PlaneError
 from parcelorient.calibrate import CalibrationError
 from parcelorient.cli import bench, calibrate, cameras, config, dataset, evaluate, model, run, sim, train
 from parcelorient.config import ConfigError
 from parcelorient.datasets import DatasetError
 from parcelorient.detect.yolo import ModelError
 from parcelorient.evaluate import EvaluationError
+from parcelorient.pose_matrix import PoseError
 from parcelorient.sim.scenario import ScenarioError
 from parcelorient.sinks.csv import HistoryError
 from parcelorient.sources.base import SourceError
 from parcelorient.train import TrainingError
 
 USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, EvaluationError, ModelError, DatasetError,
-               TrainingError, CalibrationError)
+               TrainingError, CalibrationError, PlaneError, PoseError)
 COMMANDS: dict[str, ModuleType] = {
     "run": run, "sim": sim, "cameras": cameras, "bench": bench, "evaluate": evaluate, "dataset": dataset,
     "train": train, "model": model, "calibrate": calibrate, "config": config,

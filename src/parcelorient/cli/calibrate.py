@@ -1,6 +1,6 @@
-"""`parcelorient calibrate`: a camera's pose in the belt frame from a printed board on the belt
-(parcelorient.camera_calibration); the board options parsed, the pose printed and, with --write,
-written into the config file."""
+"""`parcelorient calibrate`: a camera's pose in the belt frame (parcelorient.camera_calibration)
+from a printed board on the belt, from the belt plane in a depth frame (--plane), or imported as a
+4 x 4 matrix (--pose-matrix); the pose printed and, with --write, written into the config file."""
 
 from __future__ import annotations
 
@@ -11,9 +11,11 @@ import numpy as np
 
 from parcelorient.calibrate import Board, BoardKind, BoardPlacement, BoardPose, default_centre_mm
 from parcelorient.camera import Intrinsics
-from parcelorient.camera_calibration import CameraCalibration, calibrate_camera, write_calibration
+from parcelorient.camera_calibration import (CameraCalibration, calibrate_camera, calibrate_from_plane, import_pose,
+                                             write_calibration)
 from parcelorient.cli.options import choices
 from parcelorient.config import ConfigError, load_config
+from parcelorient.pose_matrix import AxesConvention, Units
 from parcelorient.sources.base import SourceKind
 from parcelorient.types import View
 
@@ -21,7 +23,8 @@ PRINT_PX_PER_MM = 10.0  # --print-board's resolution
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("calibrate", help="a camera's pose in the belt frame from a printed board on the belt")
+    p = subparsers.add_parser("calibrate", help="a camera's pose in the belt frame: from a printed board on the "
+                              "belt, the belt plane in depth (--plane), or a 4 x 4 matrix (--pose-matrix)")
     p.add_argument("--camera", choices=choices(View), required=True, help="which camera to calibrate")
     p.add_argument("--image", metavar="FILE", help="an image of the board from that camera (default: a frame from "
                    "the configured source; on the simulator, the board rendered into its view)")
@@ -41,6 +44,21 @@ def add_parser(subparsers) -> None:
     p.add_argument("--intrinsics", type=float, nargs=6, metavar=("W", "H", "FX", "FY", "CX", "CY"),
                    help="--image: its camera's intrinsics (default: the config's cameras.<view>.intrinsics)")
     p.add_argument("--print-board", metavar="PNG", help="write the board to print (10 px/mm) and stop")
+    p.add_argument("--plane", action="store_true",
+                   help="no board: the belt plane in a depth frame (the source's, or --depth) gives height and tilt")
+    p.add_argument("--depth", metavar="PNG",
+                   help="--plane: a 16-bit depth PNG in mm (with --intrinsics or the config's)")
+    p.add_argument("--belt-axis-deg", type=float, default=0.0, metavar="DEG",
+                   help="--plane: the belt's running direction in the image, counter-clockwise from its right, "
+                        "image-up positive (default 0: left to right)")
+    p.add_argument("--camera-at", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
+                   help="--plane: where the camera stands over the belt frame, mm (default 0 0: above the origin)")
+    p.add_argument("--pose-matrix", metavar="FILE",
+                   help="no board: a 4 x 4 camera-to-belt pose (JSON or 16 numbers), as robot cells give it")
+    p.add_argument("--pose-units", choices=choices(Units), default=Units.M.value,
+                   help="--pose-matrix: its translation's unit (default m)")
+    p.add_argument("--pose-axes", choices=choices(AxesConvention), default=AxesConvention.OPENCV.value,
+                   help="--pose-matrix: the camera axes it uses (default opencv: x right, y down, z forward)")
 
 
 def command(args: argparse.Namespace) -> int:
@@ -49,11 +67,21 @@ def command(args: argparse.Namespace) -> int:
         return _print_board(board, args.print_board)
     if args.write and not args.config:
         raise ConfigError("--write needs --config FILE: the config file to write the pose into")
-    config = load_config(args.config).with_overrides(source=SourceKind(args.source) if args.source else None,
-                                                     scenario=args.scenario)
-    found = calibrate_camera(config, View(args.camera), board, placement,
-                             image_path=Path(args.image) if args.image else None,
-                             intrinsics=_intrinsics(args.intrinsics))
+    if args.plane and args.pose_matrix:
+        raise ConfigError("--plane and --pose-matrix are two ways to the pose: give one")
+    fresh = args.write and not Path(args.config).exists()  # --write makes the file, from the defaults
+    config = load_config(None if fresh else args.config).with_overrides(
+        source=SourceKind(args.source) if args.source else None, scenario=args.scenario)
+    view, intrinsics = View(args.camera), _intrinsics(args.intrinsics)
+    if args.pose_matrix:
+        found = import_pose(config, view, Path(args.pose_matrix), Units(args.pose_units),
+                            AxesConvention(args.pose_axes), intrinsics)
+    elif args.plane:
+        found = calibrate_from_plane(config, view, args.belt_axis_deg, tuple(args.camera_at),
+                                     Path(args.depth) if args.depth else None, intrinsics)
+    else:
+        found = calibrate_camera(config, view, board, placement, image_path=Path(args.image) if args.image else None,
+                                 intrinsics=intrinsics)
     _print(found)
     if args.write:
         write_calibration(Path(args.config), found)
@@ -95,8 +123,7 @@ def _print_board(board: Board, path: str) -> int:
 def _print(found: CameraCalibration) -> None:
     c, r = found.camera.centre_mm, found.camera.rotation
     print(f"{found.view.value} camera: centre {np.round(c, 1).tolist()} mm, image right {np.round(r[0], 4).tolist()}, "
-          f"down {np.round(r[1], 4).tolist()}, viewing {np.round(r[2], 4).tolist()}; "
-          f"{found.corners} corners, reprojection error {found.rms_px:.3f} px RMS")
+          f"down {np.round(r[1], 4).tolist()}, viewing {np.round(r[2], 4).tolist()}; {found.found_by}")
     if found.centre_error_mm is not None:
         print(f"against the simulator's own calibration: centre off by {found.centre_error_mm:.1f} mm, "
               f"orientation by {found.angle_error_deg:.2f} deg")

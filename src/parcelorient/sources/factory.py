@@ -43,6 +43,16 @@ class CalibrationFrame:
     store_intrinsics: bool = False
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class DepthView:
+    """A camera's depth frame (mm, 0 = none) with its intrinsics, to fit the belt plane in;
+    `truth`: the camera's real pose where the source knows it (the simulator)."""
+
+    depth_mm: np.ndarray
+    intrinsics: Intrinsics
+    truth: CameraModel | None = None
+
+
 class KindModule(Protocol):
     # whether intrinsics given with a calibration image belong in the config (not for a device that reports its own)
     INTRINSICS_FROM_CONFIG: bool
@@ -66,6 +76,10 @@ class KindModule(Protocol):
     def calibration_frame(self, config: Config, view: View, board: Board,
                           placement: BoardPlacement) -> CalibrationFrame:
         """The camera's view of the board (placed as `placement` says) to calibrate it from."""
+        ...
+
+    def depth_view(self, config: Config, view: View) -> DepthView:
+        """A depth frame of the camera, to fit the belt plane in (`calibrate --plane`)."""
         ...
 
 
@@ -97,3 +111,26 @@ def first_frame(config: Config, view: View) -> Frame:
 def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
     """The configured source's view of the board for `view`, by its kind's rule."""
     return kind_of(config).calibration_frame(config, view, board, placement)
+
+
+def depth_view(config: Config, view: View) -> DepthView:
+    """A depth frame of the configured source's `view` camera, by its kind's rule."""
+    return kind_of(config).depth_view(config, view)
+
+
+def placeholder_posed(config: Config, view: View) -> Config:
+    """The config with a placeholder pose for `view`, so that a source whose pose is not known yet
+    still delivers frames that carry the camera's intrinsics."""
+    from dataclasses import replace
+
+    camera = replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0), target_mm=(0.0, 0.0, 0.0), rotation=())
+    return replace(config, cameras={**config.cameras, view: camera})
+
+
+def posed_depth(config: Config, view: View) -> DepthView:
+    """The first depth frame of a recording or live camera, read with a placeholder pose."""
+    frame = first_frame(placeholder_posed(config, view), view)
+    if frame.depth_mm is None or frame.camera is None:
+        raise SourceError(f"the {view.value} camera's frames carry no depth (or no intrinsics: set "
+                          f"cameras.{view.value}.intrinsics): the belt plane needs both")
+    return DepthView(frame.depth_mm, frame.camera.intrinsics)

@@ -23,7 +23,7 @@ from parcelorient.types import Frame, View
 if TYPE_CHECKING:
     from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
-    from parcelorient.sources.factory import CalibrationFrame
+    from parcelorient.sources.factory import CalibrationFrame, DepthView
 
 log = logging.getLogger(__name__)
 
@@ -323,12 +323,16 @@ def describe(config: Config) -> str:
 
 def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
     """A frame of the camera, opened with a placeholder pose: the frame then carries the device's intrinsics."""
-    from dataclasses import replace
+    from parcelorient.sources.factory import CalibrationFrame, first_frame, placeholder_posed
 
-    from parcelorient.sources.factory import CalibrationFrame, first_frame
-
-    placeholder = replace(config.cameras[view], eye_mm=(0.0, 0.0, 1.0), target_mm=(0.0, 0.0, 0.0), rotation=())
-    frame = first_frame(replace(config, cameras={**config.cameras, view: placeholder}), view)
+    frame = first_frame(placeholder_posed(config, view), view)
     if frame.camera is None:
         raise SourceError(f"the {view.value} camera reported no intrinsics")
     return CalibrationFrame(frame.color, frame.camera.intrinsics)
+
+
+def depth_view(config: Config, view: View) -> DepthView:
+    """The camera's first depth frame, read with a placeholder pose."""
+    from parcelorient.sources.factory import posed_depth
+
+    return posed_depth(config, view)

@@ -14,7 +14,7 @@ from parcelorient.types import Frame, View
 if TYPE_CHECKING:
     from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
-    from parcelorient.sources.factory import CalibrationFrame
+    from parcelorient.sources.factory import CalibrationFrame, DepthView
 
 
 class SimSource(SourceBase):
@@ -103,3 +103,13 @@ def calibration_frame(config: Config, view: View, board: Board, placement: Board
     camera = sim.cameras[view]
     image = render_board(camera, board, placement, sim.render(view, 0)[0].color)
     return CalibrationFrame(image, camera.intrinsics, truth=camera)
+
+
+def depth_view(config: Config, view: View) -> DepthView:
+    """The simulator's first depth frame of the camera; its own camera is the truth."""
+    from parcelorient.sources.factory import DepthView
+
+    sim = ConveyorSim(load_scenario(config.scenario))
+    frame, _ = sim.render(view, 0)
+    assert frame.depth_mm is not None  # the simulator renders depth
+    return DepthView(frame.depth_mm, sim.cameras[view].intrinsics, truth=sim.cameras[view])

@@ -23,7 +23,7 @@ from parcelorient.types import Frame, View
 if TYPE_CHECKING:
     from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
-    from parcelorient.sources.factory import CalibrationFrame
+    from parcelorient.sources.factory import CalibrationFrame, DepthView
 
 log = logging.getLogger(__name__)
 
@@ -282,3 +282,10 @@ def calibration_frame(config: Config, view: View, board: Board, placement: Board
         raise ConfigError(f"the {view.value} recording has no intrinsics: set cameras.{view.value}.intrinsics "
                           "(and a placeholder eye_mm/target_mm), or use --image with --intrinsics")
     return CalibrationFrame(frame.color, frame.camera.intrinsics, store_intrinsics=True)
+
+
+def depth_view(config: Config, view: View) -> DepthView:
+    """The camera's first depth frame, read with a placeholder pose."""
+    from parcelorient.sources.factory import posed_depth
+
+    return posed_depth(config, view)
