@@ -27,6 +27,8 @@ class CameraConfig:
     """One camera's settings, [cameras.<view>]; its defaults are the top camera's (VIEW_DEFAULTS)."""
 
     view: View = not_a_key("which camera: the table [cameras.<view>] it is read from")
+    enabled: bool = key(True, "the line has this camera (false: a line with the other camera only)",
+                        details="fields only the missing camera can measure come out empty or Unknown, with the reason")
     serial: str = key("", 'RealSense serial ("": the next connected camera; both "": the first two, in order)')
     path: str = key("", "recording for --source video: video file, image folder or .bag")
     roi: tuple[tuple[float, float], ...] = key(
@@ -191,10 +193,17 @@ class Config:
     config_path: Path | None = not_a_key("the file it was read from (None: the defaults)", None)
 
     def __post_init__(self) -> None:
+        if not self.views:
+            raise ConfigError("cameras.top.enabled and cameras.side.enabled are both false: a line needs a camera")
         if self.duration_s < 0:
             raise ConfigError(f"duration_s = {self.duration_s} must be >= 0")
         if self.pair_tolerance_s <= 0:
             raise ConfigError(f"pair_tolerance_s = {self.pair_tolerance_s} must be > 0")
+
+    @property
+    def views(self) -> tuple[View, ...]:
+        """The cameras the line has, in View order."""
+        return tuple(v for v in View if self.cameras[v].enabled)
 
     @property
     def tracking(self) -> TrackSettings:

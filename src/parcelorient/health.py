@@ -25,10 +25,10 @@ class _Camera:
 
 
 class Meter:
-    """Counts what each camera sent; `status(line_stats)` is the report for the main process."""
+    """Counts what each of the line's cameras sent; `status(line_stats)` is the report for the main process."""
 
-    def __init__(self) -> None:
-        self._cameras = {v: _Camera() for v in View}
+    def __init__(self, views: tuple[View, ...] = tuple(View)) -> None:
+        self._cameras = {v: _Camera() for v in views}
 
     def hello(self, msg: Hello) -> None:
         self._cameras[msg.view].source = msg.description

@@ -79,7 +79,7 @@ class CameraHealth:
 
 @dataclass(frozen=True, slots=True)
 class Status:
-    """What the decision process reports to the main process; `done` on the last report."""
+    """What the decision process reports to the main process (`cameras`: the line's); `done` on the last report."""
 
     cameras: dict[View, CameraHealth] = field(default_factory=lambda: {v: CameraHealth() for v in View})
     line: LineStats = field(default_factory=LineStats)

@@ -133,7 +133,7 @@ def decision_worker(config: Config, in_q, status_q, stop, events_q=None) -> None
         put(status_q, WorkerFailed(None, str(e)), QueuePolicy.DROP_OLDEST)
         return
     line = Line.from_config(config, clock=time.monotonic)
-    meter = Meter()
+    meter = Meter(config.views)
     last_report = 0.0
     quiet_since = time.monotonic()
     try:
@@ -188,7 +188,7 @@ def preflight(config: Config) -> Serials:
     """Check the sources, detectors and output files can be had before any process starts (once
     per run); the serials the cameras are to open (RealSense)."""
     serials = source_preflight(config)  # a missing camera, recording or scenario fails here
-    for view in View:
+    for view in config.views:
         check_detector(config, config.cameras[view])  # so does a missing or broken model file
     close_sinks(open_sinks(config))  # and an unusable CSV file, once the cameras are known to be there
     return serials
@@ -214,9 +214,10 @@ class _Processes:
         obs_q, status_q = ctx.Queue(maxsize=config.queue.size), ctx.Queue(maxsize=STATUS_QUEUE)
         picture_q = ctx.Queue(maxsize=PICTURE_QUEUE) if dashboard else None
         events_q = ctx.Queue(maxsize=EVENTS_QUEUE) if dashboard else None
-        control = {v: ctx.Queue(maxsize=CONTROL_QUEUE) if dashboard else None for v in View}
+        control = {v: ctx.Queue(maxsize=CONTROL_QUEUE) if dashboard else None for v in config.views}
         workers = tuple(ctx.Process(target=camera_worker, name=f"camera-{v.value}", daemon=True,
-                                    args=(config, v, obs_q, stop, serials[v], picture_q, control[v])) for v in View)
+                                    args=(config, v, obs_q, stop, serials.get(v), picture_q, control[v]))
+                        for v in config.views)
         decider = ctx.Process(target=decision_worker, args=(config, obs_q, status_q, stop, events_q), name="decision",
                               daemon=True)
         return cls(stop, obs_q, status_q, picture_q, events_q, control, workers, decider)

@@ -36,6 +36,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--top", metavar="PATH",
                    help="top camera recording (video, image folder or .bag); implies --source video")
     p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
+    p.add_argument("--only", choices=choices(View), metavar="CAMERA",
+                   help="a line with this camera only, top or side (cameras.<other>.enabled = false)")
     add_detector_arguments(p)
     p.add_argument("--no-realtime", action="store_true", help="sim: render as fast as possible instead of at 30 fps")
     p.add_argument("--quiet", action="store_true", help="no live status line")
@@ -75,10 +77,9 @@ def _report(config: Config, summary: RunSummary) -> int:
     line, cameras = summary.status.line, summary.status.cameras
     speed = "" if line.belt_speed_mm_s is None else f"; belt speed {line.belt_speed_mm_s / 1000.0:.2f} m/s"
     print(f"{line.records} parcel records written to {config.parcels or '(no parcels file)'}{speed}", file=sys.stderr)
-    print(f"{line.decisions} history rows written to {config.history or '(no history file)'}; frames top "
-          f"{cameras[View.TOP].frames}, side {cameras[View.SIDE].frames}; "
-          f"{summary.elapsed_s:.1f} s ({summary.stopped_by})",
-          file=sys.stderr)
+    frames = ", ".join(f"{view.value} {camera.frames}" for view, camera in cameras.items())
+    print(f"{line.decisions} history rows written to {config.history or '(no history file)'}; frames {frames}; "
+          f"{summary.elapsed_s:.1f} s ({summary.stopped_by})", file=sys.stderr)
     if summary.error:
         print(f"parcelorient: {summary.error}", file=sys.stderr)
         return 2
@@ -96,6 +97,9 @@ def run_config(args: argparse.Namespace) -> Config:
             if path:
                 cams[view] = replace(cams[view], path=path)
         config = config.with_overrides(cameras=cams)
+    if args.only:
+        config = config.with_overrides(cameras={v: replace(c, enabled=v is View(args.only))
+                                                for v, c in config.cameras.items()})
     given: dict[str, Any] = {k: v for k, v in (
         ("enabled", False if args.no_dashboard else None), ("port", args.dashboard_port),
         ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None}

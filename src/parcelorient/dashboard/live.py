@@ -143,7 +143,7 @@ class LiveState:
                 }
             health = {}
             for view in View:
-                c = None if s is None else s.cameras[view]
+                c = None if s is None else s.cameras.get(view)
                 health[view.value] = {
                     "fps": None if c is None else c.fps, "process_ms": None if c is None else c.process_ms,
                     "latency_ms": None if c is None else c.latency_ms, "frames": None if c is None else c.frames,
@@ -153,7 +153,8 @@ class LiveState:
             return {
                 "header": {"line": self.line, "source": self.source, "state": self._state, "error": self._error,
                            "cameras": {view.value: {"serial": self.serials[view.value],
-                                                    "source": "" if s is None else s.cameras[view].source}
+                                                    "source": "" if s is None or view not in s.cameras
+                                                    else s.cameras[view].source}
                                        for view in View},
                            "belt_speed_m_s": None if s is None or s.line.belt_speed_mm_s is None
                            else round(s.line.belt_speed_mm_s / 1000.0, 2),

@@ -59,26 +59,33 @@ class CameraArrow:
     reason: str = ""
 
 
-def fuse(track: FinishedTrack, angle_types: AngleTypes) -> ParcelRecord:
-    """The parcel record of a finished track (see module docstring)."""
+def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] = frozenset(View)) -> ParcelRecord:
+    """The parcel record of a finished track (see module docstring); `views`: the cameras the line
+    has (what only a missing one could tell is Unknown, with that reason)."""
     top = [s for s in track.sightings if s.view is View.TOP]
     side = [s for s in track.sightings if s.view is View.SIDE]
     usable_top = [s for s in top if s.usable]
     size = _size(usable_top)
     symmetry = 90.0 if size is not None and size[0] / max(size[1], 1e-6) < SQUARE_RATIO else 180.0
     angle, spread, angle_reason = fuse_angle(usable_top, symmetry)
-    arrows = {View.TOP: camera_arrow(usable_top, View.TOP),
-              View.SIDE: camera_arrow([s for s in side if s.usable], View.SIDE)}
+    usable = {View.TOP: usable_top, View.SIDE: [s for s in side if s.usable]}
+    arrows = {v: camera_arrow(usable[v], v) if v in views else CameraArrow(None, BeltDirection.NONE, None, _absent(v))
+              for v in View}
     kind, position, direction, chosen, arrow_reason = decide_orientation(arrows)
-    side_y = track.cameras_mm.get(View.SIDE, (0.0, -1.0, 0.0))[1]
+    side_y = track.cameras_mm.get(View.SIDE, (0.0, -1.0, 0.0))[1]  # no side camera: "toward" it is the belt's right
+    if chosen is None and View.TOP not in views and arrows[View.SIDE].direction not in (None, ArrowDirection.NONE):
+        chosen = View.SIDE  # without a top camera the type cannot be told, but the side's mark says where up is
     up = UpDirection.UNKNOWN if chosen is None else UpDirection.of(arrows[chosen].up, side_y)
     up_reason = ""
     if up is UpDirection.UNKNOWN and not arrow_reason:
         up_reason = ("up: no mark seen" if kind is OrientationType.NONE
                      else "up: the mark's direction on the belt was not measured")
+    if View.TOP not in views:
+        angle_reason = "angle: " + _absent(View.TOP)
     reasons = [r for r in (angle_reason, arrow_reason, up_reason) if r]
     if size is None:
-        reasons.append("size: the top camera never saw the whole top face with depth")
+        reasons.append("size: " + (_absent(View.TOP) if View.TOP not in views
+                                   else "the top camera never saw the whole top face with depth"))
     return ParcelRecord(
         parcel_id=track.parcel_id, first_seen_s=track.first_seen_s, last_seen_s=track.last_seen_s,
         sightings_top=len(top), sightings_side=len(side), rotate_angle_deg=angle, angle_spread_deg=spread,
@@ -88,6 +95,10 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes) -> ParcelRecord:
         arrow_confidence=None if chosen is None else arrows[chosen].confidence,
         unknown_reason="; ".join(reasons), ended=track.reason,
     )
+
+
+def _absent(view: View) -> str:
+    return f"no {view.value} camera on this line"
 
 
 def fuse_angle(sightings: list[Sighting], symmetry_deg: float) -> tuple[float | None, float | None, str]:

@@ -84,16 +84,22 @@ class LineStats:
 
 class Line:
     """See the module docstring. `clock`: the arrival time of a push, for a stalled camera (the
-    wall clock of a live line); None: the stream's own time, the newest timestamp pushed."""
+    wall clock of a live line); None: the stream's own time, the newest timestamp pushed.
+    `views`: the cameras the line has; a missing one counts as ended from the start, so the other's
+    frames are decided alone, and the records say what only it could have told."""
 
     def __init__(self, tracking: TrackSettings, angle_types: AngleTypes, pair_tolerance_s: float = PAIR_TOLERANCE_S,
-                 stall_s: float = STALL_S, clock: Callable[[], float] | None = None) -> None:
+                 stall_s: float = STALL_S, clock: Callable[[], float] | None = None,
+                 views: tuple[View, ...] = tuple(View)) -> None:
+        if not views:
+            raise ValueError("a line needs at least one camera")
         self.angle_types = angle_types
+        self.views = frozenset(views)
         self._tracker = Tracker(tracking)
         self._pairing = Pairing(pair_tolerance_s, stall_s)
         self._clock = clock
         self._stream_s = 0.0
-        self._ended: frozenset[View] = frozenset()
+        self._ended: frozenset[View] = frozenset(View) - self.views
         self._frames = {v: 0 for v in View}
         self._pairs = self._decisions = self._records = self._in_view = 0
         self._last_decision: Decision | None = None
@@ -102,10 +108,12 @@ class Line:
     @classmethod
     def from_config(cls, config: Config, clock: Callable[[], float] | None = None) -> Line:
         """The line a parcelorient.config.Config describes."""
-        return cls(config.tracking, config.angle_types, config.pair_tolerance_s, clock=clock)
+        return cls(config.tracking, config.angle_types, config.pair_tolerance_s, clock=clock, views=config.views)
 
     def push(self, observations: FrameObservations) -> tuple[Step, ...]:
         """One camera's frame in; the steps it let out."""
+        if observations.view not in self.views:
+            raise ValueError(f"the {observations.view.value} camera is not one of this line's")
         self._stream_s = max(self._stream_s, observations.timestamp_s)
         self._frames[observations.view] += 1
         return self._decide(self._pairing.add(observations, self._now(), self._ended))
@@ -127,7 +135,7 @@ class Line:
 
     @property
     def ended(self) -> bool:
-        """Both cameras have ended."""
+        """Every camera of the line has ended."""
         return self._ended == frozenset(View)
 
     @property
@@ -162,7 +170,7 @@ class Line:
     def _step(self, top: FrameObservations | None, side: FrameObservations | None,
               finished: list[FinishedTrack]) -> Step:
         decisions = tuple(decide_frame(top, side, self.angle_types)) if top or side else ()
-        records = tuple(fuse(track, self.angle_types) for track in finished)
+        records = tuple(fuse(track, self.angle_types, self.views) for track in finished)
         if top or side:
             self._pairs += 1
             self._in_view = max(len(top.parcels) if top else 0, len(side.parcels) if side else 0)

@@ -302,9 +302,9 @@ INTRINSICS_FROM_CONFIG = False  # a RealSense camera reports its own
 
 
 def preflight(config: Config) -> dict[View, str | None]:
-    """Two RealSense cameras are connected (the serials the config names, or the first ones found)."""
-    top, side = select_serials((config.cameras[View.TOP].serial or None, config.cameras[View.SIDE].serial or None))
-    return {View.TOP: top, View.SIDE: side}
+    """The line's RealSense cameras are connected (the serials the config names, or the first ones found)."""
+    chosen = select_serials(tuple(config.cameras[v].serial or None for v in config.views))
+    return dict(zip(config.views, chosen, strict=True))
 
 
 def open_camera(config: Config, view: View, serial: str | None = None) -> RealSenseSource:

@@ -56,8 +56,9 @@ def _camera_info(rs: ModuleType, device: Any) -> CameraInfo:
     return CameraInfo(info(ci.name), info(ci.serial_number), info(ci.firmware_version), info(ci.usb_type_descriptor))
 
 
-def select_serials(wanted: tuple[str | None, str | None]) -> tuple[str, str]:
-    """(top, side) serials: the ones named, the rest filled with the first connected cameras in order.
+def select_serials(wanted: tuple[str | None, ...]) -> tuple[str, ...]:
+    """The serials of the line's cameras ((top, side), or one of them): the ones named, the rest
+    filled with the first connected cameras in order.
 
     The thesis (4.3.1) uses the serial numbers of the first two cameras found.
     """
@@ -68,14 +69,14 @@ def select_serials(wanted: tuple[str | None, str | None]) -> tuple[str, str]:
     for serial in named:
         if serial is not None and serial not in connected:
             raise SourceError(f"RealSense camera {serial} is not connected; connected: {', '.join(connected)}")
-    if named[0] is not None and named[0] == named[1]:
+    if len(named) == 2 and named[0] is not None and named[0] == named[1]:
         raise SourceError(f"top and side must be two different cameras, both are {named[0]}")
     spare = iter(s for s in connected if s not in named)
     chosen = [serial if serial is not None else next(spare, None) for serial in named]
-    top, side = chosen
-    if top is None or side is None:
+    if any(serial is None for serial in chosen):
         raise SourceError(
             f"the top and side views need two RealSense cameras, only {', '.join(connected)} is connected; "
-            "plug in a second one or use --source sim / --top PATH --side PATH"
+            "plug in a second one, set cameras.side.enabled = false for a line with the top camera only, "
+            "or use --source sim / --top PATH --side PATH"
         )
-    return top, side
+    return tuple(serial for serial in chosen if serial is not None)

@@ -77,7 +77,7 @@ INTRINSICS_FROM_CONFIG = True  # an image of the board with intrinsics given: a 
 def preflight(config: Config) -> dict[View, str | None]:
     """The scenario loads (a bad one raises ScenarioError, which says what to do)."""
     load_scenario(config.scenario)
-    return {v: None for v in View}
+    return {v: None for v in config.views}
 
 
 def open_camera(config: Config, view: View, serial: str | None = None) -> SimSource:

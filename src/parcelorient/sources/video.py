@@ -240,14 +240,15 @@ BAG_SUFFIXES = (".bag", ".db3")  # RealSense recordings: played through the SDK'
 
 
 def preflight(config: Config) -> dict[View, str | None]:
-    """Both cameras have a recording, and it is there."""
-    for view in View:
+    """Each of the line's cameras has a recording, and it is there."""
+    for view in config.views:
         path = config.cameras[view].path
         if not path:
-            raise SourceError(f"--source video needs both recordings: --top PATH --side PATH (missing: {view.value})")
+            raise SourceError(f"--source video needs a recording for each camera of the line: --top PATH --side PATH "
+                              f"(missing: {view.value}; or --only with the other camera, for a line without it)")
         if not Path(path).exists():
             raise SourceError(f"{view.value} recording {path} does not exist")
-    return {v: None for v in View}
+    return {v: None for v in config.views}
 
 
 def open_camera(config: Config, view: View, serial: str | None = None) -> SourceBase:
