@@ -1,4 +1,5 @@
-"""Draw what a camera stage found onto its frame: boxes, face outlines, numbers, angles, arrows."""
+"""Draw what a camera stage found onto its frame (boxes, face outlines, numbers, angles, arrows),
+a depth picture, and a camera worker's annotated frames to files (`run --annotate DIR`)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,10 @@ import math
 import cv2
 import numpy as np
 
+from pathlib import Path
+
 from parcelorient.line.angle_type import AngleTypes
-from parcelorient.types import FrameObservations
+from parcelorient.types import Frame, FrameObservations
 
 GREEN = (60, 220, 60)
 RED = (40, 40, 230)
@@ -53,3 +56,33 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int]) -> None:
     band = img[max(0, y - h - 4):y + base + 2, max(0, x - 3):x + w + 3]
     band[:] = (band * 0.35).astype(np.uint8)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+
+
+def depth_image(depth_mm: np.ndarray, near_mm: float = 500.0, far_mm: float = 2500.0) -> np.ndarray:
+    """A colour picture of a z16 depth image: near is red, far is blue, no data is black."""
+    scaled = np.clip((far_mm - depth_mm.astype(np.float32)) / (far_mm - near_mm) * 255.0, 0, 255).astype(np.uint8)
+    img = cv2.applyColorMap(scaled, cv2.COLORMAP_JET)
+    img[depth_mm == 0] = 0
+    return img
+
+
+class FrameAnnotator:
+    """A camera worker's every `every`-th frame, annotated with what its stage found (numbered as
+    the camera numbers its boxes, downstream first: the tracked parcel ids are the dashboard's),
+    written as DIR/<view>_<frame>.jpg."""
+
+    def __init__(self, out_dir: Path, every: int, angle_types: AngleTypes) -> None:
+        if every < 1:
+            raise ValueError(f"annotate every {every} frames: must be at least 1")
+        self.out_dir, self.every, self.angle_types = out_dir, every, angle_types
+        self.written = 0
+
+    def offer(self, frame: Frame, obs: FrameObservations, roi_uv: np.ndarray | None = None) -> Path | None:
+        """Write the frame annotated if it is one of every `every`; the file written, or None."""
+        if frame.index % self.every:
+            return None
+        path = self.out_dir / f"{frame.view.value}_{frame.index:06d}.jpg"
+        if not cv2.imwrite(str(path), annotate(frame.color, obs, roi_uv, self.angle_types)):
+            raise OSError(f"cannot write {path}")
+        self.written += 1
+        return path

@@ -175,6 +175,9 @@ class Config:
                                'its header ("": none)')
     parcels: Path | None = key(Path("parcels.csv"), 'one row per parcel, written as it leaves the views; appended '
                                'to likewise ("": none)')
+    annotate: str = key("", 'a folder: every annotate_every-th frame of each camera, annotated, as <view>_<frame>.jpg '
+                        '("": none)')
+    annotate_every: int = key(30, "frames between two annotated pictures of a camera (annotate)")
     duration_s: float = key(0.0, "stop after this many seconds (0: run until the source ends or Ctrl-C)")
     realtime: bool = key(True, "sim: pace frames to the wall clock like a live camera")
     pair_tolerance_s: float = key(0.05, "top and side frames closer in time than this, seconds, are merged")
@@ -197,6 +200,8 @@ class Config:
             raise ConfigError("cameras.top.enabled and cameras.side.enabled are both false: a line needs a camera")
         if self.duration_s < 0:
             raise ConfigError(f"duration_s = {self.duration_s} must be >= 0")
+        if not isinstance(self.annotate_every, int) or self.annotate_every < 1:
+            raise ConfigError(f"annotate_every = {self.annotate_every!r} must be an integer >= 1")
         if self.pair_tolerance_s <= 0:
             raise ConfigError(f"pair_tolerance_s = {self.pair_tolerance_s} must be > 0")
 

@@ -26,7 +26,10 @@ import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from parcelorient.config import Config
 from parcelorient.health import Meter
@@ -71,6 +74,7 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
     dashboard, offer it pictures on `picture_q` and take new regions of interest from `control_q`."""
     import cv2
 
+    from parcelorient.annotate import FrameAnnotator
     from parcelorient.observe import CameraStage
     from parcelorient.sinks.dashboard import PicturePublisher
     from parcelorient.sources.factory import open_source
@@ -84,6 +88,8 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
         roi = tuple((u, v) for u, v in config.cameras[view].roi)
         pictures = None if picture_q is None else PicturePublisher(picture_q, config.dashboard.frames_per_s,
                                                                       config.dashboard.width)
+        annotator = (FrameAnnotator(Path(config.annotate), config.annotate_every, config.angle_types)
+                     if config.annotate else None)
         with open_source(config, view, serial) as source:
             out_q.put(Hello(view, source.description, source.length), timeout=CONTROL_TIMEOUT_S)
             while True:
@@ -101,6 +107,8 @@ def camera_worker(config: Config, view: View, out_q, stop, serial: str | None = 
                 dropped += put(out_q, Observed(obs, dropped, captured), config.queue.policy)
                 if pictures is not None:
                     pictures.offer(frame, roi)
+                if annotator is not None:
+                    annotator.offer(frame, obs, np.asarray(roi, dtype=np.float64) if roi else None)
         out_q.put(EndOfStream(view, frames, reason), timeout=CONTROL_TIMEOUT_S)
     except SourceError as e:
         out_q.put(WorkerFailed(view, str(e)), timeout=CONTROL_TIMEOUT_S)
@@ -190,8 +198,19 @@ def preflight(config: Config) -> Serials:
     serials = source_preflight(config)  # a missing camera, recording or scenario fails here
     for view in config.views:
         check_detector(config, config.cameras[view])  # so does a missing or broken model file
-    close_sinks(open_sinks(config))  # and an unusable CSV file, once the cameras are known to be there
+    if config.annotate:
+        _writable_folder(Path(config.annotate))
+    close_sinks(open_sinks(config))  # and an unusable CSV file, once all else is known to be there
     return serials
+
+
+def _writable_folder(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / ".parcelorient-check").touch()
+        (folder / ".parcelorient-check").unlink()
+    except OSError as e:
+        raise SourceError(f"--annotate {folder}: cannot write there ({e.strerror}); give a writable folder") from None
 
 
 @dataclass(frozen=True, slots=True, eq=False)

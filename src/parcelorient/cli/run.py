@@ -36,6 +36,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--top", metavar="PATH",
                    help="top camera recording (video, image folder or .bag); implies --source video")
     p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
+    p.add_argument("--annotate", metavar="DIR",
+                   help="write every Nth frame of each camera, annotated, into DIR (N: --annotate-every)")
+    p.add_argument("--annotate-every", type=int, metavar="N", help="frames between annotated pictures (default 30)")
     p.add_argument("--only", choices=choices(View), metavar="CAMERA",
                    help="a line with this camera only, top or side (cameras.<other>.enabled = false)")
     add_detector_arguments(p)
@@ -106,6 +109,7 @@ def run_config(args: argparse.Namespace) -> Config:
     dashboard = replace(config.dashboard, **given)
     return with_detector(config, args).with_overrides(
         source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
+        annotate=args.annotate, annotate_every=args.annotate_every,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
         parcels=Path(args.parcels) if args.parcels else None,
         realtime=False if args.no_realtime else None, dashboard=dashboard)

@@ -8,17 +8,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from parcelorient.annotate import depth_image
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import Scenario
 from parcelorient.types import View
-
-
-def depth_image(depth_mm: np.ndarray, near_mm: float = 500.0, far_mm: float = 2500.0) -> np.ndarray:
-    """A colour picture of a z16 depth image: near is red, far is blue, no data is black."""
-    scaled = np.clip((far_mm - depth_mm.astype(np.float32)) / (far_mm - near_mm) * 255.0, 0, 255).astype(np.uint8)
-    img = cv2.applyColorMap(scaled, cv2.COLORMAP_JET)
-    img[depth_mm == 0] = 0
-    return img
 
 
 def write_snapshot(scenario: Scenario, out_dir: Path, frame_index: int, annotate_with=None) -> list[Path]:
