@@ -39,7 +39,8 @@ def add_parser(subparsers) -> None:
                         "is given)")
     p.add_argument("--scenario", nargs="+", default=[], metavar="FILE",
                    help="scenario files (or built-in names) to evaluate")
-    p.add_argument("--dataset", metavar="DIR", help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv)")
+    p.add_argument("--dataset", metavar="DIR",
+                   help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv), or RGB-D frames (rgbd.json)")
     p.add_argument("--method", choices=choices(Method) + [BOTH], default=BOTH, help="default: both")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
@@ -105,6 +106,12 @@ def print_summary(result: dict, console: Console) -> None:
         console.print(f"dataset, {m}: detection precision {_pct(d['precision'])} recall {_pct(d['recall'])}; "
                       f"angle within 5 deg {_pct(a['within_5deg'])}; arrows on crops {_pct(r['accuracy'])} "
                       f"of {r['n']}")
+    if "rgbd" in result:
+        g = result["rgbd"]
+        console.print(f"RGB-D frames ({g['frames']}, {g['faces']} labelled top faces): separated {g['separated']}, "
+                      f"merged {g['merged']}, split {g['split']}, missed {g['missed']}, false {g['false']}; "
+                      f"angle within 5 deg {_pct(g['angle']['within_5deg'])} of {g['angle']['n']}; size error median "
+                      f"{g['size']['median_error_mm']} mm of {g['size']['n']}")
 
 
 def _print_stages(result: dict, console: Console) -> None:
