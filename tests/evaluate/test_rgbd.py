@@ -101,3 +101,29 @@ def test_the_real_development_frames_with_our_labels(tmp_path, capsys):
     assert g["frames"] == 5 and g["faces"] == 4
     assert g["separated"] + g["merged"] + g["split"] + g["missed"] == g["faces"]
     assert "RGB-D frames" in capsys.readouterr().out and list((tmp_path / "r").glob("rgbd_*.png"))
+
+
+def test_the_camera_json_layout_reads_as_the_manifest_does(tmp_path):
+    """camera.json + images/ + depth/ + labels/ (YOLO-OBB) + sizes.csv, written from the same frames."""
+    manifest = tmp_path / "m"
+    manifest.mkdir()
+    _write(manifest, "lab/parcels_2", list(range(10, 130, 10)), pose=True)
+    frames = json.loads((manifest / "rgbd.json").read_text())["frames"]
+    layout = tmp_path / "l"
+    for sub in ("images", "depth", "labels"):
+        (layout / sub).mkdir(parents=True)
+    k = frames[0]["intrinsics"]
+    (layout / "camera.json").write_text(json.dumps({**k, "pose": frames[0]["pose"]}))
+    rows = ["file,index,length_mm,width_mm,height_mm"]
+    for f in frames:
+        (layout / "images" / f["color"]).write_bytes((manifest / f["color"]).read_bytes())
+        (layout / "depth" / f["color"]).write_bytes((manifest / f["depth"]).read_bytes())
+        whole = [face for face in f["faces"] if face["size_mm"] is not None]
+        lines = [" ".join(["0"] + [f"{u / k['width']:.6f} {v / k['height']:.6f}" for u, v in face["corners"]])
+                 for face in whole]
+        (layout / "labels" / f"{f['name']}.txt").write_text("\n".join(lines))
+        rows += [f"{f['color']},{i},{','.join(map(str, face['size_mm']))}" for i, face in enumerate(whole)]
+    (layout / "sizes.csv").write_text("\n".join(rows))
+    result = evaluate_rgbd(layout, Config())
+    assert result["faces"] >= 4 and result["separated"] == result["faces"]
+    assert result["angle"]["within_5deg"] == 1.0 and result["size"]["median_error_mm"] < 10.0

@@ -12,6 +12,11 @@ A dataset folder holds `rgbd.json`, paths in it relative to that file:
 `faces` are the parcels' top faces (4 corners; more where the image's edge cuts one, which is
 labelled as far as it shows), as the top camera is to outline them.
 
+Or, as datasets are often laid out, a folder with `camera.json` (the intrinsics as above, and
+optionally "pose"), `images/NAME.png|jpg` with `depth/NAME.png` beside them, YOLO-OBB top faces in
+`labels/NAME.txt` (`class x1 y1 ... x4 y4`, normalised) and optionally `sizes.csv`
+(`file,index,length_mm,width_mm,height_mm`: the index-th label line of that image).
+
 Judged, per labelled face, by the overlap of the detections' face outlines with it (each share of
 the smaller, counted in pixels):
     separated  one detection covers at least half of it and lies mostly (half) on it alone;
@@ -59,6 +64,44 @@ class RgbdFrame:
     faces: tuple[np.ndarray, ...]  # N x 2 image corners each (4 for a face wholly in view)
     sizes_mm: tuple[tuple[float, float, float] | None, ...]
     ignore: tuple[np.ndarray, ...] = ()
+
+
+def read_dataset(folder: Path) -> list[RgbdFrame]:
+    """The frames of an RGB-D dataset folder, from its rgbd.json or its camera.json layout."""
+    if (folder / "rgbd.json").exists():
+        return read_manifest(folder / "rgbd.json")
+    return read_layout(folder)
+
+
+def read_layout(folder: Path) -> list[RgbdFrame]:
+    """camera.json + images/ + depth/ + labels/ (+ sizes.csv) as rgbd.json frames (module docstring)."""
+    from parcelorient.evaluate.dataset import IMAGE_SUFFIXES, read_yolo_obb
+
+    try:
+        camera = json.loads((folder / "camera.json").read_text(encoding="utf-8"))
+        sizes = _sizes_csv(folder / "sizes.csv")
+        frames = []
+        for image in sorted(p for p in (folder / "images").iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
+            label = folder / "labels" / f"{image.stem}.txt"
+            faces = read_yolo_obb(label, int(camera["width"]), int(camera["height"])) if label.exists() else []
+            frames.append({"name": image.stem, "color": f"images/{image.name}", "depth": f"depth/{image.stem}.png",
+                           "intrinsics": camera, "pose": camera.get("pose"),
+                           "faces": [{"corners": f.tolist(), "size_mm": sizes.get((image.name, i))}
+                                     for i, f in enumerate(faces)]})
+        return [_frame(folder, f) for f in frames]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise EvaluationError(f"{folder}: {e!s:.200}; an RGB-D dataset needs camera.json, images/, depth/ and "
+                              "labels/ (or an rgbd.json): see docs/EVALUATION.md") from None
+
+
+def _sizes_csv(path: Path) -> dict[tuple[str, int], list[float]]:
+    import csv
+
+    if not path.exists():
+        return {}
+    with path.open(newline="") as f:
+        return {(row["file"], int(row["index"])): [float(row[k]) for k in ("length_mm", "width_mm", "height_mm")]
+                for row in csv.DictReader(f)}
 
 
 def read_manifest(path: Path) -> list[RgbdFrame]:
@@ -189,7 +232,7 @@ def judge_frame(frame: RgbdFrame, config: Config) -> dict:
 def evaluate_rgbd(folder: Path, config: Config, pictures: Path | None = None) -> dict:
     """The figures of an RGB-D dataset (module docstring); with `pictures`, each frame drawn there
     (labelled faces blue, detections green) as rgbd_<name>.png."""
-    frames = read_manifest(folder / "rgbd.json")
+    frames = read_dataset(folder)
     judged = [judge_frame(f, config) for f in frames]
     if pictures is not None:
         for f, j in zip(frames, judged, strict=True):

@@ -76,11 +76,12 @@ def evaluate(request: EvaluationRequest, config: Config, progress: Callable[[int
                          "judged_frames": sum(1 for run in runs for s in run.samples if isinstance(s, DetectionSample)
                                               and s.view is View.TOP) // len(r.methods),
                          "passages": len(runs)}
-    if r.dataset and (r.dataset / "rgbd.json").exists():  # real RGB-D frames, labelled
+    rgbd = r.dataset is not None and ((r.dataset / "rgbd.json").exists() or (r.dataset / "camera.json").exists())
+    if r.dataset and rgbd:  # real RGB-D frames, labelled
         from parcelorient.evaluate.rgbd import evaluate_rgbd
 
         result["rgbd"] = evaluate_rgbd(r.dataset, config, report_dir)
-    if r.dataset and not (r.dataset / "rgbd.json").exists():
+    if r.dataset and not rgbd:
         from parcelorient.evaluate.dataset import evaluate_dataset
 
         result["dataset"] = evaluate_dataset(r.dataset, r.methods, config)
