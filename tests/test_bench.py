@@ -21,5 +21,7 @@ def test_bench_writes_its_schema(tmp_path, capsys):
     t = r["tracking"]  # the Line replays one passage of both cameras
     assert t["scenario"] == "tracking/parcels_10" and t["camera_frames"] > 0 and t["parcels_per_frame_max"] >= 5
     assert {"p50", "p99", "mean"} <= set(t["ms_per_frame"]) and t["ms_by_load"]
+    g = r["load"]  # the camera stage with one parcel in view and with a crowd: both were seen
+    assert g["frames"]["one"] > 0 and g["frames"]["crowd"] > 0 and g["ratio"] > 0
     out_text = capsys.readouterr().out
     assert "YOLOv3-416" in out_text and "line: pairing, tracking, decision, fusion" in out_text

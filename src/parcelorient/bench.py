@@ -13,6 +13,9 @@ The dashboard's cost is what it adds to the default method's camera worker and d
 per camera frame (a JPEG picture at dashboard.frames_per_s of a 30 fps camera, and every frame's
 tracked parcels sent on), timed on the same frames right after the frame's own work:
     "dashboard": {"ms_per_frame": {...}, "fps_without": F, "fps_with": F, "cost_pct": F}
+The load: the default camera stage per camera frame with one parcel in view and with seven or
+more (a group of ten), and their ratio:
+    "load": {"one_ms": F, "crowd_ms": F, "crowd_at_least": 7, "frames": {...}, "ratio": F}
 Tracking (the decision process's Line: pairing, tracking, decision and per-parcel fusion) is timed
 alone on the observations of both cameras over one passage of `tracking/parcels_10` (10 parcels
 travelling together at 2 m/s).
@@ -85,6 +88,7 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
     result["dashboard"] = dashboard_cost(config, rendered, progress)
     result["detectors"] = detector_costs(config, rendered, model_frames, progress)
     result["tracking"] = tracking_cost(config, progress)
+    result["load"] = load_cost(config, progress)
     return result
 
 
@@ -171,6 +175,40 @@ def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:
             "parcels_per_frame_max": max(len(f.parcels) for f in frames), "ms_per_frame": _pcts(ms),
             # by how many parcels the frame held plus how many the tracker was following
             "ms_by_load": {str(n): round(float(np.mean(v)), 3) for n, v in sorted(by_load.items())}}
+
+
+def load_cost(config: Config, progress=None, crowd: int = 7) -> dict:
+    """The default camera stage's milliseconds per camera frame with one parcel in view
+    (`tracking/parcels_1`) and with a crowd of them (`tracking/parcels_10`, frames where the stage
+    found at least `crowd`: ten travel together, at most eight fit in one view), on one passage of
+    each, both cameras; and their ratio, which the speed goal bounds at 2."""
+    from parcelorient.evaluate.simrun import passages
+    from parcelorient.sim.scenario import load_scenario
+
+    cfg = replace(config, method=Method.DEFAULT)
+    by_count: dict[str, list[float]] = {"one": [], "crowd": []}
+    for name, key, wanted in (("tracking/parcels_1", "one", lambda n: n == 1),
+                              ("tracking/parcels_10", "crowd", lambda n: n >= crowd)):
+        scenario = load_scenario(name)
+        job = passages(scenario, 1)[0]
+        sim = ConveyorSim(scenario)
+        for view in View:
+            stage = CameraStage.from_config(cfg, cfg.cameras[view])
+            stage.process(sim.render(view, job.start)[0])  # warm-up
+            for i in range(job.start, job.stop):
+                frame = sim.render(view, i)[0]
+                t0 = time.perf_counter()
+                obs, _ = stage.process(frame)
+                ms = (time.perf_counter() - t0) * 1000
+                if wanted(len(obs.parcels)):
+                    by_count[key].append(ms)
+        if progress:
+            progress(f"load: {name}", 1, 1)
+    one, crowded = (float(np.mean(v)) if v else None for v in by_count.values())
+    return {"one_ms": None if one is None else round(one, 3),
+            "crowd_ms": None if crowded is None else round(crowded, 3),
+            "crowd_at_least": crowd, "frames": {k: len(v) for k, v in by_count.items()},
+            "ratio": None if not one or crowded is None else round(crowded / one, 2)}
 
 
 def _time_detector(detector, frames: list, progress, label: str) -> dict:

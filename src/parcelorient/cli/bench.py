@@ -60,6 +60,9 @@ def print_result(result: dict) -> None:
     if "speedup_shipped_over_yolov3" in detectors:
         print(f"the shipped model detects {detectors['speedup_shipped_over_yolov3']}x faster "
               "than the thesis's YOLOv3-416")
+    g = result["load"]
+    print(f"load: the default camera stage takes {g['one_ms']} ms a frame with one parcel in view, {g['crowd_ms']} ms "
+          f"with {g['crowd_at_least']} or more: {g['ratio']}x")
     t = result["tracking"]
     print(f"line: pairing, tracking, decision, fusion ({t['scenario']}, {t['parcels_per_frame']} parcels per "
           f"frame, up to {t['parcels_per_frame_max']}): {t['ms_per_frame']['mean']} ms per camera frame, "
