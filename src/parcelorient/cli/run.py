@@ -10,11 +10,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from parcelorient import __version__
-from parcelorient.cli.options import add_detector_arguments, choices, with_detector
+from parcelorient.cli.options import add_camera_arguments, add_detector_arguments, choices, with_cameras, with_detector
 from parcelorient.config import Config, load_config, parse_method
 from parcelorient.sources.factory import kind_of
-from parcelorient.sources.base import SourceKind
-from parcelorient.types import Method, View
+from parcelorient.types import Method
 
 if TYPE_CHECKING:
     from parcelorient.dashboard.live import LiveState
@@ -27,20 +26,15 @@ log = logging.getLogger("parcelorient")
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("run", help="run the pipeline (the simulated conveyor by default)")
     p.add_argument("--config", help="TOML config file (see `parcelorient config`)")
-    p.add_argument("--source", choices=choices(SourceKind), help="frame source (default: sim)")
+    add_camera_arguments(p)
     p.add_argument("--scenario", help="simulator scenario: a .toml file or a built-in name (default: default)")
     p.add_argument("--method", choices=choices(Method), help="measurement method (default: default)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (simulated seconds on the sim)")
     p.add_argument("--history", metavar="CSV", help="history CSV to append to (default: history.csv)")
     p.add_argument("--parcels", metavar="CSV", help="parcel records CSV to append to (default: parcels.csv)")
-    p.add_argument("--top", metavar="PATH",
-                   help="top camera recording (video, image folder or .bag); implies --source video")
-    p.add_argument("--side", metavar="PATH", help="side camera recording; implies --source video")
     p.add_argument("--annotate", metavar="DIR",
                    help="write every Nth frame of each camera, annotated, into DIR (N: --annotate-every)")
     p.add_argument("--annotate-every", type=int, metavar="N", help="frames between annotated pictures (default 30)")
-    p.add_argument("--only", choices=choices(View), metavar="CAMERA",
-                   help="a line with this camera only, top or side (cameras.<other>.enabled = false)")
     add_detector_arguments(p)
     p.add_argument("--no-realtime", action="store_true", help="sim: render as fast as possible instead of at 30 fps")
     p.add_argument("--quiet", action="store_true", help="no live status line")
@@ -91,24 +85,13 @@ def _report(config: Config, summary: RunSummary) -> int:
 
 def run_config(args: argparse.Namespace) -> Config:
     """The config file with the command line's choices over it."""
-    config = load_config(args.config)
-    source = SourceKind(args.source) if args.source else None
-    if args.top or args.side:
-        source = source or SourceKind.VIDEO
-        cams = dict(config.cameras)
-        for view, path in ((View.TOP, args.top), (View.SIDE, args.side)):
-            if path:
-                cams[view] = replace(cams[view], path=path)
-        config = config.with_overrides(cameras=cams)
-    if args.only:
-        config = config.with_overrides(cameras={v: replace(c, enabled=v is View(args.only))
-                                                for v, c in config.cameras.items()})
+    config = with_cameras(load_config(args.config), args)
     given: dict[str, Any] = {k: v for k, v in (
         ("enabled", False if args.no_dashboard else None), ("port", args.dashboard_port),
         ("host", args.dashboard_host), ("token", args.dashboard_token)) if v is not None}
     dashboard = replace(config.dashboard, **given)
     return with_detector(config, args).with_overrides(
-        source=source, scenario=args.scenario, method=parse_method(args.method) if args.method else None,
+        scenario=args.scenario, method=parse_method(args.method) if args.method else None,
         annotate=args.annotate, annotate_every=args.annotate_every,
         duration_s=args.duration, history=Path(args.history) if args.history else None,
         parcels=Path(args.parcels) if args.parcels else None,

@@ -32,6 +32,7 @@ length, width and height, against the labelled corners lifted onto the face's pl
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from dataclasses import dataclass
@@ -45,12 +46,12 @@ from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.evaluate import EvaluationError
 from parcelorient.evaluate.metrics import WITHIN_DEG, angle_error_deg
+from parcelorient.line.fuse import SQUARE_RATIO
 from parcelorient.observe import CameraStage
 from parcelorient.pose_matrix import camera_pose
 from parcelorient.types import Frame, View
 
 MOSTLY = 0.5
-SQUARE_RATIO = 1.08
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -95,8 +96,6 @@ def read_layout(folder: Path) -> list[RgbdFrame]:
 
 
 def _sizes_csv(path: Path) -> dict[tuple[str, int], list[float]]:
-    import csv
-
     if not path.exists():
         return {}
     with path.open(newline="") as f:
