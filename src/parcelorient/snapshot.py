@@ -16,8 +16,7 @@ from parcelorient.annotate import annotate, depth_image
 from parcelorient.config import Config
 from parcelorient.observe import CameraStage
 from parcelorient.sources.base import SourceError
-from parcelorient.sources.factory import open_source, preflight
-from parcelorient.types import Frame, View
+from parcelorient.sources.factory import frame_at, preflight
 
 
 def write_source_snapshot(config: Config, out_dir: Path, frame_index: int = 0) -> list[Path]:
@@ -29,7 +28,7 @@ def write_source_snapshot(config: Config, out_dir: Path, frame_index: int = 0) -
         raise SourceError(f"--out {out_dir}: cannot write there ({e.strerror}); give a writable folder") from None
     written: list[Path] = []
     for view in config.views:
-        frame = _frame_at(config, view, serials.get(view), frame_index)
+        frame = frame_at(config, view, frame_index, serials.get(view))
         obs, _ = CameraStage.from_config(config, config.cameras[view]).process(frame)
         roi = np.asarray(config.cameras[view].roi, dtype=np.float64) if config.cameras[view].roi else None
         pictures = {f"{view.value}.png": frame.color,
@@ -43,16 +42,6 @@ def write_source_snapshot(config: Config, out_dir: Path, frame_index: int = 0) -
         path.write_text(json.dumps(asdict(obs), indent=1, default=_plain))
         written.append(path)
     return written
-
-
-def _frame_at(config: Config, view: View, serial: str | None, index: int) -> Frame:
-    with open_source(config, view, serial) as source:
-        for _ in range(index + 1):
-            frame = source.read()
-            if frame is None:
-                raise SourceError(f"the {view.value} camera's source ended before frame {index}")
-            last = frame
-    return last
 
 
 def _plain(value):

@@ -99,13 +99,20 @@ def open_source(config: Config, view: View, serial: str | None = None) -> Source
     return kind_of(config).open_camera(config, view, serial)
 
 
+def frame_at(config: Config, view: View, index: int = 0, serial: str | None = None) -> Frame:
+    """Frame `index` of the configured source's `view` camera (to calibrate from, or to look at)."""
+    with open_source(config, view, serial) as source:
+        for _ in range(index + 1):
+            frame = source.read()
+            if frame is None:
+                raise SourceError(f"the {view.value} camera's source ended before frame {index}")
+            last = frame
+    return last
+
+
 def first_frame(config: Config, view: View) -> Frame:
-    """One frame of the configured source's `view` camera (to calibrate from)."""
-    with open_source(config, view) as source:
-        frame = source.read()
-    if frame is None:
-        raise SourceError(f"the {view.value} camera gave no frame to calibrate from")
-    return frame
+    """The configured source's first frame of the `view` camera."""
+    return frame_at(config, view)
 
 
 def calibration_frame(config: Config, view: View, board: Board, placement: BoardPlacement) -> CalibrationFrame:
