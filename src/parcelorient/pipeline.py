@@ -47,7 +47,7 @@ from parcelorient.types import View
 
 log = logging.getLogger(__name__)
 
-GET_TIMEOUT_S = 0.2  # the decision process waits this long for a message before it checks for a stalled camera
+GET_TIMEOUT_S = 0.2  # the processes wait this long for a message before they look at stop and the clock
 QUIET_AFTER_STOP_S = 3.0  # after a stop, this long without a message means a worker died without saying so
 STATUS_EVERY_S = 0.2  # the decision process reports its status this often
 CONTROL_TIMEOUT_S = 10.0  # a control message (Hello, EndOfStream, WorkerFailed) waits at most this for room
@@ -140,7 +140,7 @@ def decision_worker(config: Config, in_q, status_q, stop, events_q=None) -> None
     except HistoryError as e:
         put(status_q, WorkerFailed(None, str(e)), QueuePolicy.DROP_OLDEST)
         return
-    line = Line.from_config(config, clock=time.monotonic)
+    line = Line.from_config(config)
     meter = Meter(config.views)
     last_report = 0.0
     quiet_since = time.monotonic()
@@ -151,7 +151,6 @@ def decision_worker(config: Config, in_q, status_q, stop, events_q=None) -> None
             except queue.Empty:
                 if stop.is_set() and time.monotonic() - quiet_since > QUIET_AFTER_STOP_S:
                     break  # a worker died without saying so: keep what we have
-                _write(sinks, line.tick())  # a stalled camera: decide the other's frames alone
                 continue
             quiet_since = time.monotonic()
             _write(sinks, _take(msg, line, meter, status_q, stop))

@@ -58,16 +58,8 @@ def _frame(view: View, index: int, t: float) -> FrameObservations:
     return FrameObservations(view, index, t, ())
 
 
-class _Clock:
-    def __init__(self) -> None:
-        self.now = 100.0
-
-    def __call__(self) -> float:
-        return self.now
-
-
-def _line(clock=None) -> Line:
-    return Line(TrackSettings(), AngleTypes(), pair_tolerance_s=0.01, stall_s=1.0, clock=clock)
+def _line() -> Line:
+    return Line(TrackSettings(), AngleTypes(), pair_tolerance_s=0.01, stall_s=1.0)
 
 
 def test_frames_are_paired_by_time_whichever_camera_comes_first():
@@ -85,34 +77,33 @@ def test_frames_are_paired_by_time_whichever_camera_comes_first():
 
 
 def test_a_stalled_camera_lets_the_other_go_on_and_an_ended_one_too():
-    clock = _Clock()
-    line = _line(clock)
+    """Stalled is silent for 1 s of the stream's time while the other camera goes on."""
+    line = _line()
     line.push(_frame(View.SIDE, 0, 0.0))
     line.push(_frame(View.TOP, 0, 0.0))
-    assert line.push(_frame(View.TOP, 1, 0.033)) == ()
-    clock.now += 0.5
-    assert line.tick() == ()  # the side camera is late, not yet stalled
-    clock.now += 0.6
-    (step,) = line.tick()  # silent for 1.1 s: the top's frame is decided alone
-    assert step.top.frame_index == 1 and step.side is None
-    (step,) = line.push(_frame(View.TOP, 2, 0.066))  # still silent: the top camera goes on alone
-    assert step.top.frame_index == 2 and step.side is None
-    line.push(_frame(View.SIDE, 3, 0.1))  # the side camera is back: frames wait for their partners again
-    (pair,) = line.push(_frame(View.TOP, 3, 0.1))
+    assert line.push(_frame(View.TOP, 1, 0.5)) == ()  # the side camera is late, not yet stalled
+    steps = line.push(_frame(View.TOP, 2, 1.1))  # silent for 1.1 s: the top's frames are decided alone
+    assert [s.top.frame_index for s in steps] == [1, 2] and all(s.side is None for s in steps)
+    assert line.push(_frame(View.SIDE, 3, 1.2)) == ()  # the side camera is back: its frame waits for its partner
+    (pair,) = line.push(_frame(View.TOP, 3, 1.2))
     assert (pair.top.frame_index, pair.side.frame_index) == (3, 3)
-    assert line.push(_frame(View.TOP, 4, 0.133)) == ()
-    assert not line.ended
-    (step,) = line.end(View.SIDE)  # nothing to wait for
+    assert line.push(_frame(View.TOP, 4, 1.233)) == ()
+    (step,) = line.tick(now_s=2.5)  # a caller with a clock of the same time may say so first
     assert step.top.frame_index == 4 and step.side is None
+    assert not line.ended
+    line.push(_frame(View.TOP, 5, 2.6))
+    line.end(View.SIDE)
+    (step,) = line.push(_frame(View.TOP, 6, 2.633))  # nothing to wait for
+    assert step.top.frame_index == 6 and step.side is None
     line.end(View.TOP)
     assert line.ended
 
 
-def test_on_the_streams_own_time_a_slow_push_never_stalls_a_camera():
-    """In-process (evaluate, bench) the arrival time is the newest timestamp pushed, not the wall clock."""
+def test_a_slow_push_never_stalls_a_camera():
+    """However long the machine takes between two pushes, only the stream's time counts."""
     line = _line()
     line.push(_frame(View.TOP, 0, 0.0))
-    assert line.tick(now_s=None) == ()
+    assert line.tick() == ()
     (step,) = line.push(_frame(View.SIDE, 0, 0.0))
     assert step.top is not None and step.side is not None
 

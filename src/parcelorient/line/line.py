@@ -13,14 +13,17 @@ A push returns no step while the frame's partner may still come, and several whe
 backlog. `end(view)` says a camera has ended, `tick(now)` lets a stalled camera's partner frames
 be decided alone, and `finish()` decides what is left and hands out every parcel still in view.
 
-The same object runs in `parcelorient run` (in the decision process, on the wall clock), in
-`evaluate` and in `bench` (in-process, on the stream's own time), so their figures are figures of
-the code that runs. It does no I/O: where the steps go is the sinks' business (parcelorient.sinks).
+Time is the stream's own: the newest timestamp pushed (pairing by timestamp already assumes the
+cameras share a clock). A camera is stalled when it has sent nothing for STALL_S of that time
+while the other's frames went on; a busy machine that pauses a worker cannot make it look stalled,
+so a replay decides the same pairs however fast it runs. The same object runs in
+`parcelorient run` (in the decision process), in `evaluate` and in `bench` (in-process), so their
+figures are figures of the code that runs. It does no I/O: where the steps go is the sinks'
+business (parcelorient.sinks).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -35,7 +38,7 @@ from parcelorient.types import Decision, FrameObservations, ParcelRecord, View
 if TYPE_CHECKING:
     from parcelorient.config import Config
 
-STALL_S = 1.0  # a camera silent this long (arrival time) is stalled: the other's frames are decided alone
+STALL_S = 1.0  # a camera silent this long (stream time) is stalled: the other's frames are decided alone
 PAIR_TOLERANCE_S = 0.05
 
 
@@ -83,13 +86,12 @@ class LineStats:
 
 
 class Line:
-    """See the module docstring. `clock`: the arrival time of a push, for a stalled camera (the
-    wall clock of a live line); None: the stream's own time, the newest timestamp pushed.
+    """See the module docstring.
     `views`: the cameras the line has; a missing one counts as ended from the start, so the other's
     frames are decided alone, and the records say what only it could have told."""
 
     def __init__(self, tracking: TrackSettings, angle_types: AngleTypes, pair_tolerance_s: float = PAIR_TOLERANCE_S,
-                 stall_s: float = STALL_S, clock: Callable[[], float] | None = None,
+                 stall_s: float = STALL_S,
                  views: tuple[View, ...] = tuple(View)) -> None:
         if not views:
             raise ValueError("a line needs at least one camera")
@@ -97,7 +99,6 @@ class Line:
         self.views = frozenset(views)
         self._tracker = Tracker(tracking)
         self._pairing = Pairing(pair_tolerance_s, stall_s)
-        self._clock = clock
         self._stream_s = 0.0
         self._ended: frozenset[View] = frozenset(View) - self.views
         self._frames = {v: 0 for v in View}
@@ -106,9 +107,9 @@ class Line:
         self._last_record: ParcelRecord | None = None
 
     @classmethod
-    def from_config(cls, config: Config, clock: Callable[[], float] | None = None) -> Line:
+    def from_config(cls, config: Config) -> Line:
         """The line a parcelorient.config.Config describes."""
-        return cls(config.tracking, config.angle_types, config.pair_tolerance_s, clock=clock, views=config.views)
+        return cls(config.tracking, config.angle_types, config.pair_tolerance_s, views=config.views)
 
     def push(self, observations: FrameObservations) -> tuple[Step, ...]:
         """One camera's frame in; the steps it let out."""
@@ -124,7 +125,8 @@ class Line:
         return self._decide(self._pairing.flush(self._now(), self._ended))
 
     def tick(self, now_s: float | None = None) -> tuple[Step, ...]:
-        """Nothing came: decide the frames whose partner camera has stalled by `now_s` (arrival time)."""
+        """Decide the frames whose partner camera has stalled by `now_s` (stream time; default the newest
+        timestamp pushed)."""
         return self._decide(self._pairing.flush(self._now() if now_s is None else now_s, self._ended))
 
     def finish(self) -> tuple[Step, ...]:
@@ -152,7 +154,7 @@ class Line:
                          merged=t.merged, pieces=t.pieces, flickers=t.flickers, joined=t.joined)
 
     def _now(self) -> float:
-        return self._stream_s if self._clock is None else self._clock()
+        return self._stream_s
 
     def _decide(self, pairs: list[Pair]) -> tuple[Step, ...]:
         out = []

@@ -2,9 +2,8 @@
 
 Frames wait here until their partner comes: the other camera's frame within `tolerance_s` of its
 timestamp. A frame is decided without a partner once none can come: the other camera has sent a
-later frame, has ended, or has stalled (sent nothing for `stall_s` of arrival time while this one
-has frames waiting). Arrival times are given by the caller, so that the same rules run on the
-wall clock of a live line and on the stream's own time in an evaluation.
+later frame, has ended, or has stalled (sent nothing for `stall_s` while this one has frames
+waiting). Times are given by the caller: parcelorient.line.Line gives the stream's own.
 """
 
 from __future__ import annotations
