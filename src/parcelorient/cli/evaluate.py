@@ -35,8 +35,8 @@ def add_parser(subparsers) -> None:
                               help="the thesis's lab and field tests on the simulator, and labelled real images")
     p.add_argument("--suite", choices=choices(Suite),
                    help="built-in scenario suite: thesis Table 6.2 (lab), 6.3 (field), both (thesis), parcels close "
-                        "together at speed (tracking) or every one (default: all, unless --scenario or --dataset "
-                        "is given)")
+                        "together at speed (tracking), real cartons under a real depth camera (realistic), or all "
+                        "(lab, field and tracking; the default unless --scenario or --dataset is given)")
     p.add_argument("--scenario", nargs="+", default=[], metavar="FILE",
                    help="scenario files (or built-in names) to evaluate")
     p.add_argument("--dataset", metavar="DIR",

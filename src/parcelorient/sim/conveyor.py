@@ -7,13 +7,15 @@ only when rendering is fast enough (parcelorient.sources.sim).
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
 from parcelorient.sim import textures
 from parcelorient.sim.render import (CODE_BELT, CODE_PARCEL0, CODE_STATIC, Canvas, DepthModel, NoiseBank, Quad,
-                                     box_quads, motion_blur, stereo_depth)
+                                     box_quads, motion_blur, rolling_shutter, stereo_depth)
 from parcelorient.sim.scenario import Scenario
 from parcelorient.sim.scene import (FACE_NAMES, FLOOR_Z_MM, RAIL_HEIGHT_MM, Parcel, ParcelStream, make_cameras,
                                     view_span_x_mm)
@@ -52,19 +54,83 @@ class ParcelLook:
                 self.mark_places[face] = (cu / w, cv / h, side / min(w, h))
             shade = gain * (ambient + (1 - ambient) * max(0.0, float(n @ light_dir)))
             self.textures[face] = np.clip(tex.astype(np.float32) * shade, 0, 255).astype(np.uint8)
+        cartons = scenario.cartons
+        worn = self.textures[parcel.top_face].reshape(-1, 3).mean(axis=0) * 0.55  # worn edges are darker
+        bevel = textures.flat_texture(rng, 4, 64, tuple(float(c) for c in worn), 6.0, 4.0) if cartons.edge_mm else None
+        self._quads = _face_quads(parcel, self.textures, cartons.edge_mm, bevel)
+        self._cable: list[Quad] = []
+        if parcel.cable is not None:
+            cable = textures.flat_texture(rng, 8, 64, (34.0 * gain, 34.0 * gain, 38.0 * gain), 4.0, 2.0)
+            self._cable = _cable_quads(parcel, cable)
 
     def quads(self, parcel: Parcel, centre: np.ndarray, camera: CameraModel) -> list[tuple[int, Quad]]:
-        """(face index, quad) of the faces turned towards the camera."""
+        """(face index, quad) of the faces turned towards the camera; a bevel or a cable on
+        the top counts as the top face."""
+        top = FACE_NAMES.index(parcel.top_face)
         out = []
-        for f, face in enumerate(FACE_NAMES):
-            n, right, up, hw, hh = parcel.face_in_belt(face)
-            fc = parcel.face_centre(face, centre)
-            if n @ (camera.centre_mm - fc) <= 0:
-                continue
-            tex = self.textures[face]
-            th, tw = tex.shape[:2]
-            out.append((f, Quad(fc - right * hw + up * hh, right * (2 * hw / tw), -up * (2 * hh / th), tex)))
+        for f, quad, normal in self._quads:
+            quad = Quad(quad.origin + centre, quad.axis_u, quad.axis_v, quad.texture, quad.bulge_mm)
+            middle = quad.origin + (quad.axis_u * quad.texture.shape[1] + quad.axis_v * quad.texture.shape[0]) / 2
+            if normal @ (camera.centre_mm - middle) > 0:
+                out.append((f, quad))
+        for quad in self._cable:
+            out.append((top, Quad(quad.origin + centre, quad.axis_u, quad.axis_v, quad.texture)))
         return out
+
+
+def _face_quads(parcel: Parcel, faces: dict[str, np.ndarray], edge_mm: float,
+                bevel: np.ndarray | None) -> list[tuple[int, Quad, np.ndarray]]:
+    """(face index, quad, outward normal) of the parcel's faces and their bevels, about its centre at the
+    origin: the top face inset by `edge_mm` on every side, the faces beside it trimmed by as
+    much along their edge with it, and a 45-degree bevel (texture `bevel`) between them."""
+    top = parcel.top_face
+    nt = parcel.face_in_belt(top)[0]
+    out: list[tuple[int, Quad, np.ndarray]] = []
+    for f, face in enumerate(FACE_NAMES):
+        n, right, up, hw, hh = parcel.face_in_belt(face)
+        tex = faces[face]
+        th, tw = tex.shape[:2]
+        fc = parcel.face_centre(face, np.zeros(3))
+        left, right_e, top_e, bottom_e = 0.0, 0.0, 0.0, 0.0  # mm trimmed off each edge
+        if face == top:
+            left = right_e = top_e = bottom_e = edge_mm
+        elif abs(float(n @ nt)) < 0.5:
+            top_e, bottom_e = (edge_mm, 0.0) if up @ nt > 0.5 else (0.0, edge_mm) if up @ nt < -0.5 else (0.0, 0.0)
+            right_e, left = (edge_mm, 0.0) if right @ nt > 0.5 else (0.0, edge_mm) if right @ nt < -0.5 else (0.0, 0.0)
+        origin = fc - right * (hw - left) + up * (hh - top_e)
+        out.append((f, Quad(origin, right * ((2 * hw - left - right_e) / tw), -up * ((2 * hh - top_e - bottom_e) / th),
+                            tex, parcel.bulge_mm if face == top else 0.0), n))
+    if edge_mm > 0 and bevel is not None:
+        _, right, up, hw, hh = parcel.face_in_belt(top)
+        fc = parcel.face_centre(top, np.zeros(3))
+        bh, bw = bevel.shape[:2]
+        for along, across, half_along, half_across in ((right, up, hw, hh), (up, right, hh, hw)):
+            for sgn in (1.0, -1.0):
+                o = sgn * across
+                inner = fc + o * (half_across - edge_mm) - along * (half_along - edge_mm)
+                out.append((FACE_NAMES.index(top), Quad(inner, along * (2 * (half_along - edge_mm) / bw),
+                                                        (o - nt) * (edge_mm / bh), bevel), (o + nt) / math.sqrt(2)))
+    return out
+
+
+def _cable_quads(parcel: Parcel, texture: np.ndarray) -> list[Quad]:
+    """A cable (12 mm wide, 10 mm thick) lying across the parcel's top, about its centre at
+    the origin, along the chord of the top face through its offset at its angle."""
+    if parcel.cable is None:
+        return []
+    u, v, angle = parcel.cable
+    nt, right, up, hw, hh = parcel.face_in_belt(parcel.top_face)
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    ends = [t for lo, hi, p, d in ((-hw, hw, u, c), (-hh, hh, v, s)) if abs(d) > 1e-6
+            for t in sorted(((lo - p) / d, (hi - p) / d))]
+    t0 = max(ends[0::2])
+    t1 = min(ends[1::2])
+    mid = (t0 + t1) / 2
+    d = c * right + s * up
+    centre = parcel.face_centre(parcel.top_face, np.zeros(3)) + right * (u + mid * c) + up * (v + mid * s) \
+        + nt * (5.0 + max(parcel.bulge_mm, 0.0))
+    rotation = np.column_stack([d, np.cross(nt, d), nt])
+    return box_quads(centre, np.array([t1 - t0, 12.0, 10.0]), lambda w, h: texture, rotation)
 
 
 class ViewRenderer:
@@ -101,7 +167,18 @@ class ViewRenderer:
         ys, xs = np.nonzero(self.belt_mask)
         self.belt_roi = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1) if len(xs) else None
         self.noise = NoiseBank(rng, k.height, k.width, sigma)
-        self.depth_model = DepthModel()
+        spec = scenario.depth
+        self.depth_model = DepthModel(subpixel=DepthModel().subpixel * spec.noise, bias_mm=spec.bias_mm,
+                                      flying_pixels=spec.flying_pixels, holes=spec.holes)
+        self._errors = bool(spec.flying_pixels or spec.holes)  # per-frame draws only where the scenario asks
+        # a random stream of its own: the older suites' draws stay as they were
+        real_rng = np.random.default_rng([scenario.seed, 23, 0 if view is View.TOP else 1])
+        # the IR pattern: a fixed fine texture in the depth error, the same in every frame
+        self._speckle = (textures.smooth_noise(real_rng, k.height, k.width, 2.5) * spec.speckle
+                         if spec.speckle else None)
+        # auto-exposure wanders: two slow waves of random period and phase
+        self._drift = tuple((float(real_rng.uniform(3.0, 9.0)), float(real_rng.uniform(0, 2 * math.pi)))
+                            for _ in range(2))
         dist = float(np.linalg.norm(camera.centre_mm - np.array([camera.centre_mm[0], 0.0, 0.0])))
         self._blur_px = int(round(scenario.belt.speed_mm_s * scenario.cameras.exposure_ms / 1000.0 * k.fx / dist))
         near = max(dist - 450.0, 300.0)
@@ -109,7 +186,25 @@ class ViewRenderer:
         self._band_px = int(round(k.fx * dm.baseline_mm * (1.0 / near - 1.0 / dist) * 0.5))
         # the still world's depth never changes: its noisy versions are made once, and each frame
         # only the region the parcels cover is made anew
-        self._still_depth = [stereo_depth(self.static_depth, self.noise.unit(rng), dm, self._band_px) for _ in range(3)]
+        self._still_depth = [stereo_depth(self.static_depth, self._unit(rng, (0, 0, k.width, k.height)), dm,
+                                          self._band_px, real_rng if self._errors else None) for _ in range(3)]
+        readout = scenario.cameras.rolling_shutter_ms / 1000.0
+        rows = (np.arange(k.height) / max(k.height - 1, 1) - 0.5) * readout  # each row's time after the middle one
+        self._lean = rows * scenario.belt.speed_mm_s * k.fx if readout else None
+
+    def _unit(self, rng: np.random.Generator, roi: tuple[int, int, int, int]) -> np.ndarray:
+        """Unit depth noise over `roi` (x0, y0, x1, y1): fresh each frame, plus the IR pattern's speckle."""
+        x0, y0, x1, y1 = roi
+        unit = self.noise.unit(rng)[y0:y1, x0:x1]
+        return unit if self._speckle is None else cv2.add(unit, self._speckle[y0:y1, x0:x1])
+
+    def _exposure(self, t_s: float) -> float:
+        """Auto-exposure's gain at time t (1 without drift)."""
+        drift = self.scenario.cameras.exposure_drift
+        if not drift:
+            return 1.0
+        (p1, f1), (p2, f2) = self._drift
+        return 1.0 + drift * (0.6 * math.sin(2 * math.pi * t_s / p1 + f1) + 0.4 * math.sin(2 * math.pi * t_s / p2 + f2))
 
     def _belt_quad(self, t_s: float) -> Quad:
         shift = (self.scenario.belt.speed_mm_s * t_s) % BELT_PERIOD_MM
@@ -130,15 +225,23 @@ class ViewRenderer:
                 canvas.draw(quad, CODE_PARCEL0 + 6 * slot + f)
         rng = np.random.default_rng([self.scenario.seed, 11, 0 if self.view is View.TOP else 1, index])
         motion_blur(color, self._blur_px, self.static_color, codes)
+        if self._lean is not None:
+            rolling_shutter(color, depth, codes, self.static_color, self._lean)
         self.noise.add_colour(color, rng)
+        gain = self._exposure(t_s)
+        if gain != 1.0:
+            cv2.convertScaleAbs(color, dst=color, alpha=gain)
         depth_z16 = self._still_depth[int(rng.integers(len(self._still_depth)))].copy()
         if canvas.drawn is not None:
             x0, y0, x1, y1 = canvas.drawn
             x1 = min(depth.shape[1], x1 + self._band_px)  # holes fall left of near surfaces: look right of them
             x0 = max(0, x0 - self._band_px)
-            unit = self.noise.unit(rng)[y0:y1, x0:x1]
-            depth_z16[y0:y1, x0:x1] = stereo_depth(np.ascontiguousarray(depth[y0:y1, x0:x1]), unit, self.depth_model,
-                                                   self._band_px)
+            if self._errors:  # flying pixels lie on both sides of an edge
+                h, w = depth.shape
+                x0, y0, x1, y1 = max(0, x0 - 2), max(0, y0 - 2), min(w, x1 + 2), min(h, y1 + 2)
+            depth_z16[y0:y1, x0:x1] = stereo_depth(np.ascontiguousarray(depth[y0:y1, x0:x1]),
+                                                   self._unit(rng, (x0, y0, x1, y1)), self.depth_model,
+                                                   self._band_px, rng if self._errors else None)
         return color, depth_z16, codes
 
     def _draw_belt(self, canvas: Canvas, t_s: float) -> None:

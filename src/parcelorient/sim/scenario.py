@@ -66,6 +66,11 @@ class RigSpec:
     side_offset_x_mm: side camera's position along the belt relative to the top camera.
     hfov_deg, width, height, fps: both colour streams (RealSense D435-like defaults).
     exposure_ms: shutter time (sets motion blur).
+    exposure_drift: auto-exposure's drift, the largest share by which the colour's brightness
+    wanders from frame to frame (0: none); both cameras drift on their own.
+    rolling_shutter_ms: the colour sensor's readout time from its first row to its last (0: a global
+    shutter); parcels moving along the rows lean by speed x readout. Depth stays global shutter,
+    as on a RealSense D4xx, so colour and depth disagree at speed.
     """
 
     top_height_mm: float = 1200.0
@@ -78,12 +83,19 @@ class RigSpec:
     height: int = 720
     fps: float = 30.0
     exposure_ms: float = 4.0
+    exposure_drift: float = 0.0
+    rolling_shutter_ms: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("top_height_mm", "side_distance_mm", "hfov_deg", "width", "height", "fps", "exposure_ms"):
             _positive(f"cameras.{name}", getattr(self, name))
         if self.hfov_deg >= 170:
             raise ScenarioError(f"cameras.hfov_deg = {self.hfov_deg} must be below 170")
+        if not 0.0 <= self.exposure_drift < 1.0:
+            raise ScenarioError(f"cameras.exposure_drift = {self.exposure_drift} must be in [0, 1)")
+        if not 0.0 <= self.rolling_shutter_ms < 1000.0 / self.fps:
+            raise ScenarioError(f"cameras.rolling_shutter_ms = {self.rolling_shutter_ms} must be >= 0 and below "
+                                f"a frame's time ({1000.0 / self.fps:.1f} ms)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +152,83 @@ class SceneSpec:
         _one_of("scene.noise", self.noise, NOISES)
 
 
+def _range(key: str, value: tuple[float, float], lo: float, hi: float) -> None:
+    if len(value) != 2 or not lo <= value[0] <= value[1] <= hi:
+        raise ScenarioError(f"{key} = {list(value)} must be [min, max] within [{lo}, {hi}]")
+
+
+@dataclass(frozen=True, slots=True)
+class CartonSpec:
+    """What real cartons do that ideal boxes do not; all off by default, so the older suites
+    render as they always did.
+
+    edge_mm: the top face's edges are rounded, drawn as a 45-degree bevel this wide (worn,
+    darker): touching parcels meet at a groove in depth and a dark line in colour.
+    gap_mm: [min, max] of the gap between neighbours of a group, drawn anew for each pair,
+    in place of `parcels.spacing` (for parcels packed "attached" with real gaps of 0 to 5 mm).
+    tilt_deg: a top face tilts by up to this much (each parcel draws 0 to it, about a random
+    horizontal axis), as on a parcel resting on something or a crushed corner.
+    bulge_mm: [min, max] of how far the middle of the top face bulges up (> 0) or sags (< 0).
+    cable_fraction: the share of parcels with a cable or strap lying across the top (12 mm wide,
+    10 mm thick, dark), which must not cut the parcel in two.
+    """
+
+    edge_mm: float = 0.0
+    gap_mm: tuple[float, float] | None = None
+    tilt_deg: float = 0.0
+    bulge_mm: tuple[float, float] = (0.0, 0.0)
+    cable_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.edge_mm <= 30.0:
+            raise ScenarioError(f"cartons.edge_mm = {self.edge_mm} must be 0 to 30")
+        if self.gap_mm is not None:
+            _range("cartons.gap_mm", self.gap_mm, 0.0, 500.0)
+        if not 0.0 <= self.tilt_deg <= 20.0:
+            raise ScenarioError(f"cartons.tilt_deg = {self.tilt_deg} must be 0 to 20")
+        _range("cartons.bulge_mm", self.bulge_mm, -30.0, 30.0)
+        if not 0.0 <= self.cable_fraction <= 1.0:
+            raise ScenarioError(f"cartons.cable_fraction = {self.cable_fraction} must be in [0, 1]")
+
+
+@dataclass(frozen=True, slots=True)
+class DepthSpec:
+    """The depth camera's errors beyond the stereo model's (parcelorient.sim.render.DepthModel:
+    RMS error growing with the square of the distance, no data beside near edges), as a
+    RealSense D4xx shows them; all off (1 for `noise`) by default.
+
+    noise: scales the RMS error (1: a D435 at its default settings; 2: a poorer exposure).
+    bias_mm: every depth off by this much (an imperfect depth calibration).
+    holes: the share of the surfaces lost to holes (blobs a few cm across without depth).
+    flying_pixels: the share of pixels along depth edges that take a depth between the two
+    surfaces (the matcher mixes them).
+    speckle: the IR pattern's texture: a fixed fine pattern in the depth error, in units of
+    the RMS error (it does not average out over frames).
+    """
+
+    noise: float = 1.0
+    bias_mm: float = 0.0
+    holes: float = 0.0
+    flying_pixels: float = 0.0
+    speckle: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.noise <= 10.0:
+            raise ScenarioError(f"depth.noise = {self.noise} must be 0 to 10")
+        if abs(self.bias_mm) > 100.0:
+            raise ScenarioError(f"depth.bias_mm = {self.bias_mm} must be within +-100")
+        for name in ("holes", "flying_pixels"):
+            if not 0.0 <= getattr(self, name) <= 0.5:
+                raise ScenarioError(f"depth.{name} = {getattr(self, name)} must be in [0, 0.5]")
+        if not 0.0 <= self.speckle <= 5.0:
+            raise ScenarioError(f"depth.speckle = {self.speckle} must be 0 to 5")
+
+    @property
+    def is_plain(self) -> bool:
+        """No error beyond the stereo model's."""
+        return (self.noise, self.bias_mm, self.holes, self.flying_pixels, self.speckle) == (1.0, 0.0, 0.0, 0.0, 0.0)
+
+
 @dataclass(frozen=True, slots=True)
 class Scenario:
     """One simulated run. duration_s: default length of a run on it (0 = endless). bucket: the
@@ -153,12 +242,16 @@ class Scenario:
     cameras: RigSpec = field(default_factory=RigSpec)
     parcels: ParcelSpec = field(default_factory=ParcelSpec)
     scene: SceneSpec = field(default_factory=SceneSpec)
+    cartons: CartonSpec = field(default_factory=CartonSpec)
+    depth: DepthSpec = field(default_factory=DepthSpec)
 
     def with_seed(self, seed: int) -> Scenario:
         return replace(self, seed=seed)
 
 
-_SECTIONS = {"belt": BeltSpec, "cameras": RigSpec, "parcels": ParcelSpec, "scene": SceneSpec}
+_SECTIONS = {"belt": BeltSpec, "cameras": RigSpec, "parcels": ParcelSpec, "scene": SceneSpec,
+             "cartons": CartonSpec, "depth": DepthSpec}
+_RANGES = ("yaw_deg", "gap_mm", "bulge_mm")  # [min, max] pairs, not lists of choices
 _NAMED_VALUES = {("belt", "speed_mm_s"): SPEEDS_MM_S}
 
 
@@ -201,7 +294,7 @@ def _section(name: str, cls, values: dict):
             value = named[value]
         if isinstance(value, list):
             value = tuple(value)
-        if isinstance(value, str) and isinstance(getattr(cls(), key), tuple) and key != "yaw_deg":
+        if isinstance(value, str) and isinstance(getattr(cls(), key), tuple) and key not in _RANGES:
             value = (value,)
         kwargs[key] = value
     try:

@@ -35,6 +35,14 @@ FLOOR_Z_MM = -750.0
 RAIL_HEIGHT_MM = 35.0
 
 
+def tilt(axis_deg: float, deg: float) -> np.ndarray:
+    """A turn by `deg` about the horizontal axis at `axis_deg` from the belt's x (Rodrigues)."""
+    k = np.array([np.cos(np.radians(axis_deg)), np.sin(np.radians(axis_deg)), 0.0])
+    a = np.radians(deg)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx
+
+
 def rot_z(deg: float) -> np.ndarray:
     a = np.radians(deg)
     return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
@@ -69,6 +77,8 @@ class Parcel:
     x0_mm: float
     y_mm: float
     marked_faces: tuple[str, ...]
+    bulge_mm: float = 0.0  # the top face's middle stands this far out (< 0: sags in)
+    cable: tuple[float, float, float] | None = None  # across the top: (u, v) offset from its centre (mm), angle (deg)
     _faces: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -146,6 +156,7 @@ class ParcelStream:
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self._rng = np.random.default_rng([scenario.seed, 1])
+        self._carton_rng = np.random.default_rng([scenario.seed, 19])  # its own: the older suites stay as they were
         self._parcels: list[Parcel] = []
         self._span = view_span_x_mm(scenario)
         self._next_front_x = -self._span + 50.0  # leading edge of the next group at t = 0
@@ -181,7 +192,16 @@ class ParcelStream:
         dims = SIZE_CLASSES_MM[size_class]
         jitter = rng.uniform(0.97, 1.03, 3)
         dx, dy, dz = (float(d * j) for d, j in zip(dims, jitter, strict=True))
-        return Parcel(pid, (dx, dy, dz), size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked))
+        cartons, crng = self.scenario.cartons, self._carton_rng
+        bulge, cable = 0.0, None
+        if cartons.tilt_deg > 0:
+            rot = tilt(float(crng.uniform(0.0, 180.0)), float(crng.uniform(0.0, cartons.tilt_deg))) @ rot
+        if cartons.bulge_mm != (0.0, 0.0):
+            bulge = float(crng.uniform(*cartons.bulge_mm))
+        if cartons.cable_fraction > 0 and crng.random() < cartons.cable_fraction:
+            cable = (float(crng.uniform(-40.0, 40.0)), float(crng.uniform(-40.0, 40.0)), float(crng.uniform(0, 180)))
+        return Parcel(pid, (dx, dy, dz), size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked),
+                      bulge, cable)
 
     def groups(self, n: int) -> list[list[Parcel]]:
         """The first `n` groups of the stream, each placed as at t = 0 (for judging passages)."""
@@ -190,7 +210,8 @@ class ParcelStream:
 
     def _add_group(self) -> list[Parcel]:
         spec, rng = self.scenario.parcels, self._rng
-        gap = SPACING_MM[spec.spacing]
+        gaps = self.scenario.cartons.gap_mm
+        gap = SPACING_MM[spec.spacing] if gaps is None else float(np.mean(gaps))  # rows: the mean, for the fit
         half_belt = self.scenario.belt.width_mm / 2 - 10.0
         group = [self._draw_parcel(self._next_id + i) for i in range(spec.count_in_view)]
         self._next_id += len(group)
@@ -206,8 +227,8 @@ class ParcelStream:
             for p in row:
                 ey = p.half_extents_belt[1]
                 placed.append(_moved(p, front_x - p.half_extents_belt[0], y - ey))
-                y -= 2 * ey + gap
-            return front_x - max(p.half_extents_belt[0] for p in row) * 2 - gap
+                y -= 2 * ey + self._gap(gap)
+            return front_x - max(p.half_extents_belt[0] for p in row) * 2 - self._gap(gap)
 
         width_used = 0.0
         for p in group:
@@ -223,6 +244,12 @@ class ParcelStream:
         return placed
 
 
+    def _gap(self, spacing_mm: float) -> float:
+        """The gap to the next parcel of a group: the spacing's, or one drawn from `cartons.gap_mm`."""
+        gaps = self.scenario.cartons.gap_mm
+        return spacing_mm if gaps is None else float(self._carton_rng.uniform(*gaps))
+
+
 def make_parcel(pid: int, size_class: str = "medium", family: str = "z-horizontal", flip: bool = False,
                 yaw_deg: float = 0.0, x0_mm: float = 0.0, y_mm: float = 0.0, colour: str = "kraft",
                 marks: str = "two") -> Parcel:
@@ -234,4 +261,4 @@ def make_parcel(pid: int, size_class: str = "medium", family: str = "z-horizonta
 
 def _moved(p: Parcel, x0: float, y: float) -> Parcel:
     return Parcel(p.id, p.size_mm, p.size_class, p.colour, p.family, p.yaw_deg, p.rotation, float(x0), float(y),
-                  p.marked_faces)
+                  p.marked_faces, p.bulge_mm, p.cable)

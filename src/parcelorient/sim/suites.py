@@ -3,7 +3,10 @@
 lab       thesis Table 6.2 (colour, distance, light, noise, parcel count, size)
 field     thesis Table 6.3 (orientation, size, spacing, speed)
 tracking  parcels close together at 2 and 2.5 m/s, 1 to 10 in view, attached
-thesis    lab and field; all: every suite
+realistic real cartons under a real depth camera: rounded edges, 0-5 mm gaps, tilted and bulging
+          tops, cables, RealSense-like depth errors, exposure drift, rolling shutter (issue 15)
+thesis    lab and field; all: lab, field and tracking (the suites figures have been compared on
+          since before `realistic`, which is judged on its own)
 """
 
 from __future__ import annotations
@@ -18,12 +21,14 @@ class Suite(enum.Enum):
     LAB = "lab"
     FIELD = "field"
     TRACKING = "tracking"
+    REALISTIC = "realistic"
     THESIS = "thesis"
     ALL = "all"
 
 
 FOLDERS: dict[Suite, tuple[str, ...]] = {
     Suite.LAB: ("lab",), Suite.FIELD: ("field",), Suite.TRACKING: ("tracking",),
+    Suite.REALISTIC: ("realistic",),
     Suite.THESIS: ("lab", "field"), Suite.ALL: ("lab", "field", "tracking"),
 }
 
