@@ -9,8 +9,10 @@ from conftest import sim_with
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.faces import vertical_outline
+from parcelorient.detect.belt.grid import grid_scale
 from parcelorient.evaluate.metrics import match
-from parcelorient.sim.scene import make_parcel
+from parcelorient.sim.scenario import Scenario
+from parcelorient.sim.scene import make_cameras, make_parcel
 from parcelorient.types import View
 
 MEDIUM_LENGTH_MM = float(make_parcel(1, "medium").half_extents_belt[0] * 2)  # 400 mm along the belt, lying flat
@@ -68,7 +70,8 @@ def test_a_side_face_reaches_down_to_the_belt(y_mm):
     truth, found, pairs = detect([dict(size_class="medium", x0_mm=0.0, y_mm=y_mm, yaw_deg=0.0)], View.SIDE)
     assert len(pairs) == 1
     (ti, di), = pairs
-    assert abs(found[di].box_xyxy[3] - truth[ti].box_xyxy[3]) <= 2 * Config().detect.scale
+    cell_px = grid_scale(make_cameras(Scenario())[View.SIDE], Config().detect)
+    assert abs(found[di].box_xyxy[3] - truth[ti].box_xyxy[3]) <= 2 * cell_px
 
 
 def _off_face(outline: np.ndarray, camera, x0: float, x1: float, y: float, z1: float) -> float:

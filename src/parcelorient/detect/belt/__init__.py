@@ -20,8 +20,15 @@ Without depth (a plain video), a belt colour model learned from the first frame 
 what differs from the belt's colour is a parcel. That path does care about colour and is the
 weaker one; it exists so recordings without depth still run.
 
-Segmentation works on a grid subsampled by `scale` (4: 320 x 180 for a 1280 x 720 frame), which
-is what makes it fast; outlines are mapped back to full-resolution pixels.
+Segmentation works on a grid set in millimetres on the belt (`cell_mm`, 5.5: every 4th pixel of a
+1280 x 720 camera 1.2 m up, every 2nd of a 640 x 480 one at 1.7 m; `grid`), which is what makes it
+fast; outlines are mapped back to full-resolution pixels. Real depth (issue 15) is read as it is:
+holes are filled from the farthest surface around them and narrow ridges (a cable, a strap) taken
+off before segmenting; touching tops of one height are parted at their seam, the groove their
+rounded edges make or the gap between them, found in the farthest depth of each cell so that a
+seam a pixel wide shows (`segment.seams`, with a threshold that grows with the measured noise);
+and a top face reaches as far below its highest points as the measured noise needs
+(`settings.plateau_mm`). What is measured reads the depth as it came.
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share

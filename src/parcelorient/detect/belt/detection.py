@@ -13,7 +13,7 @@ import numpy as np
 
 from parcelorient.detect.belt.faces import as_rectangles, outline, seen_face
 from parcelorient.detect.belt.grid import Grid
-from parcelorient.detect.belt.settings import BeltDetectorSettings
+from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
 from parcelorient.types import Detection, Face, Frame, Point3
 
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
@@ -30,12 +30,13 @@ def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[Point3, tuple[Po
 
 
 def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np.ndarray, points: np.ndarray | None,
-                     offset: tuple[int, int], valid: np.ndarray | None = None) -> Detection | None:
+                     offset: tuple[int, int], valid: np.ndarray | None = None,
+                     plateau: float = PLATEAU_MM) -> Detection | None:
     """One parcel from its grid pixels `comp` (a window of the grid starting at `offset`), with
     the window's belt-frame `points` and `valid`, the pixels with a depth measurement (None
     without depth); None for a parcel too small, or without the face asked for."""
     area = int(np.count_nonzero(comp))
-    if area * s.scale * s.scale < s.min_area_px:
+    if area * grid.scale * grid.scale < s.min_area_px:
         return None
     face, face_height, centre, extent, seen = comp, None, None, None, None
     if points is not None:
@@ -45,20 +46,20 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
             return None
         pts = points[measured]
         centre, extent = seen_surface(pts[:: max(1, len(pts) // 400)], SURFACE_PCT[s.face])
-        seen = seen_face(measured, points, frame.camera, s.face)
+        seen = seen_face(measured, points, frame.camera, s.face, plateau)
         if seen is None:
             return None
         face = seen.pixels
         if seen.horizontal:
             face_height = float(np.median(points[face][:, 2]))
-    box = _box(comp, offset, grid, s.scale, frame.color.shape[:2])
-    found = outline(face, offset, grid, s.scale)
+    box = _box(comp, offset, grid, grid.scale, frame.color.shape[:2])
+    found = outline(face, offset, grid, grid.scale)
     if found is None:
         return None
     hull, face_area_px = found
     others: tuple[np.ndarray, ...] = ()
     if seen is not None and seen.other is not None and seen.other.sum() >= 0.15 * face.sum():
-        second = outline(seen.other, offset, grid, s.scale)
+        second = outline(seen.other, offset, grid, grid.scale)
         others = () if second is None else (second[0],)
     rect_area = cv2.contourArea(cv2.boxPoints(cv2.minAreaRect(hull.astype(np.float32))))
     rectangularity = min(1.0, face_area_px / max(rect_area, 1.0))
@@ -67,7 +68,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
     if points is not None and face_height is None:  # vertical faces: the rectangles they are
         assert seen is not None and frame.camera is not None, "with points, the face was seen above"
         hull, others = as_rectangles(seen, points, measured, frame.camera, hull, others)
-        mask = _full_mask(comp, offset, box, s.scale)  # a rectangle may reach over a nearer parcel
+        mask = _full_mask(comp, offset, box, grid.scale)  # a rectangle may reach over a nearer parcel
     return Detection(box_xyxy=box, outline_uv=hull, confidence=round(confidence, 4), mask=mask,
                      face_height_mm=face_height, centre_mm=centre, truncated=_truncated(face, offset, grid.border),
                      other_faces_uv=others, extent_mm=extent)

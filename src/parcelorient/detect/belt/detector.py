@@ -9,15 +9,18 @@ from parcelorient.detect.belt.detection import parcel_detection
 from parcelorient.detect.belt.grid import Grid, belt_grid
 from parcelorient.detect.belt.segment import (
     BeltColour,
+    segmentation_depth,
     colour_foreground,
     components,
     depth_edges,
     depth_foreground,
     extend_down,
+    noise_mm,
+    seams,
 )
-from parcelorient.detect.belt.settings import BeltDetectorSettings
+from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
 from parcelorient.detect.belt.touching import split_touching
-from parcelorient.types import Detection, Frame
+from parcelorient.types import Detection, Face, Frame
 
 
 class BeltDetector:
@@ -32,16 +35,16 @@ class BeltDetector:
 
     def detect(self, frame: Frame) -> list[Detection]:
         grid = self._grid_for(frame)
-        s = self.settings.scale
-        small = np.ascontiguousarray(frame.color[s // 2::s, s // 2::s])
+        small = np.ascontiguousarray(grid.sample(frame.color))
         roi = grid.roi & grid.inside
         points: np.ndarray | None
         valid: np.ndarray | None
+        plateau = PLATEAU_MM
         if frame.depth_mm is not None and frame.camera is not None:
-            labels, points, valid = self._depth_labels(frame, grid, small, roi)
+            labels, points, valid, plateau = self._depth_labels(frame, grid, small, roi)
         else:
             points = valid = None
-            labels = self._colour_labels(small, roi)
+            labels = self._colour_labels(small, roi, grid.scale)
         out = []
         for k in range(1, int(labels.max()) + 1):
             comp8 = cv2.compare(labels, k, cv2.CMP_EQ)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
@@ -51,33 +54,44 @@ class BeltDetector:
             y0, x0 = max(y - 1, 0), max(x - 1, 0)
             win = (slice(y0, y + h + 1), slice(x0, x + w + 1))
             d = parcel_detection(frame, grid, self.settings, comp8[win] > 0, None if points is None else points[win],
-                                 (x0, y0), None if valid is None else valid[win])
+                                 (x0, y0), None if valid is None else valid[win], plateau)
             if d is not None:
                 out.append(d)
         return out
 
     def _depth_labels(self, frame: Frame, grid: Grid, small: np.ndarray,
-                      roi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The parcels' label image from depth, the grid's belt-frame points and the grid pixels
-        with a depth measurement."""
+                      roi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The parcels' label image from depth, the grid's belt-frame points (as measured) and
+        the grid pixels with a depth measurement, and how far a top face reaches below its
+        highest points at this depth's noise (settings.plateau_mm). The segmentation reads the
+        depth cleaned of holes and ridges (segmentation_depth), seams from the farthest depth in
+        each cell (a gap or a groove a pixel wide is all a cell shows of it), on the top faces
+        asked for (face = horizontal: the side camera's faces slant away, and the top camera's
+        tracks part its parcels)."""
         s = self.settings
         assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
-        depth = frame.depth_mm[s.scale // 2::s.scale, s.scale // 2::s.scale].astype(np.float32)
+        raw = grid.sample(frame.depth_mm).astype(np.float32)
+        valid = raw > 0
+        depth = segmentation_depth(raw)
         centre_mm = frame.camera.centre_mm.astype(np.float32)
         points = centre_mm + depth[..., None] * grid.rays
         fg = depth_foreground(depth, points, s) & roi
+        plateau = plateau_mm(noise_mm(raw, fg))
         seeds = fg & ~depth_edges(depth, s.jump_mm)
-        valid = depth > 0  # the closing in depth_foreground fills small holes: pixels without a point of their own
-        labels = components(small, fg, seeds, s)
-        labels = split_touching(labels, small, points, depth, valid, centre_mm, grid, s)
-        return extend_down(labels, depth, points, roi, s, grid.focal_px), points, valid
+        if s.face is Face.HORIZONTAL:  # tops seen from above, where touching tops of one height meet at a seam
+            cell = np.ones((grid.scale, grid.scale), np.uint8)
+            seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg)
+        labels = components(small, fg, seeds, s, grid.scale)
+        labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)
+        measured = centre_mm + raw[..., None] * grid.rays
+        return extend_down(labels, depth, points, roi, s, grid), measured, valid, plateau
 
-    def _colour_labels(self, small: np.ndarray, roi: np.ndarray) -> np.ndarray:
+    def _colour_labels(self, small: np.ndarray, roi: np.ndarray, scale: int) -> np.ndarray:
         """The parcels' label image without depth: what differs from the belt's colour."""
         if self._belt_colour is None:
             self._belt_colour = BeltColour.learn(small, roi)
         fg = colour_foreground(small, roi, self._belt_colour, self.settings.colour_threshold)
-        return components(small, fg, fg, self.settings)
+        return components(small, fg, fg, self.settings, scale)
 
     def _grid_for(self, frame: Frame) -> Grid:
         """The grid for this frame's camera and size, worked out again only when they change."""

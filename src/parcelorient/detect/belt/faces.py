@@ -36,14 +36,15 @@ class SeenFace:
     normals: tuple[np.ndarray | None, np.ndarray | None]
 
 
-def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face) -> SeenFace | None:
+def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face,
+              plateau: float = PLATEAU_MM) -> SeenFace | None:
     """The face asked for (horizontal, vertical or any) among the parcel's pixels
     `c` with their points `p` (the window's, belt frame); None where it shows no such face."""
     z = p[..., 2]
     zc = z[c]
     top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
     # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
-    horizontal = c & (z > top - PLATEAU_MM)
+    horizontal = c & (z > top - plateau)
     if face is Face.HORIZONTAL:
         pixels = _largest_piece(horizontal)
         return None if pixels is None else SeenFace(pixels, True, None, (None, None))

@@ -3,6 +3,12 @@
 Every `scale`-th pixel of a frame (4: 320 x 180 for 1280 x 720) is a grid pixel; with a
 calibrated camera its depth makes it a point in the belt frame, P = centre + depth * ray. What
 the grid holds depends only on the camera and the frame size, so it is worked out once per camera.
+
+The subsampling follows from `detect.cell_mm`, the grid's spacing on the belt: a camera of focal
+length f pixels at a distance D from the belt's centreline sees cell_mm in cell_mm * f / D pixels
+(1280 x 720 at 69 degrees, f = 931, 1.2 m above: 4; a 640 x 480 camera, f = 525, at 1.7 m: 2),
+rounded and kept to 1 to 8. `detect.scale` fixes it instead; a camera without calibration gets
+DEFAULT_SCALE.
 """
 
 from __future__ import annotations
@@ -14,6 +20,20 @@ import numpy as np
 
 from parcelorient.camera import CameraModel
 from parcelorient.detect.belt.settings import LOW_BAND_MM, BeltDetectorSettings
+
+
+DEFAULT_SCALE = 4  # without a calibrated camera (nothing to turn millimetres into pixels)
+
+
+def grid_scale(camera: CameraModel | None, s: BeltDetectorSettings) -> int:
+    """The subsampling for `camera`: detect.scale where set, else cell_mm seen from the camera's
+    distance to the belt's centreline (the x axis), 1 to 8."""
+    if s.scale:
+        return s.scale
+    if camera is None:
+        return DEFAULT_SCALE
+    distance = float(np.hypot(camera.centre_mm[1], camera.centre_mm[2]))
+    return int(np.clip(round(s.cell_mm * camera.intrinsics.fx / max(distance, 1.0)), 1, 8))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -30,6 +50,11 @@ class Grid:
     border: np.ndarray  # (h, w) bool: the grid pixels along the region of interest's edge
     view_edge: np.ndarray  # (h, w) bool: ... and along the image's
     focal_px: float  # the camera's focal length (1 without a camera): grid pixels to mm at a depth
+    scale: int  # every scale-th pixel is a grid pixel (grid_scale)
+
+    def sample(self, image: np.ndarray) -> np.ndarray:
+        """The grid pixels of a full-resolution image (its every scale-th pixel, from the middle of the first cell)."""
+        return image[self.scale // 2::self.scale, self.scale // 2::self.scale]
 
 
 def belt_grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetectorSettings,
@@ -37,18 +62,19 @@ def belt_grid(camera: CameraModel | None, shape: tuple[int, int], s: BeltDetecto
     """The grid for frames of `shape` (rows, columns) from `camera` (None: uncalibrated, no
     rays), with the region of interest `roi_uv` (a polygon in full-resolution pixels, or None)."""
     h, w = shape
-    u = np.arange(s.scale // 2, w, s.scale, dtype=np.float64)
-    v = np.arange(s.scale // 2, h, s.scale, dtype=np.float64)
-    roi, border, view_edge = _region(shape, (len(v), len(u)), roi_uv, s.scale)
+    scale = grid_scale(camera, s)
+    u = np.arange(scale // 2, w, scale, dtype=np.float64)
+    v = np.arange(scale // 2, h, scale, dtype=np.float64)
+    roi, border, view_edge = _region(shape, (len(v), len(u)), roi_uv, scale)
     if camera is None:
         return Grid(u, v, np.zeros((len(v), len(u), 3), np.float32), np.ones((len(v), len(u)), bool),
-                    np.ones((len(v), len(u)), np.float32), roi, border, view_edge, 1.0)
+                    np.ones((len(v), len(u)), np.float32), roi, border, view_edge, 1.0, scale)
     k = camera.intrinsics
     uu, vv = np.meshgrid((u - k.cx) / k.fx, (v - k.cy) / k.fy)
     rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ camera.rotation  # camera -> belt frame
     slant = np.abs(rays[..., 2]) / np.linalg.norm(rays, axis=-1)
     return Grid(u, v, rays.astype(np.float32), _inside(rays, camera.centre_mm, s), slant.astype(np.float32),
-                roi, border, view_edge, k.fx)
+                roi, border, view_edge, k.fx, scale)
 
 
 def _inside(rays: np.ndarray, c: np.ndarray, s: BeltDetectorSettings) -> np.ndarray:

@@ -14,7 +14,57 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import LOW_BAND_MM, BeltDetectorSettings
+
+
+FILL_STEPS = 8  # holes up to this many grid cells from their edge are filled
+GROOVE_MM = 6.0  # a seam: at least this much farther than the surfaces on both sides of it
+GROOVE_NOISE = 4.0  # ... and this many times the depth's noise
+
+
+def segmentation_depth(depth: np.ndarray) -> np.ndarray:
+    """The grid's depth as the segmentation reads it: holes (no data, 0) filled from the
+    farthest surface around them, FILL_STEPS cells deep at most (farthest, because a hole
+    along a parcel's edge must not grow the parcel; a hole inside a top is all top around),
+    then narrow ridges taken off (a closing, 5 x 5: a cable or a strap over a parcel is no
+    step, no slope and no second level of it). What is measured reads the depth as it came
+    (`valid`: where it has data)."""
+    out = depth.copy()
+    for _ in range(FILL_STEPS):
+        holes = out <= 0
+        if not holes.any():
+            break
+        farthest = cv2.dilate(out, np.ones((3, 3), np.uint8))
+        out[holes] = farthest[holes]
+    return cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+
+
+def seams(farthest: np.ndarray, fg: np.ndarray) -> np.ndarray:
+    """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
+    make, a valley at most five cells wide that lies farther than the surfaces on both its sides
+    (the depth's morphological top-hat: what an opening, 5 x 5, takes away) by GROOVE_MM or by
+    GROOVE_NOISE times the depth's noise over the parcels `fg` (noise_mm), whichever is more.
+    A ridge (a cable over a parcel) and a step (a taller parcel beside) are no valley. Where noise
+    breaks a seam's line, the pixels beside it that lie half as deep join it.
+    `farthest`: the farthest depth within each grid pixel's cell (a seam a pixel wide is all a
+    cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself."""
+    far = np.where(farthest > 0, farthest, np.float32(1e6)).astype(np.float32)
+    valley = far - cv2.morphologyEx(far, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
+    groove = max(GROOVE_MM, GROOVE_NOISE * noise_mm(farthest, fg))
+    strong = (farthest > 0) & (valley > groove)
+    # noise breaks a seam's line: its neighbours half as deep join it (hysteresis), so it cuts through
+    near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    return strong | (near_strong & (farthest > 0) & (valley > groove / 2))
+
+
+def noise_mm(depth: np.ndarray, where: np.ndarray) -> float:
+    """The depth's noise (an RMS, mm) over the grid pixels `where`: the robust spread (scaled
+    median absolute value) of each pixel's difference from the median of the 3 x 3 around it,
+    which a surface's slope and its edges hardly touch; 0 where there are too few pixels."""
+    d = depth[::2, ::2]
+    diff = (d - cv2.medianBlur(d, 3))[where[::2, ::2] & (d > 0)]
+    return 1.4826 * float(np.median(np.abs(diff))) if diff.size >= 50 else 0.0
 
 
 def depth_foreground(depth: np.ndarray, points: np.ndarray, s: BeltDetectorSettings) -> np.ndarray:
@@ -72,10 +122,12 @@ def _lab(small: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(small, cv2.COLOR_BGR2Lab).reshape(-1, 3).astype(np.float32)
 
 
-def components(small: np.ndarray, fg: np.ndarray, seeds: np.ndarray, s: BeltDetectorSettings) -> np.ndarray:
+def components(small: np.ndarray, fg: np.ndarray, seeds: np.ndarray, s: BeltDetectorSettings,
+               scale: int) -> np.ndarray:
     """Label image (int32, 0 = background): one label per parcel. Each connected piece of
-    `seeds` big enough for a parcel seeds a watershed of the foreground `fg` on the colour image."""
-    min_seed = max(4, s.min_area_px // (s.scale * s.scale) // 4)
+    `seeds` big enough for a parcel seeds a watershed of the foreground `fg` on the colour image
+    (a grid of every `scale`-th pixel)."""
+    min_seed = max(4, s.min_area_px // (scale * scale) // 4)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(seeds.astype(np.uint8), connectivity=4)
     markers = np.zeros(fg.shape, np.int32)
     k = 0
@@ -93,14 +145,14 @@ def components(small: np.ndarray, fg: np.ndarray, seeds: np.ndarray, s: BeltDete
 
 
 def extend_down(labels: np.ndarray, depth: np.ndarray, points: np.ndarray, roi: np.ndarray,
-                s: BeltDetectorSettings, focal_px: float) -> np.ndarray:
+                s: BeltDetectorSettings, grid: Grid) -> np.ndarray:
     """Grow each parcel into the band just above the belt (below min_height_mm) that touches it,
     so boxes and side faces reach down to the belt; flat things on their own stay out."""
     z, y_mm = points[..., 2], points[..., 1]
     low = (depth > 0) & (z >= LOW_BAND_MM) & (z < s.min_height_mm) & (np.abs(y_mm) <= s.belt_width_mm / 2) & roi
     if not low.any() or labels.max() == 0:
         return labels
-    cell_mm = float(np.median(depth[depth > 0])) * s.scale / focal_px
+    cell_mm = float(np.median(depth[depth > 0])) * grid.scale / grid.focal_px
     steps = int(np.ceil(s.min_height_mm / max(cell_mm, 1.0))) + 1
     # only the window around the parcels can change: `steps` cells of growth at most
     x, y, w, h = cv2.boundingRect((labels > 0).astype(np.uint8))

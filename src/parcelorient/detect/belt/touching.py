@@ -22,11 +22,13 @@ Window = tuple[slice, slice]
 
 
 def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, depth: np.ndarray, valid: np.ndarray,
-                   centre_mm: np.ndarray, grid: Grid, s: BeltDetectorSettings) -> np.ndarray:
+                   centre_mm: np.ndarray, grid: Grid, s: BeltDetectorSettings,
+                   plateau: float = PLATEAU_MM) -> np.ndarray:
     """Split regions that hold two or more top faces (`_top_faces`): touching parcels whose
     heights differ too little for a depth step, or differ but meet where the camera sees the
     taller one's side in perspective (a ramp of small steps). Each face seeds a watershed of
-    its region on the colour image, which gives it its sides."""
+    its region on the colour image, which gives it its sides. `plateau`: how far below a level
+    its face reaches (settings.plateau_mm: more where the depth is noisier)."""
     if s.min_face_mm == 0:
         return labels
     out, n = labels, int(labels.max())
@@ -36,16 +38,16 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
         x, y, w, h = cv2.boundingRect(comp8)
         win = (slice(y, y + h), slice(x, x + w))
         comp = (comp8[win] > 0) & valid[win]
-        if np.count_nonzero(comp) * s.scale * s.scale < 2 * s.min_area_px:
+        if np.count_nonzero(comp) * grid.scale * grid.scale < 2 * s.min_area_px:
             continue
-        mm_per_px = float(np.median(depth[win][comp][::4])) * s.scale / grid.focal_px
-        if _one_face(comp, points[win], win, mm_per_px, grid, s):
+        mm_per_px = float(np.median(depth[win][comp][::4])) * grid.scale / grid.focal_px
+        if _one_face(comp, points[win], win, mm_per_px, grid, s, plateau):
             continue
         if frame_maps is None:  # computed once, over the window that holds every parcel
             frame_maps = _frame_maps(labels, small, points, valid)
         seam, flat = frame_maps
         faces = _top_faces(comp, flat[win] & comp, points[win], win, (labels[win] > 0) & valid[win],
-                           seam[win], mm_per_px, centre_mm, grid, s)
+                           seam[win], mm_per_px, centre_mm, grid, s, plateau)
         if len(faces) < 2:
             continue
         if out is labels:
@@ -95,7 +97,7 @@ def _face_scale(pixels: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
 
 
 def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
-              s: BeltDetectorSettings) -> bool:
+              s: BeltDetectorSettings, plateau: float) -> bool:
     """A quick look that spares most parcels `_top_faces`: the region's heights pile up at
     one level only, and its top is a rectangle in the image, or is cut by the view's edge, or
     is seen too slanted for a face's shape to say anything (there only levels are told apart,
@@ -103,12 +105,12 @@ def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, gr
     z = p[..., 2]
     _, min_px, coarse = _face_scale(comp, win, mm_per_px, grid, s)
     if coarse:
-        return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm)) <= 1
+        return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm, plateau)) <= 1
     heights = z[comp][::2]  # every other pixel tells the levels as well
-    levels = _levels(heights, max(2, min_px // 2), s.jump_mm)
+    levels = _levels(heights, max(2, min_px // 2), s.jump_mm, plateau)
     if len(levels) > 1:
         return False
-    top = comp & (z > (levels[0] if levels else float(heights.max())) - PLATEAU_MM)
+    top = comp & (z > (levels[0] if levels else float(heights.max())) - plateau)
     if excess(top) < SQUARE * np.count_nonzero(top):
         return True
     # cut by the view's edge, one face is a triangle or a trapezoid: convex, unlike two
@@ -117,7 +119,7 @@ def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, gr
 
 def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, standing: np.ndarray,
                seam: np.ndarray, mm_per_px: float, centre_mm: np.ndarray, grid: Grid,
-               s: BeltDetectorSettings) -> list[np.ndarray]:
+               s: BeltDetectorSettings, plateau: float) -> list[np.ndarray]:
     """The top faces in a region (its pixels `comp`, those of them that lie level `flat`, their
     points `p`, all in the grid's window `win`): at each level where a face's worth of it lies
     flat, the flat pieces there, each split by its shape on the belt plane
@@ -128,15 +130,15 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
     cell, min_px, coarse = _face_scale(flat, win, mm_per_px, grid, s)
     rays = grid.rays[win]
     faces = []
-    for height in _levels(z[flat], min_px, s.jump_mm):
-        level = cv2.morphologyEx((flat & (np.abs(z - height) < PLATEAU_MM)).astype(np.uint8), cv2.MORPH_CLOSE,
+    for height in _levels(z[flat], min_px, s.jump_mm, plateau):
+        level = cv2.morphologyEx((flat & (np.abs(z - height) < plateau)).astype(np.uint8), cv2.MORPH_CLOSE,
                                  np.ones((3, 3), np.uint8))
         level = cv2.morphologyEx(level & comp.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         if coarse:  # the level's pieces cannot be told apart by shape: one seed for the level
             if np.count_nonzero(level) >= min_px:
                 faces.append(level > 0)
             continue
-        taller = standing & (z > height + PLATEAU_MM)
+        taller = standing & (z > height + plateau)
         behind = centre_mm[:2] + (height - centre_mm[2]) / rays[taller][:, 2:3] * rays[taller][:, :2]
         # where the view ends, a face is cut off by the image's edge: no corner between faces there
         behind = np.concatenate([behind, p[(level > 0) & grid.view_edge[win]][:, :2]])
@@ -153,19 +155,19 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
     return faces
 
 
-def _levels(z: np.ndarray, min_px: int, apart_mm: float) -> list[float]:
+def _levels(z: np.ndarray, min_px: int, apart_mm: float, plateau: float = PLATEAU_MM) -> list[float]:
     """The heights at which at least `min_px` of the level pixels' heights `z` lie within
-    PLATEAU_MM, at least `apart_mm` from each other, highest first."""
+    `plateau`, at least `apart_mm` from each other, highest first."""
     if len(z) < min_px:
         return []
-    step = PLATEAU_MM / 3
+    step = plateau / 3
     lo = float(z.min())
     counts = np.bincount(((z - lo) // step).astype(np.intp))
-    window = np.convolve(counts, np.ones(3, np.int64), mode="same")  # PLATEAU_MM wide
+    window = np.convolve(counts, np.ones(3, np.int64), mode="same")  # `plateau` wide
     found = []
     while window.size and window.max() >= min_px:
         b = int(np.argmax(window))
-        near = np.abs(z - (lo + (b + 0.5) * step)) < PLATEAU_MM
+        near = np.abs(z - (lo + (b + 0.5) * step)) < plateau
         found.append(float(np.median(z[near])))
         reach = int(np.ceil(apart_mm / step))
         window[max(0, b - reach):b + reach + 1] = 0

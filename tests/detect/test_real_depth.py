@@ -1,0 +1,87 @@
+"""The belt detector on depth as real cameras give it (issue 15): a grid set in millimetres,
+seams between touching cartons of one height, cables over them, holes and noise.
+
+Each scene is the simulator's, with its real-carton and real-depth keys (docs/SIMULATOR.md), and
+the truth is its exact geometry."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from conftest import quiet_scenario
+from parcelorient.camera import CameraModel, Intrinsics
+from parcelorient.config import Config
+from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.belt.grid import grid_scale
+from parcelorient.evaluate.metrics import match
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario
+from parcelorient.sim.scene import Parcel, make_parcel
+from parcelorient.types import View
+
+MEDIUM_WIDTH_MM = 300.0
+
+
+def top_camera(width: int, height: int, fx: float, height_mm: float) -> CameraModel:
+    k = Intrinsics(width, height, fx, fx, width / 2, height / 2)
+    return CameraModel.look_at(k, (0.0, 0.0, height_mm), (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("camera,scale", [
+    (top_camera(1280, 720, 931.0, 1200.0), 4),  # the simulator's D435-like rig: 5.2 mm a cell on the belt
+    (top_camera(640, 480, 525.0, 1700.0), 2),  # a VGA camera higher up, as in the real frames: 6.5 mm
+    (top_camera(640, 480, 380.0, 3000.0), 1),  # so far away that every pixel is needed
+    (top_camera(1920, 1080, 1400.0, 700.0), 8),  # close and fine: at most every 8th pixel
+])
+def test_the_grid_is_set_in_millimetres_on_the_belt(camera, scale):
+    """cell_mm = 5.5 seen from the camera's distance: scale = round(5.5 * fx / distance), 1 to 8."""
+    assert grid_scale(camera, Config().detect) == scale
+
+
+def test_a_fixed_scale_overrides_the_millimetres():
+    settings = replace(Config().detect, scale=3)
+    assert grid_scale(top_camera(640, 480, 525.0, 1700.0), settings) == 3
+    assert grid_scale(None, Config().detect) == 4  # no camera: nothing to turn mm into pixels
+
+
+def found_in(scenario: Scenario, parcels: list[Parcel], view: View = View.TOP):
+    """(truth parcels in frame 0, detections, pairs at IoU >= 0.5) with the default settings."""
+    frame, truth = ConveyorSim(scenario, parcels=parcels).render(view, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[view].face)).detect(frame)
+    judged = [t for t in truth.parcels if t.box_xyxy is not None]
+    return judged, found, match([t.box_xyxy for t in judged], [d.box_xyxy for d in found]).pairs
+
+
+def realistic(**cartons) -> Scenario:
+    return replace(quiet_scenario(), cartons=CartonSpec(**cartons))
+
+
+@pytest.mark.parametrize("across_mm", [-100.0, 0.0, 100.0])
+def test_touching_cartons_of_one_height_are_parted_at_the_groove_of_their_rounded_edges(across_mm):
+    """Two medium cartons side by side, no gap, square to each other: together one rectangle, so
+    their shape cannot tell them apart, and no depth step either; the groove their rounded edges
+    (8 mm) make between them does."""
+    parcels = [make_parcel(1, "medium", y_mm=across_mm + MEDIUM_WIDTH_MM / 2),
+               make_parcel(2, "medium", y_mm=across_mm - MEDIUM_WIDTH_MM / 2)]
+    truth, found, pairs = found_in(realistic(edge_mm=8.0), parcels)
+    assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
+
+
+def test_a_cable_over_a_carton_does_not_cut_it():
+    parcels = [replace(make_parcel(1, "medium", yaw_deg=20.0), cable=(10.0, -20.0, 80.0)),
+               replace(make_parcel(2, "medium", x0_mm=450.0, yaw_deg=-10.0), cable=(0.0, 0.0, 10.0))]
+    truth, found, pairs = found_in(realistic(edge_mm=8.0), parcels)
+    assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
+
+
+@pytest.mark.parametrize("depth", [DepthSpec(holes=0.1), DepthSpec(flying_pixels=0.4),
+                                   DepthSpec(noise=3.0, speckle=1.0)])
+def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):
+    """Noise three times a D435's gives no seam where there is none: the seams' threshold
+    grows with the measured noise."""
+    parcels = [make_parcel(1, "medium", yaw_deg=30.0), make_parcel(2, "small", x0_mm=-450.0, yaw_deg=60.0)]
+    truth, found, pairs = found_in(replace(realistic(edge_mm=8.0), depth=depth), parcels)
+    assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
