@@ -80,9 +80,10 @@ class ParcelLook:
 
 def _face_quads(parcel: Parcel, faces: dict[str, np.ndarray], edge_mm: float,
                 bevel: np.ndarray | None) -> list[tuple[int, Quad, np.ndarray]]:
-    """(face index, quad, outward normal) of the parcel's faces and their bevels, about its centre at the
-    origin: the top face inset by `edge_mm` on every side, the faces beside it trimmed by as
-    much along their edge with it, and a 45-degree bevel (texture `bevel`) between them."""
+    """(face index, quad, outward normal) of the parcel's faces and their bevels, about its
+    centre at the origin: the top face inset by `edge_mm` on every side, the faces beside it
+    trimmed by as much along their edge with it, and a 45-degree bevel (texture `bevel`, given
+    exactly when edge_mm > 0) between them."""
     top = parcel.top_face
     nt = parcel.face_in_belt(top)[0]
     out: list[tuple[int, Quad, np.ndarray]] = []
@@ -100,7 +101,7 @@ def _face_quads(parcel: Parcel, faces: dict[str, np.ndarray], edge_mm: float,
         origin = fc - right * (hw - left) + up * (hh - top_e)
         out.append((f, Quad(origin, right * ((2 * hw - left - right_e) / tw), -up * ((2 * hh - top_e - bottom_e) / th),
                             tex, parcel.bulge_mm if face == top else 0.0), n))
-    if edge_mm > 0 and bevel is not None:
+    if bevel is not None:
         _, right, up, hw, hh = parcel.face_in_belt(top)
         fc = parcel.face_centre(top, np.zeros(3))
         bh, bw = bevel.shape[:2]

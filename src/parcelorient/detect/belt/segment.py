@@ -42,8 +42,8 @@ def segmentation_depth(depth: np.ndarray) -> np.ndarray:
 
 def seams(farthest: np.ndarray, fg: np.ndarray) -> np.ndarray:
     """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
-    make, a valley at most five cells wide that lies farther than the surfaces on both its sides
-    (the depth's morphological top-hat: what an opening, 5 x 5, takes away) by GROOVE_MM or by
+    make, a valley at most six cells wide that lies farther than the surfaces on both its sides
+    (the depth's morphological top-hat: what an opening, 7 x 7, takes away) by GROOVE_MM or by
     GROOVE_NOISE times the depth's noise over the parcels `fg` (noise_mm), whichever is more.
     A ridge (a cable over a parcel) and a step (a taller parcel beside) are no valley. Where noise
     breaks a seam's line, the pixels beside it that lie half as deep join it.
