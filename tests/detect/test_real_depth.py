@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from conftest import quiet_scenario
@@ -15,6 +16,7 @@ from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.grid import grid_scale
+from parcelorient.detect.belt.segment import unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario
@@ -85,3 +87,16 @@ def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):
     parcels = [make_parcel(1, "medium", yaw_deg=30.0), make_parcel(2, "small", x0_mm=-450.0, yaw_deg=60.0)]
     truth, found, pairs = found_in(replace(realistic(edge_mm=8.0), depth=depth), parcels)
     assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
+
+
+def test_a_hole_between_two_surfaces_parts_them_and_a_hole_within_one_does_not():
+    """The band a stereo camera leaves beside a near surface (its rim: 1000 and 1200 mm) keeps
+    the two apart; a hole inside one surface (its rim all 1000 mm) is filled and seeds with it."""
+    raw = np.full((20, 30), 1000.0, np.float32)
+    raw[:, 20:] = 1200.0
+    raw[:, 17:20] = 0.0  # the band, beside the step
+    raw[8:11, 5:8] = 0.0  # a hole within the near surface
+    parts = unmeasured_edges(raw, jump_mm=30.0)
+    assert parts[:, 17:20].all()
+    assert not parts[8:11, 5:8].any()
+    assert np.count_nonzero(parts) == 20 * 3

@@ -17,6 +17,7 @@ from parcelorient.detect.belt.segment import (
     extend_down,
     noise_mm,
     seams,
+    unmeasured_edges,
 )
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
 from parcelorient.detect.belt.touching import split_touching
@@ -77,7 +78,7 @@ class BeltDetector:
         points = centre_mm + depth[..., None] * grid.rays
         fg = depth_foreground(depth, points, s) & roi
         plateau = plateau_mm(noise_mm(raw, fg))
-        seeds = fg & ~depth_edges(depth, s.jump_mm)
+        seeds = fg & ~depth_edges(depth, s.jump_mm) & ~unmeasured_edges(raw, s.jump_mm)
         if s.face is Face.HORIZONTAL:  # tops seen from above, where touching tops of one height meet at a seam
             cell = np.ones((grid.scale, grid.scale), np.uint8)
             seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg)

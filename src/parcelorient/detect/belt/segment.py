@@ -40,6 +40,27 @@ def segmentation_depth(depth: np.ndarray) -> np.ndarray:
     return cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
 
 
+def unmeasured_edges(raw: np.ndarray, jump_mm: float) -> np.ndarray:
+    """The grid pixels without depth (0 in `raw`) that part two surfaces: each hole whose rim
+    (the measured pixels around it) spans more than `jump_mm` in depth, such as the band a stereo
+    camera leaves beside a near surface. A hole within one surface (its rim all one level) is
+    none: it is filled and seeds as its surface."""
+    holes = (raw <= 0).astype(np.uint8)
+    if not holes.any():
+        return holes > 0
+    grown = cv2.dilate(holes, np.ones((3, 3), np.uint8))
+    n, found = cv2.connectedComponents(grown, connectivity=8)
+    labels = np.asarray(found, dtype=np.intp)
+    rim = (grown > 0) & (raw > 0)
+    lo = np.full(n, np.inf, np.float32)
+    hi = np.zeros(n, np.float32)
+    np.minimum.at(lo, labels[rim], raw[rim])
+    np.maximum.at(hi, labels[rim], raw[rim])
+    parts = (hi - lo > jump_mm) | (hi == 0)  # no rim at all: nothing to fill it from
+    parts[0] = False
+    return (holes > 0) & parts[labels]
+
+
 def seams(farthest: np.ndarray, fg: np.ndarray) -> np.ndarray:
     """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
     make, a valley at most six cells wide that lies farther than the surfaces on both its sides
