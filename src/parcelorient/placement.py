@@ -9,6 +9,8 @@ camera places nothing (None).
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -68,17 +70,36 @@ def footprint(camera: CameraModel, d: Detection) -> tuple[tuple[float, float, fl
     """((length, width, height) mm, the face's four corners (4 x 2, x and y)) of a parcel whose
     whole top face the camera outlined with depth; (None, None) otherwise. The seen surface is not
     the parcel's footprint: a camera above sees the side facing it too, the downstream side of a
-    parcel upstream of the camera and the upstream side downstream."""
+    parcel upstream of the camera and the upstream side downstream. A top that tilts
+    (`face_slope`) is measured in its own plane, and the parcel's height is that of a box whose
+    lowest corner rests on the belt: its top's lowest corner, over the cosine of the tilt."""
     if d.face_height_mm is None or d.truncated or d.face_height_mm <= 0:
         return None, None
-    corners = camera.to_plane(np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2), d.face_height_mm)
+    uv = np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2)
+    corners = camera.to_plane(uv, d.face_height_mm)
     corners = corners[np.all(np.isfinite(corners), axis=1)]
     if len(corners) < 3:
         return None, None
+    a, b = d.face_slope or (0.0, 0.0)
+    pivot_xy = np.asarray(cv2.minAreaRect(corners[:, :2].astype(np.float32))[0], dtype=np.float64)
+    if a or b:  # the rays through the outline meet the face's own plane, through its middle at its height
+        normal = np.array([-a, -b, 1.0])
+        pivot = np.array([*pivot_xy, d.face_height_mm])
+        rays = camera.rays(uv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            along = ((pivot - camera.centre_mm) @ normal) / (rays @ normal)
+        corners = camera.centre_mm + rays * np.where(along > 0, along, np.nan)[:, None]
+        corners = corners[np.all(np.isfinite(corners), axis=1)]
+        if len(corners) < 3:
+            return None, None
     rect = cv2.minAreaRect(corners[:, :2].astype(np.float32))
-    (_, _), (a, b), _ = rect
-    size = (round(float(max(a, b)), 1), round(float(min(a, b)), 1), round(float(d.face_height_mm), 1))
-    return size, cv2.boxPoints(rect).astype(np.float64)
+    flat = cv2.boxPoints(rect).astype(np.float64)
+    z = d.face_height_mm + (flat - pivot_xy) @ np.array([a, b])
+    box = np.column_stack([flat, z])
+    sides = (float(np.linalg.norm(box[1] - box[0])), float(np.linalg.norm(box[2] - box[1])))
+    height = float(z.min()) * math.sqrt(1.0 + a * a + b * b)  # over the cosine of the tilt
+    size = (round(max(sides), 1), round(min(sides), 1), round(height, 1))
+    return size, flat
 
 
 def arrow_in_belt(frame: Frame, d: Detection, tip_uv: tuple[float, float], direction_deg: float) -> BeltDirection:

@@ -191,7 +191,8 @@ class Detection:
     interest, so its outline is not the whole face. `other_faces_uv` are the outlines of the other
     faces of the same kind that the camera sees (the second side face a turned parcel shows the side
     camera), where a mark may be printed too. `extent_mm` is the (low, high) corner of the belt-frame
-    box around the parcel's seen surface, where depth gives it.
+    box around the parcel's seen surface, where depth gives it. `face_slope` is the rise of a top
+    face's plane along the belt's x and y (mm per mm; (0, 0) level), where depth gives it.
     """
 
     box_xyxy: tuple[int, int, int, int]
@@ -203,6 +204,7 @@ class Detection:
     truncated: bool = False
     other_faces_uv: tuple[np.ndarray, ...] = ()
     extent_mm: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    face_slope: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)

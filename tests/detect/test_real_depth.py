@@ -16,11 +16,13 @@ from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.grid import grid_scale
-from parcelorient.detect.belt.segment import unmeasured_edges
+from parcelorient.detect.belt.segment import seams, unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario
-from parcelorient.sim.scene import Parcel, make_parcel
+from parcelorient.evaluate.parcels import lying_size_mm
+from parcelorient.placement import footprint
+from parcelorient.sim.scene import Parcel, make_parcel, tilt
 from parcelorient.types import View
 
 MEDIUM_WIDTH_MM = 300.0
@@ -82,8 +84,8 @@ def test_a_cable_over_a_carton_does_not_cut_it():
 @pytest.mark.parametrize("depth", [DepthSpec(holes=0.1), DepthSpec(flying_pixels=0.4),
                                    DepthSpec(noise=3.0, speckle=1.0)])
 def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):
-    """Noise three times a D435's gives no seam where there is none: the seams' threshold
-    grows with the measured noise."""
+    """Noise three times a D435's gives no seam where there is none: noise gives specks, and
+    a seam is a line."""
     parcels = [make_parcel(1, "medium", yaw_deg=30.0), make_parcel(2, "small", x0_mm=-450.0, yaw_deg=60.0)]
     truth, found, pairs = found_in(replace(realistic(edge_mm=8.0), depth=depth), parcels)
     assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
@@ -100,3 +102,51 @@ def test_a_hole_between_two_surfaces_parts_them_and_a_hole_within_one_does_not()
     assert parts[:, 17:20].all()
     assert not parts[8:11, 5:8].any()
     assert np.count_nonzero(parts) == 20 * 3
+
+
+@pytest.mark.parametrize("noise_mm,groove_mm", [(2.0, 10.0), (4.0, 20.0)])
+def test_a_seam_is_a_long_valley_and_noise_is_none(noise_mm, groove_mm):
+    """A flat top at 1000 mm with white noise (2 mm RMS: a D435 at 1.2 m; 4 mm: a VGA camera
+    at 1.7 m), every pixel a grid cell of 4 mm, depth in whole mm: a groove a pixel wide and five
+    times the noise deep, 60 cells (240 mm) long, is a seam along its whole length; a dent as
+    deep but 5 cells (20 mm) long is none, and the noise marks no pixel at all."""
+    rng = np.random.default_rng(7)
+    depth = np.round(1000.0 + rng.normal(0.0, noise_mm, (80, 120))).astype(np.float32)
+    depth[10:70, 40] += groove_mm  # the groove
+    depth[30:35, 90] += groove_mm  # the dent
+    found = seams(depth, np.ones(depth.shape, bool), cell_mm=4.0)
+    assert found[10:70, 40].all()
+    assert not found[:, 80:].any()
+    assert not found[:, :36].any()
+
+
+@pytest.mark.parametrize("tilt_deg,axis_deg", [(0.0, 0.0), (5.0, 30.0), (10.0, 0.0), (10.0, 90.0)])
+def test_a_tilted_top_is_one_face_and_the_carton_is_measured_in_its_plane(tilt_deg, axis_deg):
+    """A medium carton (400 x 300 x 250 mm) turned by up to 10 degrees about a horizontal axis,
+    resting on its lowest corner: its top is one face (not a ramp of levels), and its size comes
+    out as the carton's own within 6 mm, not its top's height above the belt (at 10 degrees
+    about x, the top's middle stands 0.98 * 250 + 150 * sin 10 = 272 mm high)."""
+    carton = make_parcel(1, "medium", yaw_deg=20.0)
+    carton = replace(carton, rotation=tilt(axis_deg, tilt_deg) @ carton.rotation)
+    frame, truth = ConveyorSim(quiet_scenario(), parcels=[carton]).render(View.TOP, 0)
+    found = BeltDetector(Config().detect).detect(frame)
+    assert len(found) == 1
+    size, _ = footprint(frame.camera, found[0])
+    assert size is not None
+    assert np.allclose(size, lying_size_mm(truth.parcels[0]), atol=6.0)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_seam_that_fades_is_carried_on_along_its_line(seed):
+    """A seam 10 mm deep for 30 cells (120 mm) that fades to 6 mm (3 times the noise: too
+    shallow to stand out as a line of its own) for 30 more, as where a tilted top lifts one side:
+    it is carried on along its line for 40 mm (SEAM_MM, 10 cells) into the faint part, and
+    nothing is marked away from it."""
+    rng = np.random.default_rng(seed)
+    depth = np.round(1000.0 + rng.normal(0.0, 2.0, (60, 120))).astype(np.float32)
+    depth[30, 10:40] += 10.0
+    depth[30, 40:70] += 6.0
+    found = seams(depth, np.ones(depth.shape, bool), cell_mm=4.0)
+    assert found[30, 10:50].all()
+    assert not found[:, 75:].any()
+    assert not found[:25].any() and not found[36:].any()

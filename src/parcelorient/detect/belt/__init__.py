@@ -24,11 +24,14 @@ Segmentation works on a grid set in millimetres on the belt (`cell_mm`, 5.5: eve
 1280 x 720 camera 1.2 m up, every 2nd of a 640 x 480 one at 1.7 m; `grid`), which is what makes it
 fast; outlines are mapped back to full-resolution pixels. Real depth (issue 15) is read as it is:
 holes are filled from the farthest surface around them and narrow ridges (a cable, a strap) taken
-off before segmenting; touching tops of one height are parted at their seam, the groove their
-rounded edges make or the gap between them, found in the farthest depth of each cell so that a
-seam a pixel wide shows (`segment.seams`, with a threshold that grows with the measured noise);
+off before segmenting; touching faces at one distance (tops of one height from above, side faces
+in one line from the side) are parted at their seam, the groove their rounded edges make or the
+gap between them, found in the farthest depth of each cell so that a seam a pixel wide shows
+(`segment.seams`: a valley deeper than noise gives there, along a line at least 40 mm long);
 and a top face reaches as far below its highest points as the measured noise needs
-(`settings.plateau_mm`). What is measured reads the depth as it came.
+(`settings.plateau_mm`), measured from the plane fitted to it, so that a top that tilts is one
+face (`faces.top_face`; its tilt is taken out when touching parcels are told apart by level).
+What is measured reads the depth as it came.
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share

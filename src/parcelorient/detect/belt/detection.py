@@ -38,7 +38,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
     area = int(np.count_nonzero(comp))
     if area * grid.scale * grid.scale < s.min_area_px:
         return None
-    face, face_height, centre, extent, seen = comp, None, None, None, None
+    face, face_height, slope, centre, extent, seen = comp, None, None, None, None, None
     if points is not None:
         assert frame.camera is not None, "belt-frame points come with the camera that placed them"
         measured = comp & valid
@@ -51,7 +51,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
             return None
         face = seen.pixels
         if seen.horizontal:
-            face_height = float(np.median(points[face][:, 2]))
+            face_height, slope = float(np.median(points[face][:, 2])), seen.slope
     box = _box(comp, offset, grid, grid.scale, frame.color.shape[:2])
     found = outline(face, offset, grid, grid.scale)
     if found is None:
@@ -71,7 +71,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
         mask = _full_mask(comp, offset, box, grid.scale)  # a rectangle may reach over a nearer parcel
     return Detection(box_xyxy=box, outline_uv=hull, confidence=round(confidence, 4), mask=mask,
                      face_height_mm=face_height, centre_mm=centre, truncated=_truncated(face, offset, grid.border),
-                     other_faces_uv=others, extent_mm=extent)
+                     other_faces_uv=others, extent_mm=extent, face_slope=slope)
 
 
 def _box(comp: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int,

@@ -21,7 +21,7 @@ from parcelorient.detect.belt.segment import (
 )
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
 from parcelorient.detect.belt.touching import split_touching
-from parcelorient.types import Detection, Face, Frame
+from parcelorient.types import Detection, Frame
 
 
 class BeltDetector:
@@ -66,9 +66,8 @@ class BeltDetector:
         the grid pixels with a depth measurement, and how far a top face reaches below its
         highest points at this depth's noise (settings.plateau_mm). The segmentation reads the
         depth cleaned of holes and ridges (segmentation_depth), seams from the farthest depth in
-        each cell (a gap or a groove a pixel wide is all a cell shows of it), on the top faces
-        asked for (face = horizontal: the side camera's faces slant away, and the top camera's
-        tracks part its parcels)."""
+        each cell (a gap or a groove a pixel wide is all a cell shows of it), on whichever faces
+        meet there: tops seen from above, side faces seen from the side."""
         s = self.settings
         assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
         raw = grid.sample(frame.depth_mm).astype(np.float32)
@@ -79,9 +78,9 @@ class BeltDetector:
         fg = depth_foreground(depth, points, s) & roi
         plateau = plateau_mm(noise_mm(raw, fg))
         seeds = fg & ~depth_edges(depth, s.jump_mm) & ~unmeasured_edges(raw, s.jump_mm)
-        if s.face is Face.HORIZONTAL:  # tops seen from above, where touching tops of one height meet at a seam
-            cell = np.ones((grid.scale, grid.scale), np.uint8)
-            seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg)
+        cell = np.ones((grid.scale, grid.scale), np.uint8)
+        cell_mm = float(np.median(raw[fg])) * grid.scale / grid.focal_px if fg.any() else s.cell_mm
+        seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm)
         labels = components(small, fg, seeds, s, grid.scale)
         labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)
         measured = centre_mm + raw[..., None] * grid.rays

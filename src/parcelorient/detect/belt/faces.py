@@ -23,6 +23,7 @@ from parcelorient.detect.belt.settings import LOW_BAND_MM, PLATEAU_MM
 SAMPLE = 500  # points enough for a face's plane and the percentiles of a parcel's extent
 FOOT_MM = 15.0  # a side face whose points reach this far above the low band stands on the belt in view
 LINE_SPREAD = 3.0  # a face's points spread less than this many times as far along it as across make no line
+MAX_TILT = 0.45  # a top face's plane rises at most this much per mm (about 24 degrees): steeper is no top
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -34,20 +35,43 @@ class SeenFace:
     other: np.ndarray | None  # the other visible vertical face (None if there is none, or for the top face)
     # the mean normals of the face and of the other, for vertical faces (belt frame, unnormalised; None for none)
     normals: tuple[np.ndarray | None, np.ndarray | None]
+    slope: tuple[float, float] = (0.0, 0.0)  # the top face's plane: its rise (mm per mm) along x and along y
+
+
+def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple[np.ndarray, tuple[float, float]]:
+    """The top face among a parcel's pixels `c` (their points `p`, belt frame), and the rise of
+    its plane along x and y (mm per mm): the plateau at the parcel's top, the pixels within
+    `plateau` below its highest (depth noise is a few mm; side faces fall away), measured from
+    the plane fitted to that plateau, so that a top that tilts is one face all over, not only its
+    highest part (a plane steeper than MAX_TILT is none: then from the level)."""
+    z = p[..., 2]
+    band = c & (z > _pct95(z[c]) - plateau)
+    pts = p[band]
+    pts = pts[:: max(1, len(pts) // SAMPLE)]
+    if len(pts) < 10:
+        return band, (0.0, 0.0)
+    mid = pts.mean(axis=0)
+    design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
+    (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
+    if math.hypot(a, b) > MAX_TILT:
+        return band, (0.0, 0.0)
+    above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
+    return c & (above > _pct95(above[c]) - plateau), (float(a), float(b))
+
+
+def _pct95(values: np.ndarray) -> float:
+    k = int(0.95 * (len(values) - 1))
+    return float(np.partition(values, k)[k])
 
 
 def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face,
               plateau: float = PLATEAU_MM) -> SeenFace | None:
     """The face asked for (horizontal, vertical or any) among the parcel's pixels
     `c` with their points `p` (the window's, belt frame); None where it shows no such face."""
-    z = p[..., 2]
-    zc = z[c]
-    top = float(np.partition(zc, int(0.95 * (len(zc) - 1)))[int(0.95 * (len(zc) - 1))])  # 95th percentile
-    # the top face is the plateau at the parcel's top (depth noise is a few mm; side faces fall away)
-    horizontal = c & (z > top - plateau)
+    horizontal, slope = top_face(c, p, plateau)
     if face is Face.HORIZONTAL:
         pixels = _largest_piece(horizontal)
-        return None if pixels is None else SeenFace(pixels, True, None, (None, None))
+        return None if pixels is None else SeenFace(pixels, True, None, (None, None), slope)
     n, to_cam = _normals(c, p, camera)
     vertical = np.abs(n[:, 2]) < 0.45
     second: np.ndarray | None
@@ -68,7 +92,8 @@ def seen_face(c: np.ndarray, p: np.ndarray, camera: CameraModel, face: Face,
         return _largest_piece(mask)
 
     pixels = image_of(best)
-    return None if pixels is None else SeenFace(pixels, is_h, image_of(second), (best_normal, second_normal))
+    return None if pixels is None else SeenFace(pixels, is_h, image_of(second), (best_normal, second_normal),
+                                                slope if is_h else (0.0, 0.0))
 
 
 def _normals(c: np.ndarray, p: np.ndarray, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:

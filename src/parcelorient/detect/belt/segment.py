@@ -19,8 +19,9 @@ from parcelorient.detect.belt.settings import LOW_BAND_MM, BeltDetectorSettings
 
 
 FILL_STEPS = 8  # holes up to this many grid cells from their edge are filled
-GROOVE_MM = 6.0  # a seam: at least this much farther than the surfaces on both sides of it
-GROOVE_NOISE = 4.0  # ... and this many times the depth's noise
+GROOVE_MM = 4.0  # a seam: at least this much farther than the surfaces on both sides of it ...
+GROOVE_SPREAD = 2.5  # ... and this many times what noise alone gives there (the top-hat's median)
+SEAM_MM = 40.0  # ... along a line at least this long
 
 
 def segmentation_depth(depth: np.ndarray) -> np.ndarray:
@@ -61,22 +62,76 @@ def unmeasured_edges(raw: np.ndarray, jump_mm: float) -> np.ndarray:
     return (holes > 0) & parts[labels]
 
 
-def seams(farthest: np.ndarray, fg: np.ndarray) -> np.ndarray:
+def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
     make, a valley at most six cells wide that lies farther than the surfaces on both its sides
-    (the depth's morphological top-hat: what an opening, 7 x 7, takes away) by GROOVE_MM or by
-    GROOVE_NOISE times the depth's noise over the parcels `fg` (noise_mm), whichever is more.
-    A ridge (a cable over a parcel) and a step (a taller parcel beside) are no valley. Where noise
-    breaks a seam's line, the pixels beside it that lie half as deep join it.
+    (the depth's morphological top-hat: what an opening, 7 x 7, takes away) and runs as a line at
+    least SEAM_MM long. A valley is one by GROOVE_MM, or by GROOVE_SPREAD times the top-hat's
+    median over the parcels `fg` (what noise alone gives at this distance, this grid and this
+    camera's noise, whether fine-grained or smooth), whichever is more; noise gives specks, which
+    the length leaves out. A ridge (a cable over a parcel) and a step (a taller parcel beside) are
+    no valley. Where noise breaks a seam's line, or it fades, the pixels that lie half as deep beside
+    it and ahead of it along its line join it.
     `farthest`: the farthest depth within each grid pixel's cell (a seam a pixel wide is all a
-    cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself."""
-    far = np.where(farthest > 0, farthest, np.float32(1e6)).astype(np.float32)
+    cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself.
+    `cell_mm`: the grid's spacing at the parcels' distance."""
+    measured = farthest > 0
+    far = np.where(measured, farthest, np.float32(1e6)).astype(np.float32)
     valley = far - cv2.morphologyEx(far, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
-    groove = max(GROOVE_MM, GROOVE_NOISE * noise_mm(farthest, fg))
-    strong = (farthest > 0) & (valley > groove)
-    # noise breaks a seam's line: its neighbours half as deep join it (hysteresis), so it cuts through
+    on = fg & measured
+    spread = float(np.median(valley[on])) if np.count_nonzero(on) >= 50 else 0.0
+    groove = max(GROOVE_MM, GROOVE_SPREAD * spread)
+    _, pieces, stats, _ = cv2.connectedComponentsWithStats((measured & (valley > groove)).astype(np.uint8),
+                                                               connectivity=8)
+    lines = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * cell_mm >= SEAM_MM
+    lines[0] = False
+    strong = lines[pieces]
+    # noise breaks a seam's line, and it fades where a tilt lifts one side: the pixels beside it
+    # that lie half as deep join it (hysteresis), and so do those ahead of it along its line
+    weak = measured & (valley > groove / 2)
     near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    return strong | (near_strong & (farthest > 0) & (valley > groove / 2))
+    reach = int(np.ceil(SEAM_MM / max(cell_mm, 1e-3)))
+    return strong | (near_strong & weak) | _continued(strong, weak, reach)
+
+
+def _continued(strong: np.ndarray, weak: np.ndarray, reach: int) -> np.ndarray:
+    """The seam lines `strong` carried on along their own direction through the `weak` pixels,
+    `reach` pixels at most. In each of eight directions, the straight runs of the lines that way
+    (an opening by a line seven pixels long) grow through the neighbours within 30 degrees of
+    it, ahead and behind, that are weak and on no line: only where a faint groove goes on in
+    line does a seam follow it; where the surface beyond is flat (past the stem of a T, into the
+    parcel across), noise makes fewer than half its pixels weak, and the growth dies out within
+    a few steps."""
+    lines = strong.astype(np.uint8)
+    free = (weak & ~strong).astype(np.uint8)
+    out = np.zeros(strong.shape, bool)
+    for k in range(8):
+        c, s = float(np.cos(np.pi * k / 8)), float(np.sin(np.pi * k / 8))
+        run = np.zeros((7, 7), np.uint8)
+        cv2.line(run, (3 - round(3 * c), 3 - round(3 * s)), (3 + round(3 * c), 3 + round(3 * s)), 1)
+        straight = cv2.morphologyEx(lines, cv2.MORPH_OPEN, run)
+        if not straight.any():
+            continue
+        ahead, allowed, grown = _ahead(c, s), free | straight, straight
+        for _ in range(reach):
+            wider = cv2.dilate(grown, ahead) & allowed
+            if np.count_nonzero(wider) == np.count_nonzero(grown):
+                break
+            grown = wider
+        out |= grown > 0
+    return out
+
+
+def _ahead(vx: float, vy: float) -> np.ndarray:
+    """The 3 x 3 structuring element of the neighbours ahead of and behind a line of direction
+    (vx, vy): those within 30 degrees of it either way, and the centre."""
+    kernel = np.zeros((3, 3), np.uint8)
+    kernel[1, 1] = 1
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if (dx or dy) and abs(dx * vx + dy * vy) / np.hypot(dx, dy) >= np.cos(np.radians(30.0)):
+                kernel[dy + 1, dx + 1] = 1
+    return kernel
 
 
 def noise_mm(depth: np.ndarray, where: np.ndarray) -> float:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from parcelorient.detect.belt.faces import top_face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
 from parcelorient.detect.belt.split import MIN_CELLS, SQUARE, excess, label_top_faces
@@ -41,18 +42,32 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
         if np.count_nonzero(comp) * grid.scale * grid.scale < 2 * s.min_area_px:
             continue
         mm_per_px = float(np.median(depth[win][comp][::4])) * grid.scale / grid.focal_px
-        if _one_face(comp, points[win], win, mm_per_px, grid, s, plateau):
+        p = _levelled(points[win], comp, plateau)
+        if _one_face(comp, p, win, mm_per_px, grid, s, plateau):
             continue
         if frame_maps is None:  # computed once, over the window that holds every parcel
             frame_maps = _frame_maps(labels, small, points, valid)
         seam, flat = frame_maps
-        faces = _top_faces(comp, flat[win] & comp, points[win], win, (labels[win] > 0) & valid[win],
+        faces = _top_faces(comp, flat[win] & comp, p, win, (labels[win] > 0) & valid[win],
                            seam[win], mm_per_px, centre_mm, grid, s, plateau)
         if len(faces) < 2:
             continue
         if out is labels:
             out = labels.copy()
         n = _reseed(out, win, comp8[win] > 0, faces, small, k, n)
+    return out
+
+
+def _levelled(p: np.ndarray, comp: np.ndarray, plateau: float) -> np.ndarray:
+    """The points `p` of a region (its pixels `comp`) with the tilt of its top taken out of their
+    heights (faces.top_face: the plane of the plateau at its top), so that a top that tilts is
+    one level, not a ramp of them; a taller or a lower parcel beside it stays apart by its height."""
+    _, (a, b) = top_face(comp, p, plateau)
+    if not (a or b):
+        return p
+    mid = p[comp].mean(axis=0)
+    out = p.copy()
+    out[..., 2] -= a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1])
     return out
 
 
