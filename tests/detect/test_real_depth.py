@@ -16,7 +16,7 @@ from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.grid import grid_scale
-from parcelorient.detect.belt.segment import seams, unmeasured_edges
+from parcelorient.detect.belt.segment import noise_mm, seams, unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario
@@ -150,3 +150,15 @@ def test_a_seam_that_fades_is_carried_on_along_its_line(seed):
     assert found[30, 10:50].all()
     assert not found[:, 75:].any()
     assert not found[:25].any() and not found[36:].any()
+
+
+@pytest.mark.parametrize("noise", [1.0, 2.0, 4.0, 8.0])
+def test_the_noise_is_measured_through_whole_millimetres_slopes_and_edges(noise):
+    """White noise of a known RMS on a sloping surface with a 200 mm step in it, in whole mm as
+    a depth camera gives it: the noise comes out within 10% (the median absolute deviation it
+    replaced rounded 2 mm to 1.48 and 1 mm to 0 or 1.48)."""
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:120, 0:160]
+    depth = np.round(1000.0 + 0.8 * cols + 0.3 * rows + rng.normal(0.0, noise, rows.shape)).astype(np.float32)
+    depth[:, 80:] += 200.0
+    assert noise_mm(depth, np.ones(depth.shape, bool)) == pytest.approx(noise, rel=0.1)

@@ -9,6 +9,7 @@ touches it, so that its box and its side faces reach down to the belt.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -22,6 +23,9 @@ FILL_STEPS = 8  # holes up to this many grid cells from their edge are filled
 GROOVE_MM = 4.0  # a seam: at least this much farther than the surfaces on both sides of it ...
 GROOVE_SPREAD = 2.5  # ... and this many times what noise alone gives there (the top-hat's median)
 SEAM_MM = 40.0  # ... along a line at least this long
+NOISE_CLIP = 2.5  # the depth noise's core: within this many robust standard deviations
+_CLIPPED_VARIANCE = 1.0 - 2.0 * NOISE_CLIP * math.exp(-NOISE_CLIP ** 2 / 2) / math.sqrt(2 * math.pi) / math.erf(
+    NOISE_CLIP / math.sqrt(2))  # the share of a normal distribution's variance within +-NOISE_CLIP sigma
 
 
 def segmentation_depth(depth: np.ndarray) -> np.ndarray:
@@ -135,12 +139,23 @@ def _ahead(vx: float, vy: float) -> np.ndarray:
 
 
 def noise_mm(depth: np.ndarray, where: np.ndarray) -> float:
-    """The depth's noise (an RMS, mm) over the grid pixels `where`: the robust spread (scaled
-    median absolute value) of each pixel's difference from the median of the 3 x 3 around it,
-    which a surface's slope and its edges hardly touch; 0 where there are too few pixels."""
-    d = depth[::2, ::2]
-    diff = (d - cv2.medianBlur(d, 3))[where[::2, ::2] & (d > 0)]
-    return 1.4826 * float(np.median(np.abs(diff))) if diff.size >= 50 else 0.0
+    """The depth's noise (an RMS, mm) over the grid pixels `where`, from the second difference
+    along every other row (d[i-1] - 2 d[i] + d[i+1]: a surface's slope cancels out, and white
+    noise of RMS s gives an RMS of s * sqrt 6) away from the edges of `where` (two pixels in:
+    flying pixels lie along them): the RMS of those within NOISE_CLIP robust standard deviations
+    (the noise's core, as a top face's band needs it; edges and outliers fall outside), made up
+    for what the clip takes off a normal distribution. Not their median, which depth in whole
+    millimetres rounds to a step (0 or 1.48 mm where the noise is 2). 0 where there are too few
+    pixels."""
+    inner = cv2.erode(where.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0  # not the edges' flying pixels
+    d, m = depth[::2], inner[::2] & (depth[::2] > 0)
+    ok = m[:, :-2] & m[:, 1:-1] & m[:, 2:]
+    second = (d[:, :-2] - 2.0 * d[:, 1:-1] + d[:, 2:])[ok]
+    if second.size < 50:
+        return 0.0
+    spread = max(1.4826 * float(np.median(np.abs(second))), 1.0)
+    core = second[np.abs(second) <= NOISE_CLIP * spread]
+    return float(np.sqrt(np.mean(np.square(core, dtype=np.float64)) / (6.0 * _CLIPPED_VARIANCE)))
 
 
 def depth_foreground(depth: np.ndarray, points: np.ndarray, s: BeltDetectorSettings) -> np.ndarray:
