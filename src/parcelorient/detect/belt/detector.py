@@ -79,7 +79,7 @@ class BeltDetector:
         plateau = plateau_mm(noise_mm(raw, fg))
         seeds = fg & ~depth_edges(depth, s.jump_mm) & ~unmeasured_edges(raw, s.jump_mm)
         cell = np.ones((grid.scale, grid.scale), np.uint8)
-        cell_mm = float(np.median(raw[fg])) * grid.scale / grid.focal_px if fg.any() else s.cell_mm
+        cell_mm = grid.cell_mm(float(np.median(raw[fg]))) if fg.any() else s.cell_mm
         seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm)
         labels = components(small, fg, seeds, s, grid.scale)
         labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)

@@ -52,6 +52,10 @@ class Grid:
     focal_px: float  # the camera's focal length (1 without a camera): grid pixels to mm at a depth
     scale: int  # every scale-th pixel is a grid pixel (grid_scale)
 
+    def cell_mm(self, depth_mm: float) -> float:
+        """The spacing of grid pixels, mm, on a surface square to the camera at `depth_mm`."""
+        return depth_mm * self.scale / self.focal_px
+
     def sample(self, image: np.ndarray) -> np.ndarray:
         """The grid pixels of a full-resolution image (its every scale-th pixel, from the middle of the first cell)."""
         return image[self.scale // 2::self.scale, self.scale // 2::self.scale]

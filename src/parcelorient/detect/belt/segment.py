@@ -243,7 +243,7 @@ def extend_down(labels: np.ndarray, depth: np.ndarray, points: np.ndarray, roi: 
     low = (depth > 0) & (z >= LOW_BAND_MM) & (z < s.min_height_mm) & (np.abs(y_mm) <= s.belt_width_mm / 2) & roi
     if not low.any() or labels.max() == 0:
         return labels
-    cell_mm = float(np.median(depth[depth > 0])) * grid.scale / grid.focal_px
+    cell_mm = grid.cell_mm(float(np.median(depth[depth > 0])))
     steps = int(np.ceil(s.min_height_mm / max(cell_mm, 1.0))) + 1
     # only the window around the parcels can change: `steps` cells of growth at most
     x, y, w, h = cv2.boundingRect((labels > 0).astype(np.uint8))

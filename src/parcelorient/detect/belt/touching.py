@@ -41,7 +41,7 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
         comp = (comp8[win] > 0) & valid[win]
         if np.count_nonzero(comp) * grid.scale * grid.scale < 2 * s.min_area_px:
             continue
-        mm_per_px = float(np.median(depth[win][comp][::4])) * grid.scale / grid.focal_px
+        mm_per_px = grid.cell_mm(float(np.median(depth[win][comp][::4])))
         p = _levelled(points[win], comp, plateau)
         if _one_face(comp, p, win, mm_per_px, grid, s, plateau):
             continue
