@@ -11,6 +11,7 @@ from parcelorient.calibrate import (Board, BoardKind, BoardPlacement, BoardPose,
 from parcelorient.camera import Intrinsics
 from parcelorient.camera_calibration import calibrate_camera, write_calibration
 from parcelorient.config import Config, ConfigError, load_config
+from parcelorient.lens import Lens
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import load_scenario
 from parcelorient.sources.base import SourceError, SourceKind
@@ -69,6 +70,27 @@ def test_an_image_from_a_realsense_config_stores_no_intrinsics(board_png, truth)
     config = Config().with_overrides(source=SourceKind.REALSENSE)
     found = calibrate_camera(config, View.TOP, Board(), BoardPlacement(), image_path=board_png, intrinsics=k)
     assert found.stored_intrinsics is None  # the camera reports its own
+
+
+def test_a_board_seen_through_a_lens_is_calibrated_with_the_configured_distortion(tmp_path, truth):
+    """The board 450 mm downstream and 150 mm across, as a lens with barrel distortion (about 5%
+    there) takes it: with the lens in the config the pose is as good as through a pinhole lens
+    (within 10 mm, RMS < 0.5 px); without, the camera comes out over 100 mm off."""
+    k = truth[View.TOP].intrinsics
+    placement = BoardPlacement((450.0, 150.0, 0.0))
+    background = ConveyorSim(load_scenario("default"), parcels=[]).render(View.TOP, 0)[0].color
+    pinhole = render_board(truth[View.TOP], Board(), placement, background)
+    lens = (-0.2, 0.06, 0.0, 0.0, 0.0)
+    through = tmp_path / "through.png"
+    cv2.imwrite(str(through), cv2.remap(pinhole, *Lens(lens).pinhole_of(k), cv2.INTER_LINEAR))
+    camera = replace(Config().cameras[View.TOP], intrinsics=k.values, distortion=lens)
+    config = Config().with_overrides(cameras={**Config().cameras, View.TOP: camera})
+    found = calibrate_camera(config, View.TOP, Board(), placement, image_path=through)
+    assert found.rms_px < 0.5
+    assert np.linalg.norm(found.camera.centre_mm - truth[View.TOP].centre_mm) < 10.0
+    ignored = config.with_overrides(cameras={**config.cameras, View.TOP: replace(camera, distortion=())})
+    wrong = calibrate_camera(ignored, View.TOP, Board(), placement, image_path=through)
+    assert np.linalg.norm(wrong.camera.centre_mm - truth[View.TOP].centre_mm) > 100.0
 
 
 @pytest.mark.parametrize("make, error, message", [

@@ -174,7 +174,11 @@ def calibrate(image: np.ndarray, intrinsics: Intrinsics, board: Board, placement
                                f"{intrinsics.width} x {intrinsics.height}; give the intrinsics of this image")
     uv, q = board.find(grey)
     k = intrinsics.matrix
-    dist = np.zeros(5) if distortion is None else np.asarray(distortion, dtype=np.float64)
+    if distortion is not None and np.any(distortion):  # the corners where a pinhole camera sees them
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-6)
+        uv = cv2.undistortPoints(uv.reshape(-1, 1, 2), k, np.asarray(distortion, np.float64), None, None, k,
+                                 criteria).reshape(-1, 2)
+    dist = np.zeros(5)
     poses = [_pnp(q, uv, k, dist)]
     if board.kind is BoardKind.CHECKERBOARD:  # the same corners a half turn round
         poses.append(_pnp(q, uv[::-1].copy(), k, dist))

@@ -21,6 +21,7 @@ import numpy as np
 from parcelorient.calibrate import Board, BoardPlacement, calibrate, pose_error
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config, ConfigError, write_pose
+from parcelorient.lens import Lens, LensError, undistortion
 from parcelorient.pose_matrix import AxesConvention, Units, camera_pose, read_pose_matrix
 from parcelorient.sources.base import SourceError
 from parcelorient.sources.factory import calibration_frame, kind_of
@@ -47,14 +48,15 @@ def calibrate_camera(config: Config, view: View, board: Board, placement: BoardP
                      image_path: Path | None = None, intrinsics: Intrinsics | None = None) -> CameraCalibration:
     """The camera's pose from the board in the image the module docstring says; CalibrationError
     where the board is not found or the pose cannot be trusted."""
-    truth = None
-    if image_path is not None:
+    truth, lens = None, None
+    if image_path is not None:  # as the camera took it: through its configured lens
         image, k = _image_file(config, view, image_path, intrinsics)
         store = kind_of(config).INTRINSICS_FROM_CONFIG
-    else:
+        lens = np.asarray(config.cameras[view].distortion) if config.cameras[view].distortion else None
+    else:  # a source's frame, undistorted as every frame it delivers
         frame = calibration_frame(config, view, board, placement)
         image, k, truth, store = frame.image, frame.intrinsics, frame.truth, frame.store_intrinsics
-    found = calibrate(image, k, board, placement)
+    found = calibrate(image, k, board, placement, distortion=lens)
     centre_error, angle_error = (None, None) if truth is None else pose_error(found.camera, truth)
     return CameraCalibration(view, found.camera, found.corners, found.rms_px, centre_error, angle_error,
                              k if store else None,
@@ -76,6 +78,7 @@ def calibrate_from_plane(config: Config, view: View, belt_axis_deg: float,
         if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
             raise SourceError(f"{depth_path} is not a 16-bit depth PNG (millimetres, 0 = no depth)")
         k, store = _given_intrinsics(config, view, intrinsics, "--depth"), True
+        depth = _undistorted_depth(config, view, depth, k, depth_path)
     else:
         seen = depth_view(config, view)
         depth, k, truth = seen.depth_mm, seen.intrinsics, seen.truth
@@ -116,6 +119,15 @@ def _image_file(config: Config, view: View, path: Path, intrinsics: Intrinsics |
     if image is None:
         raise SourceError(f"cannot read image {path}; give a PNG or JPEG of the board")
     return image, _given_intrinsics(config, view, intrinsics, "--image")
+
+
+def _undistorted_depth(config: Config, view: View, depth: np.ndarray, k: Intrinsics, path: Path) -> np.ndarray:
+    """A depth file as the camera's source would deliver it: undone through its configured lens."""
+    lens = undistortion(Lens(config.cameras[view].distortion), k) if config.cameras[view].distortion else None
+    try:
+        return depth if lens is None else lens.depth(depth)
+    except LensError as e:
+        raise SourceError(f"{path}: {e}") from None
 
 
 def _given_intrinsics(config: Config, view: View, intrinsics: Intrinsics | None, option: str) -> Intrinsics:

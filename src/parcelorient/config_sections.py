@@ -47,6 +47,10 @@ class CameraConfig:
     intrinsics: tuple[float, ...] = key(
         (), "recordings only: [width, height, fx, fy, cx, cy] px (a RealSense camera or .bag reports its own)",
         details="with a pose, a recording with depth is measured like a live camera")
+    distortion: tuple[float, ...] = key(
+        (), "recordings only: the lens's distortion [k1, k2, p1, p2, k3] (OpenCV's order); [] = none",
+        details="each frame is undistorted with it (and `intrinsics`) before it is measured, colour bilinear, "
+        "depth nearest; a RealSense camera or .bag reports its own")
     detector: DetectorKind = key(
         DetectorKind.BELT, "belt (model-free, depth) | model (the shipped ONNX model) | onnx | darknet",
         details="`onnx`: any YOLO ONNX export (`model` = its file; YOLOv5, YOLOv8/11 detect and OBB heads, "
@@ -77,6 +81,13 @@ class CameraConfig:
             raise ConfigError(f"{key}.eye_mm and target_mm must both be [] or both [x, y, z]")
         if len(self.intrinsics) not in (0, 6) or (self.intrinsics and min(self.intrinsics[:4]) <= 0):
             raise ConfigError(f"{key}.intrinsics must be [] or [width, height, fx, fy, cx, cy] with positive sizes")
+        if self.distortion:
+            if len(self.distortion) not in (4, 5, 8) or not all(
+                    isinstance(c, (int, float)) and np.isfinite(c) for c in self.distortion):
+                raise ConfigError(f"{key}.distortion must be [] or 4, 5 or 8 finite numbers [k1, k2, p1, p2, k3, ...]")
+            if not self.intrinsics:
+                raise ConfigError(f"{key}.distortion needs {key}.intrinsics, the image's [width, height, fx, fy, "
+                                  "cx, cy] it was calibrated with")
 
 
 # Where a view's camera defaults differ from CameraConfig's own (those are the top camera's).

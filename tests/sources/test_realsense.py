@@ -39,15 +39,17 @@ class SoftwareCamera:
     With `record_to`, everything pushed is also recorded (SDK 2.59 writes .db3 files).
     """
 
-    def __init__(self, rs, depth_units_m: float = 0.001, color_format: str = "bgr8", record_to: Path | None = None):
+    def __init__(self, rs, depth_units_m: float = 0.001, color_format: str = "bgr8", record_to: Path | None = None,
+                 color_lens: tuple[str, list[float]] | None = None):
         self.rs, self.depth_units_m = rs, depth_units_m
+        self.color_lens = color_lens
         self.device = rs.software_device()
         self.device.register_info(rs.camera_info.name, "software camera")
         self.device.register_info(rs.camera_info.serial_number, "000")
         self.depth_sensor, self.color_sensor = self.device.add_sensor("Depth"), self.device.add_sensor("Color")
         self.depth_profile = self.depth_sensor.add_video_stream(self._stream(rs.stream.depth, 0, rs.format.z16, 2))
         fmt = getattr(rs.format, color_format)
-        self.color_profile = self.color_sensor.add_video_stream(self._stream(rs.stream.color, 1, fmt, 3))
+        self.color_profile = self.color_sensor.add_video_stream(self._stream(rs.stream.color, 1, fmt, 3, color_lens))
         self.depth_sensor.add_read_only_option(rs.option.depth_units, depth_units_m)
         same_place = rs.extrinsics()
         same_place.rotation, same_place.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
@@ -63,10 +65,11 @@ class SoftwareCamera:
             sensor.start(self.syncer)
         self.frame_number = 0
 
-    def _stream(self, kind, uid, fmt, bpp):
+    def _stream(self, kind, uid, fmt, bpp, lens=None):
         k = self.rs.intrinsics()
         k.width, k.height, k.fx, k.fy, k.ppx, k.ppy = W, H, FX, FY, PPX, PPY
-        k.model, k.coeffs = self.rs.distortion.none, [0.0] * 5
+        model, coeffs = lens or ("none", [0.0] * 5)
+        k.model, k.coeffs = getattr(self.rs.distortion, model), coeffs
         s = self.rs.video_stream()
         s.type, s.index, s.uid, s.fmt, s.bpp, s.intrinsics = kind, 0, uid, fmt, bpp, k
         s.width, s.height, s.fps = W, H, FPS
@@ -163,6 +166,67 @@ def test_frames_pushed_through_the_sdk_come_out_aligned(rs, units_m, to_mm):
                 assert_aligned_depth(frame.depth_mm, to_mm(depth_raw(i)))
                 assert frame.camera.intrinsics == Intrinsics(W, H, FX, FY, PPX, PPY)
                 np.testing.assert_array_equal(frame.camera.centre_mm, POSE[1])
+    finally:
+        cam.close()
+
+
+LENS = [-0.12, 0.05, 0.001, -0.0005, -0.01]
+
+
+def dots_at(uv: np.ndarray) -> np.ndarray:
+    v, u = np.mgrid[0:H, 0:W]
+    img = np.zeros((H, W), np.float64)
+    for pu, pv in uv:
+        img += 250.0 * np.exp(-((u - pu) ** 2 + (v - pv) ** 2) / (2 * 1.5 ** 2))
+    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def centroid_near(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    u0, v0 = np.rint(uv).astype(int)
+    win = img[v0 - 6:v0 + 7, u0 - 6:u0 + 7, 0].astype(np.float64)
+    v, u = np.mgrid[v0 - 6:v0 + 7, u0 - 6:u0 + 7]
+    return np.array([(u * win).sum(), (v * win).sum()]) / win.sum()
+
+
+@pytest.mark.parametrize("model", ["brown_conrady", "inverse_brown_conrady"])
+def test_a_colour_lens_the_camera_reports_is_undone(rs, model):
+    """A colour stream whose intrinsics carry a Brown-Conrady lens (or librealsense's inverse one):
+    points imaged through it come out at their pinhole places (within 0.3 px, where the lens had
+    moved them by up to 20 px), and depth aligned to that colour keeps its value."""
+    import cv2
+
+    k = np.array([[FX, 0, PPX], [0, FY, PPY], [0, 0, 1.0]])
+    x, y = (a.ravel() for a in np.meshgrid(np.linspace(-0.55, 0.55, 5), np.linspace(-0.3, 0.3, 3)))
+    normalised = np.stack([x, y, np.ones_like(x)], axis=1)
+    through, _ = cv2.projectPoints(normalised, np.zeros(3), np.zeros(3), k, np.array(LENS))
+    plain, _ = cv2.projectPoints(normalised, np.zeros(3), np.zeros(3), k, None)
+    # the forward lens images a pinhole point p at through(p); the inverse one takes q to through(q)
+    drawn, expected = (through, plain) if model == "brown_conrady" else (plain, through)
+    drawn, expected = drawn.reshape(-1, 2), expected.reshape(-1, 2)
+    assert np.abs(drawn - expected).max() > 15.0
+    cam = SoftwareCamera(rs, color_lens=(model, LENS))
+    try:
+        cam.warm_up(0.0)
+        with RealSenseSource.from_frames(View.TOP, cam.syncer, pose=POSE) as source:
+            cam.push(dots_at(drawn), np.full((H, W), 1500, np.uint16), 40.0)
+            frame = source.read()
+        for uv in expected:
+            assert np.linalg.norm(centroid_near(frame.color, uv) - uv) < 0.3
+        middle = frame.depth_mm[200:520, 300:980]
+        assert set(np.unique(middle)) <= {0, 1500} and (middle == 1500).mean() > 0.9
+        assert frame.camera.intrinsics == Intrinsics(W, H, FX, FY, PPX, PPY)
+    finally:
+        cam.close()
+
+
+def test_a_fisheye_lens_is_refused_with_what_to_use(rs):
+    cam = SoftwareCamera(rs, color_lens=("kannala_brandt4", [0.1, 0.0, 0.0, 0.0, 0.0]))
+    try:
+        cam.warm_up(0.0)
+        with RealSenseSource.from_frames(View.TOP, cam.syncer) as source:
+            cam.push(color_image(1), depth_raw(1), 40.0)
+            with pytest.raises(SourceError, match="kannala_brandt4 .* not supported; use a D400"):
+                source.read()
     finally:
         cam.close()
 

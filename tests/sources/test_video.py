@@ -224,3 +224,38 @@ def test_a_broken_image_fails_where_it_is(tmp_path):
 def test_bad_fps(tmp_path, fps):
     with pytest.raises(ValueError, match="fps"):
         VideoSource(View.TOP, tmp_path, fps=fps)
+
+
+def test_a_recording_through_a_lens_is_undistorted_with_the_configured_lens(tmp_path):
+    """A folder recorded through a lens with barrel distortion, its lens and intrinsics in the
+    config: colour and depth come out as the pinhole camera would see them (a rectangle's edges
+    back where they were, within a pixel), where the lens had moved them by up to 10 px."""
+    from parcelorient.config import load_config
+    from parcelorient.lens import Lens
+    from parcelorient.sources.factory import open_source
+
+    k = Intrinsics(320, 240, 250.0, 250.0, 159.5, 119.5)
+    lens = (-0.25, 0.07, 0.0, 0.0, 0.0)
+    pinhole = np.zeros((240, 320), np.uint8)
+    pinhole[30:200, 20:290] = 200
+    depth = np.where(pinhole > 0, 900, 1200).astype(np.uint16)
+    map_u, map_v = Lens(lens).pinhole_of(k)
+    folder = tmp_path / "rec"
+    (folder / "depth").mkdir(parents=True)
+    taken = cv2.remap(pinhole, map_u, map_v, cv2.INTER_LINEAR)
+    cv2.imwrite(str(folder / "0000.png"), taken)
+    cv2.imwrite(str(folder / "depth" / "0000.png"), cv2.remap(depth, map_u, map_v, cv2.INTER_NEAREST))
+    config_file = tmp_path / "line.toml"
+    config_file.write_text(f'source = "video"\n[cameras.top]\npath = "{folder}"\nintrinsics = {list(k.values)}\n'
+                           f"distortion = {list(lens)}\n")
+    with open_source(load_config(config_file), View.TOP) as source:
+        frame = source.read()
+
+    def edges(image: np.ndarray) -> list[int]:
+        rows, cols = image[:, 160] > 100, image[120] > 100
+        return [int(np.argmax(rows)), len(rows) - int(np.argmax(rows[::-1])), int(np.argmax(cols)),
+                len(cols) - int(np.argmax(cols[::-1]))]
+
+    assert np.abs(np.array(edges(taken)) - [30, 200, 20, 290]).max() >= 8
+    assert np.abs(np.array(edges(frame.color[..., 0])) - [30, 200, 20, 290]).max() <= 1
+    assert np.abs(np.array(edges(np.where(frame.depth_mm == 900, 255, 0))) - [30, 200, 20, 290]).max() <= 1

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
+from parcelorient.lens import Lens, Undistortion
 from parcelorient.sim import textures
 from parcelorient.sim.render import (CODE_BELT, CODE_PARCEL0, CODE_STATIC, Canvas, DepthModel, NoiseBank, Quad,
                                      box_quads, motion_blur, rolling_shutter, stereo_depth)
@@ -192,6 +193,11 @@ class ViewRenderer:
         readout = scenario.cameras.rolling_shutter_ms / 1000.0
         rows = (np.arange(k.height) / max(k.height - 1, 1) - 0.5) * readout  # each row's time after the middle one
         self._lean = rows * scenario.belt.speed_mm_s * k.fx if readout else None
+        self._lens = Lens(scenario.cameras.distortion) if scenario.cameras.distortion else None
+        if self._lens is not None:
+            map_u, map_v = self._lens.pinhole_of(k)  # per pixel of the picture, the pinhole pixel it shows
+            self._through = (cv2.convertMaps(map_u, map_v, cv2.CV_16SC2), (np.rint(map_u), np.rint(map_v)))
+            self._undistortion = Undistortion(self._lens, k)
 
     def _unit(self, rng: np.random.Generator, roi: tuple[int, int, int, int]) -> np.ndarray:
         """Unit depth noise over `roi` (x0, y0, x1, y1): fresh each frame, plus the IR pattern's speckle."""
@@ -243,7 +249,17 @@ class ViewRenderer:
             depth_z16[y0:y1, x0:x1] = stereo_depth(np.ascontiguousarray(depth[y0:y1, x0:x1]),
                                                    self._unit(rng, (x0, y0, x1, y1)), self.depth_model,
                                                    self._band_px, rng if self._errors else None)
+        if self._lens is not None:
+            color, depth_z16 = self._through_lens(color, depth_z16)
         return color, depth_z16, codes
+
+    def _through_lens(self, color: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pinhole images as the lens takes them, then undistorted as the camera's source
+        undistorts them with its calibration (parcelorient.lens): what the stages get."""
+        linear, nearest = self._through
+        color = cv2.remap(color, *linear, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        depth = cv2.remap(depth, *nearest, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+        return self._undistortion.color(color), self._undistortion.depth(depth)
 
     def _draw_belt(self, canvas: Canvas, t_s: float) -> None:
         if self.belt_roi is None:

@@ -71,6 +71,9 @@ class RigSpec:
     rolling_shutter_ms: the colour sensor's readout time from its first row to its last (0: a global
     shutter); parcels moving along the rows lean by speed x readout. Depth stays global shutter,
     as on a RealSense D4xx, so colour and depth disagree at speed.
+    distortion: both cameras' lens distortion, OpenCV's [k1, k2, p1, p2, k3] ([]: a pinhole
+    lens). The images are taken through it, and undistorted with it before they are measured, as
+    a source does with its camera's calibration (parcelorient.lens).
     """
 
     top_height_mm: float = 1200.0
@@ -85,8 +88,13 @@ class RigSpec:
     exposure_ms: float = 4.0
     exposure_drift: float = 0.0
     rolling_shutter_ms: float = 0.0
+    distortion: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.distortion and (len(self.distortion) != 5 or not all(
+                isinstance(c, (int, float)) and abs(c) <= 1.0 for c in self.distortion)):
+            raise ScenarioError(f"cameras.distortion = {list(self.distortion)} must be [] or [k1, k2, p1, p2, k3], "
+                                "each within +-1")
         for name in ("top_height_mm", "side_distance_mm", "hfov_deg", "width", "height", "fps", "exposure_ms"):
             _positive(f"cameras.{name}", getattr(self, name))
         if self.hfov_deg >= 170:

@@ -1,5 +1,5 @@
 """A recorded or live camera's calibration from the config: its pose in the belt frame, and
-(for recordings) its intrinsics."""
+(for recordings) its intrinsics and lens."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import numpy as np
 
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
+from parcelorient.lens import Lens, Undistortion, undistortion
 from parcelorient.types import View
 
 
@@ -29,3 +30,12 @@ def recorded_camera(config: Config, view: View) -> CameraModel | None:
         return None
     w, h, fx, fy, cx, cy = cam.intrinsics
     return CameraModel(Intrinsics(int(w), int(h), fx, fy, cx, cy), pose[0], pose[1])
+
+
+def recorded_lens(config: Config, view: View) -> Undistortion | None:
+    """The undistortion of a recorded camera's frames, from its configured lens and intrinsics."""
+    cam = config.cameras[view]
+    if not cam.distortion:
+        return None
+    w, h, fx, fy, cx, cy = cam.intrinsics
+    return undistortion(Lens(cam.distortion), Intrinsics(int(w), int(h), fx, fy, cx, cy))

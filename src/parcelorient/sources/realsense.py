@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel, Intrinsics
+from parcelorient.lens import Lens, Undistortion, undistortion
 from parcelorient.sources.base import SourceBase, SourceError
 from parcelorient.sources.realsense_devices import NO_CAMERA, import_rs, list_cameras, select_serials
 from parcelorient.types import Frame, View
@@ -35,9 +36,27 @@ _COLOR_TO_BGR = {"bgr8": None, "rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGR
 
 
 def intrinsics_of(video_profile: Any) -> Intrinsics:
-    """The pinhole intrinsics of an SDK video stream profile (its lens distortion is not kept)."""
+    """The pinhole intrinsics of an SDK video stream profile (its lens: lens_of)."""
     k = video_profile.as_video_stream_profile().get_intrinsics()
     return Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
+
+
+# librealsense's distortion models that parcelorient.lens undoes; "modified" Brown-Conrady (older
+# D400 colour firmware) differs from Brown-Conrady only in a second-order tangential term
+_LENSES = {"brown_conrady": False, "modified_brown_conrady": False, "inverse_brown_conrady": True}
+
+
+def lens_of(video_profile: Any) -> Lens | None:
+    """The lens distortion an SDK video stream profile reports; None where it has none."""
+    k = video_profile.as_video_stream_profile().get_intrinsics()
+    coefficients = tuple(float(c) for c in k.coeffs)
+    model = str(k.model).rsplit(".", 1)[-1]
+    if model == "none" or not any(coefficients):
+        return None
+    if model not in _LENSES:
+        raise SourceError(f"the camera's lens model {model} (a fisheye) is not supported; use a D400-series "
+                          "camera's colour stream")
+    return Lens(coefficients, inverse=_LENSES[model])
 
 
 def depth_to_mm(raw: np.ndarray, depth_scale_m: float) -> np.ndarray:
@@ -165,6 +184,7 @@ class RealSenseSource(SourceBase):
         self._index = 0
         self._clock = _Clock(self.fps)
         self._camera: CameraModel | None = None
+        self._lens: tuple[Undistortion | None] | None = None  # worked out from the first frameset
 
     def open(self) -> None:
         rs = self._rs = import_rs()
@@ -235,12 +255,14 @@ class RealSenseSource(SourceBase):
         if frameset is None:
             return None
         color = frameset.get_color_frame()
+        if self._lens is None:  # the colour stream's lens: depth is aligned to its distorted image
+            self._lens = (undistortion(lens_of(color.profile), intrinsics_of(color.profile)),)
         if self._camera is None and self.pose is not None:
             self._camera = CameraModel(intrinsics_of(color.profile), *self.pose)
         timestamp_s = self._clock.seconds(color.get_timestamp())
         frame = frameset_to_frame(frameset, self.view, self._index, timestamp_s, self._camera)
         self._index += 1
-        return frame
+        return frame if self._lens[0] is None else self._lens[0].frame(frame)
 
     def _next_frameset(self) -> Any:
         """The next frameset with both streams, aligned; None at the end of a recording."""

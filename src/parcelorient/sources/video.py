@@ -23,6 +23,7 @@ from parcelorient.types import Frame, View
 if TYPE_CHECKING:
     from parcelorient.calibrate import Board, BoardPlacement
     from parcelorient.config import Config
+    from parcelorient.lens import Undistortion
     from parcelorient.sources.factory import CalibrationFrame, DepthView
 
 log = logging.getLogger(__name__)
@@ -167,7 +168,8 @@ def _timestamps(csv_path: Path, files: list[Path], fps: float) -> list[float]:
 
 
 class VideoSource(SourceBase):
-    """Frames from a video file or an image folder; `loop` replays it endlessly with time running on."""
+    """Frames from a video file or an image folder; `loop` replays it endlessly with time running on.
+    `lens`: the recording camera's undistortion (parcelorient.lens), applied to every frame."""
 
     def __init__(
         self,
@@ -176,10 +178,12 @@ class VideoSource(SourceBase):
         fps: float | None = None,
         camera: CameraModel | None = None,
         loop: bool = False,
+        lens: Undistortion | None = None,
     ) -> None:
         if fps is not None and fps <= 0:
             raise ValueError(f"fps {fps} must be positive")
         self.view, self.path, self.fps, self.camera, self.loop = view, Path(path), fps, camera, loop
+        self.lens = lens
         self._reader: _VideoFile | _ImageFolder | None = None
         self._length: int | None = None
 
@@ -217,11 +221,13 @@ class VideoSource(SourceBase):
         color, depth_mm, t = raw
         self._check_camera(color)
         frame = Frame(self.view, self._index, t + self._offset_s, color, depth_mm, self.camera)
+        if self.lens is not None:
+            frame = self.lens.frame(frame)
         self._index, self._last_s = self._index + 1, frame.timestamp_s
         return frame
 
     def _check_camera(self, color: np.ndarray) -> None:
-        k = self.camera.intrinsics if self.camera is not None else None
+        k = self.camera.intrinsics if self.camera is not None else self.lens.intrinsics if self.lens else None
         if k is not None and (k.width, k.height) != (color.shape[1], color.shape[0]):
             raise SourceError(
                 f"camera model is {k.width}x{k.height} but {self.description} has {color.shape[1]}x{color.shape[0]} "
@@ -252,7 +258,7 @@ def preflight(config: Config) -> dict[View, str | None]:
 
 
 def open_camera(config: Config, view: View, serial: str | None = None) -> SourceBase:
-    from parcelorient.sources.poses import pose_of, recorded_camera
+    from parcelorient.sources.poses import pose_of, recorded_camera, recorded_lens
 
     path = config.cameras[view].path
     if not path:
@@ -262,7 +268,7 @@ def open_camera(config: Config, view: View, serial: str | None = None) -> Source
         from parcelorient.sources.realsense import RealSenseSource
 
         return RealSenseSource(view, bag_path=Path(path), pose=pose_of(config, view))
-    return VideoSource(view, Path(path), camera=recorded_camera(config, view))
+    return VideoSource(view, Path(path), camera=recorded_camera(config, view), lens=recorded_lens(config, view))
 
 
 def duration_frames(config: Config) -> int | None:
