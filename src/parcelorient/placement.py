@@ -45,9 +45,11 @@ def place(frame: Frame, d: Detection) -> BeltPlacement | None:
         assert d.face_height_mm is not None, "footprint() finds a whole top face only at its height"
         (fx0, fy0), (fx1, fy1) = face.min(axis=0), face.max(axis=0)
         centre = ((fx0 + fx1) / 2.0, (fy0 + fy1) / 2.0, centre[2])
-        low = (fx0, fy0, min(low[2], d.face_height_mm))
+        # a stacked parcel's box starts on the one below it
+        low = (fx0, fy0, max(min(low[2], d.face_height_mm), d.rests_on_mm))
         high = (fx1, fy1, max(high[2], d.face_height_mm))
-    return BeltPlacement(_point3(centre), _point3(low), _point3(high), size, open_low, open_high)
+    return BeltPlacement(_point3(centre), _point3(low), _point3(high), size, open_low, open_high,
+                         d.rests_on_mm if face is not None else 0.0)
 
 
 def open_sides(camera: CameraModel, d: Detection) -> tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]]:
@@ -72,7 +74,8 @@ def footprint(camera: CameraModel, d: Detection) -> tuple[tuple[float, float, fl
     the parcel's footprint: a camera above sees the side facing it too, the downstream side of a
     parcel upstream of the camera and the upstream side downstream. A top that tilts
     (`face_slope`) is measured in its own plane, and the parcel's height is that of a box whose
-    lowest corner rests on the belt: its top's lowest corner, over the cosine of the tilt."""
+    lowest corner rests on the belt: its top's lowest corner, over the cosine of the tilt; or, on a
+    parcel below (`rests_on_mm`), its top's height above that one's."""
     if d.face_height_mm is None or d.truncated or d.face_height_mm <= 0:
         return None, None
     uv = np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2)
@@ -97,7 +100,7 @@ def footprint(camera: CameraModel, d: Detection) -> tuple[tuple[float, float, fl
     z = d.face_height_mm + (flat - pivot_xy) @ np.array([a, b])
     box = np.column_stack([flat, z])
     sides = (float(np.linalg.norm(box[1] - box[0])), float(np.linalg.norm(box[2] - box[1])))
-    height = float(z.min()) * math.sqrt(1.0 + a * a + b * b)  # over the cosine of the tilt
+    height = (float(z.min()) - d.rests_on_mm) * math.sqrt(1.0 + a * a + b * b)  # over the cosine of the tilt
     size = (round(max(sides), 1), round(min(sides), 1), round(height, 1))
     return size, flat
 

@@ -193,6 +193,8 @@ class Detection:
     camera), where a mark may be printed too. `extent_mm` is the (low, high) corner of the belt-frame
     box around the parcel's seen surface, where depth gives it. `face_slope` is the rise of a top
     face's plane along the belt's x and y (mm per mm; (0, 0) level), where depth gives it.
+    `rests_on_mm` is the height of what the parcel stands on: 0 the belt, more where its top sits
+    on the top of a parcel below, seen around it (parcelorient.detect.belt.stacks).
     """
 
     box_xyxy: tuple[int, int, int, int]
@@ -205,6 +207,7 @@ class Detection:
     other_faces_uv: tuple[np.ndarray, ...] = ()
     extent_mm: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     face_slope: tuple[float, float] | None = None
+    rests_on_mm: float = 0.0
 
     def __post_init__(self) -> None:
         _check_box(self.box_xyxy)
@@ -250,9 +253,10 @@ class BeltPlacement:
     `centre_mm` is the centre of the parcel's seen surface, `low_mm` and `high_mm` the corners of
     the axis-aligned box around it (with depth: the seen points; without: the outline on the belt
     plane, so z is 0 to 0). `size_mm` is the parcel's length >= width (its top face) and height,
-    where the camera saw the whole top face with depth; None otherwise. `open_low` / `open_high`
-    say, per axis, that the parcel runs out of the image on that side of the box, so it may reach
-    further than the box does.
+    where the camera saw the whole top face with depth; None otherwise; its height is the
+    parcel's own where it stands on another (`rests_on_mm`, the height of what it stands on: 0
+    the belt; the box starts there). `open_low` / `open_high` say, per axis, that the parcel runs
+    out of the image on that side of the box, so it may reach further than the box does.
     """
 
     centre_mm: Point3
@@ -261,6 +265,7 @@ class BeltPlacement:
     size_mm: Point3 | None = None
     open_low: tuple[bool, bool, bool] = (False, False, False)
     open_high: tuple[bool, bool, bool] = (False, False, False)
+    rests_on_mm: float = 0.0
 
     def __post_init__(self) -> None:
         if any(lo > hi for lo, hi in zip(self.low_mm, self.high_mm, strict=True)):
@@ -344,7 +349,10 @@ class ParcelRecord:
     parcel's passage; `orientation_type` is UNKNOWN where the cameras could not tell, never a guess.
     `up` is where the parcel's "this way up" side points; `upright` whether that is straight up
     (None where `up` is unknown). `size_mm` is length >= width (the top face) and height, where
-    depth gave them. `unknown_reason` says, for each unknown value, why ("" when all are known).
+    depth gave them: its own height where it stands on another parcel, else its top's above the
+    belt. `resting_on_mm` is the height of what it stands on where depth showed it (0: the belt;
+    more: the top of the parcel below it), None where the size is unknown. `unknown_reason` says,
+    for each unknown value, why ("" when all are known).
     """
 
     parcel_id: int
@@ -366,6 +374,7 @@ class ParcelRecord:
     arrow_confidence: float | None
     unknown_reason: str = ""
     ended: str = ""
+    resting_on_mm: float | None = None
 
     def __post_init__(self) -> None:
         if self.parcel_id < 1:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -15,11 +16,13 @@ from conftest import quiet_scenario
 from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
-from parcelorient.detect.belt.grid import grid_scale
-from parcelorient.detect.belt.segment import noise_mm, seams, unmeasured_edges
+from parcelorient.detect.belt.detection import part_of_a_face
+from parcelorient.detect.belt.faces import outline
+from parcelorient.detect.belt.grid import belt_grid, grid_scale
+from parcelorient.detect.belt.segment import depth_foreground, noise_mm, seams, segmentation_depth, unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario
+from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario, load_scenario
 from parcelorient.evaluate.parcels import lying_size_mm
 from parcelorient.placement import footprint
 from parcelorient.sim.scene import Parcel, make_parcel, tilt
@@ -162,3 +165,82 @@ def test_the_noise_is_measured_through_whole_millimetres_slopes_and_edges(noise)
     depth = np.round(1000.0 + 0.8 * cols + 0.3 * rows + rng.normal(0.0, noise, rows.shape)).astype(np.float32)
     depth[:, 80:] += 200.0
     assert noise_mm(depth, np.ones(depth.shape, bool)) == pytest.approx(noise, rel=0.1)
+
+
+@pytest.mark.parametrize("rows, cols", [(10, 40), (40, 10), (25, 25)])
+def test_an_outline_covers_the_cells_of_its_face_whatever_its_shape(rows, cols):
+    """A face of rows x cols grid pixels, each standing for a 4 x 4 pixel cell: its outline is
+    the rectangle of those cells (4 rows and 4 cols per grid pixel), its long and its short
+    side alike (pushing the hull out along the rays from its middle grew a long face's short
+    sides by less than half a cell)."""
+    grid = belt_grid(None, (720, 1280), replace(Config().detect, scale=4))
+    face = np.zeros((60, 80), bool)
+    face[5:5 + rows, 7:7 + cols] = True
+    found = outline(face, (3, 2), grid, grid.scale)
+    assert found is not None
+    (_, (w, h), _) = cv2.minAreaRect(found[0].astype(np.float32))
+    assert sorted((w, h)) == pytest.approx(sorted((4.0 * cols, 4.0 * rows)), abs=1e-3)
+    x0, y0 = found[0].min(axis=0)
+    assert (x0, y0) == pytest.approx((grid.u[3 + 7] - 2.0, grid.v[2 + 5] - 2.0))
+
+
+@pytest.mark.parametrize("x0_mm", [400.0, 450.0])
+def test_a_carton_cut_by_the_image_edge_is_never_whole_and_a_sliver_is_no_face(x0_mm):
+    """A small carton on a medium one, its top 370 mm up running out of the image by 5 to 55 mm:
+    truncated, though its depth stops two cells short of the image's edge (the face once counted
+    as cut only within one); a top face narrower than any parcel's (min_face_mm) is a part of one."""
+    stack = [make_parcel(1, "medium", yaw_deg=10.0, x0_mm=x0_mm, y_mm=-30.0),
+             replace(make_parcel(2, "small", yaw_deg=18.0, x0_mm=x0_mm + 50.0, y_mm=-10.0), base_mm=250.0)]
+    frame, _ = ConveyorSim(quiet_scenario(), parcels=stack).render(View.TOP, 0)
+    found = BeltDetector(Config().detect).detect(frame)
+    assert [d.truncated for d in found if (d.face_height_mm or 0) > 300] == [True]
+    frame, _ = ConveyorSim(quiet_scenario(), parcels=[make_parcel(1, "small")]).render(View.TOP, 0)
+    (whole,) = BeltDetector(Config().detect).detect(frame)
+    assert not part_of_a_face(whole, frame.camera, 80.0).truncated
+    assert part_of_a_face(whole, frame.camera, 200.0).truncated  # its 180 mm side is narrower than that
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_noise_read_as_the_farthest_depth_of_each_cell_makes_no_seam(seed):
+    """A flat top 1.1 m away with 3 mm RMS noise, read as the detector reads it for seams (the
+    farthest depth of each 4 x 4 pixel cell, whose noise has a long tail): no seam on it (under
+    1% of its pixels; clusters of deep pixels once joined into 'lines' across a fifth of the
+    top and cut it into pieces), while a 10 mm groove across it still is one along its length."""
+    rng = np.random.default_rng(seed)
+    depth = np.round(1100.0 + rng.normal(0.0, 3.0, (480, 640))).astype(np.uint16)
+    depth[:, 300:304] += 10
+    farthest = cv2.dilate(depth, np.ones((4, 4), np.uint8))[2::4, 2::4].astype(np.float32)
+    found = seams(farthest, np.ones(farthest.shape, bool), cell_mm=4.7)
+    assert found[5:-5, 75].mean() > 0.95
+    assert found[:, :70].mean() < 0.01 and found[:, 82:].mean() < 0.01
+
+
+def test_no_seam_spreads_over_the_tops_of_the_realistic_base():
+    """Well inside the whole tops of `realistic/base` (a RealSense-like depth: noise, speckle,
+    holes) there is no seam. Faint continuations once grew through every pixel noise made
+    'half as deep' (up to two thirds of a top's) and marked 5% of the tops, 41% of one; now
+    under 3% on average and under 30% anywhere."""
+    scenario = load_scenario("realistic/base")
+    sim, settings = ConveyorSim(scenario), Config().detect
+    shares = []
+    for i in range(0, 200, 10):
+        frame, truth = sim.render(View.TOP, i)
+        grid = belt_grid(frame.camera, frame.color.shape[:2], settings)
+        raw = grid.sample(frame.depth_mm).astype(np.float32)
+        depth = segmentation_depth(raw)
+        fg = depth_foreground(depth, frame.camera.centre_mm.astype(np.float32) + depth[..., None] * grid.rays,
+                              settings) & grid.inside
+        if not fg.any():
+            continue
+        farthest = grid.sample(cv2.dilate(frame.depth_mm, np.ones((grid.scale, grid.scale), np.uint8)))
+        found = seams(farthest.astype(np.float32), fg, grid.cell_mm(float(np.median(raw[fg]))))
+        for t in truth.parcels:
+            if t.visible_fraction < 0.9:
+                continue
+            top = np.zeros(frame.color.shape[:2], np.uint8)
+            cv2.fillPoly(top, [np.int32(t.top_face_uv)], 1)
+            inside = grid.sample(cv2.erode(top, np.ones((25, 25), np.uint8))) > 0
+            if inside.sum() > 50:
+                shares.append(found[inside].mean())
+    assert len(shares) >= 20
+    assert np.mean(shares) < 0.03 and np.max(shares) < 0.3

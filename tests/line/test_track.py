@@ -163,6 +163,25 @@ def test_two_touching_parcels_seen_as_one_are_not_a_new_parcel():
     assert ids(numbered[0]) == ids(numbered[-1])
 
 
+def test_a_parcel_standing_on_a_tracked_one_is_a_parcel_of_its_own_and_a_face_within_one_is_a_piece():
+    """Seen from above, a parcel on a parcel lies within the lower one's footprint: it is no piece
+    of it (it is higher), while a whole face at the lower parcel's own level, within it, is."""
+    frames = []
+    for i in range(20):
+        x = -500 + 1000.0 * i / FPS
+        parcels = [obs(*top_box(x, length=600, width=400))]
+        if i >= 5:  # a flat pack on it is first told apart: 300 x 200 x 45
+            parcels.append(obs(*top_box(x - 100, length=300, width=200, height=295)))
+        if i >= 10:  # a whole face at the lower parcel's level, within it (a rim strip the detector sized)
+            parcels.append(obs(*top_box(x + 200, length=150, width=400)))
+        frames.append(frame(View.TOP, i, parcels))
+    tracker = Tracker()
+    numbered, done = run(tracker, frames)
+    assert len(done) == 2, "the lower parcel and the one on it"
+    assert tracker.pieces == 10
+    assert sorted(len(d.sightings) for d in done) == [15, 20]
+
+
 def test_top_and_side_are_joined_by_belt_position_when_they_see_the_parcel_at_different_times():
     """The side camera looks 1 m further downstream and takes its frames half a frame later:
     it sees each parcel after the top camera has, and never in the same frame as the other one."""

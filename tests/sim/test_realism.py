@@ -76,6 +76,26 @@ def test_a_cable_lies_across_the_top_10_mm_high_and_12_mm_wide():
     assert depth[int(round(v)), int(round(u))] == pytest.approx(TOP_MM - MEDIUM_H, abs=0.3)
 
 
+@pytest.mark.parametrize("angle", [30.0, 60.0, 90.0])
+def test_open_flaps_stand_on_the_long_edges_at_their_angle(angle):
+    """A medium carton (400 x 300, long side along x) with its outer flaps open: each flap is
+    hinged on a long edge (y = +-150) and reaches 150 mm out at its angle, so halfway along it the
+    surface stands 75 sin(angle) mm above the top, 75 cos(angle) mm beyond the edge; the short
+    edges have none."""
+    scenario = Scenario()
+    parcel = replace(make_parcel(1, "medium", "z-horizontal"), flaps_deg=(angle, angle))
+    depth, _ = exact_depth(scenario, parcel)
+    camera = make_cameras(scenario)[View.TOP]
+    a = np.radians(angle)
+    for sgn in (1.0, -1.0):
+        point = np.array([[0.0, sgn * (150.0 + 75.0 * np.cos(a)), MEDIUM_H + 75.0 * np.sin(a)]])
+        (u, v), = camera.project(point)[0]
+        z_cam = TOP_MM - point[0, 2]
+        assert depth[int(round(v)), int(round(u))] == pytest.approx(z_cam, abs=1.0)
+    (u, v), = camera.project(np.array([[215.0, 0.0, MEDIUM_H]]))[0]  # beyond a short edge: the belt
+    assert depth[int(round(v)), int(round(u))] == np.inf
+
+
 def test_tilted_tops_tilt_by_up_to_the_limit_and_rest_on_the_belt():
     scenario = Scenario(cartons=CartonSpec(tilt_deg=10.0), parcels=ParcelSpec(count_in_view=5, spacing="medium"))
     parcels = [p for group in ParcelStream(scenario).groups(12) for p in group]
@@ -183,6 +203,7 @@ def test_a_rolling_shutter_leans_what_moves_by_its_depth():
     ({"cartons": {"tilt_deg": -1}}, "cartons.tilt_deg"),
     ({"cartons": {"cable_fraction": 2}}, "cartons.cable_fraction"),
     ({"depth": {"holes": 0.9}}, "depth.holes"),
+    ({"cartons": {"open_flaps": 2}}, "cartons.open_flaps"),
     ({"depth": {"bias_mm": 500}}, "depth.bias_mm"),
     ({"cameras": {"rolling_shutter_ms": 40}}, "cameras.rolling_shutter_ms"),
     ({"cameras": {"exposure_drift": 1.5}}, "cameras.exposure_drift"),

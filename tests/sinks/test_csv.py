@@ -76,7 +76,7 @@ def test_parcels_csv_has_one_documented_row_per_record_and_refuses_a_history(tmp
 
     record = ParcelRecord(3, 1.0, 2.5, 40, 38, 81.04, 0.31, AngleType.ACUTE, ArrowPosition.SIDE, ArrowDirection.UP,
                           OrientationType.Z_HORIZONTAL_UP, UpDirection.UP, True, (401.2, 299.6, 250.4), 0.91, 0.88, 0.7,
-                          "", "left the views")
+                          "", "left the views", resting_on_mm=248.6)
     out = ParcelsCsv(tmp_path / "p.csv")
     out.write(Step(records=(record,)))
     out.close()
@@ -85,7 +85,7 @@ def test_parcels_csv_has_one_documented_row_per_record_and_refuses_a_history(tmp
     got = dict(zip(header, row, strict=True))
     assert (got["parcel_id"], got["rotate_angle"], got["orientation_type"], got["up"], got["upright"]) == \
         ("3", "81.0", "Z-Horizontal-Up", "up", "true")
-    assert (got["length_mm"], got["width_mm"], got["height_mm"]) == ("401", "300", "250")
+    assert (got["length_mm"], got["width_mm"], got["height_mm"], got["resting_on_mm"]) == ("401", "300", "250", "249")
     HistoryCsv(tmp_path / "h.csv").close()
     with pytest.raises(HistoryError, match="not a parcelorient parcels file"):
         ParcelsCsv(tmp_path / "h.csv")

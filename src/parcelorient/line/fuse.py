@@ -93,7 +93,7 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] =
         orientation_type=kind, up=up, upright=None if up is UpDirection.UNKNOWN else up is UpDirection.UP,
         size_mm=size, confidence_top=_mean_confidence(top), confidence_side=_mean_confidence(side),
         arrow_confidence=None if chosen is None else arrows[chosen].confidence,
-        unknown_reason="; ".join(reasons), ended=track.reason,
+        unknown_reason="; ".join(reasons), ended=track.reason, resting_on_mm=_resting_on(usable_top),
     )
 
 
@@ -181,6 +181,12 @@ def _size(sightings: list[Sighting]) -> tuple[float, float, float] | None:
         return None
     x, y, z = (round(float(statistics.median(v)), 1) for v in zip(*sizes, strict=True))
     return x, y, z
+
+
+def _resting_on(sightings: list[Sighting]) -> float | None:
+    """The median height of what the whole top faces stood on (parcelorient.detect.belt.stacks)."""
+    rests = [s.observation.belt.rests_on_mm for s in sightings if s.observation.belt and s.observation.belt.size_mm]
+    return round(float(statistics.median(rests)), 1) if rests else None
 
 
 def _mean_confidence(sightings: list[Sighting]) -> float | None:

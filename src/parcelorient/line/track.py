@@ -16,12 +16,16 @@ Matching (`Tracker.update`, one camera's frame at a time, in time order):
              of a parcel (the side camera its near face, an entering parcel its front), never
              another parcel; plus a tenth of the distance of the centres along the belt;
     assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`.
-An observation that holds two or more tracks placed by a whole top face is two touching parcels
-seen as one: it joins the nearest track but is not used to measure it. An unassigned
-observation that lies within a track matched in the same frame is a piece of that parcel and is
-dropped. Any other unassigned observation starts a track. Two tracks whose boxes turn out to lie
-one within the other, and which no camera ever saw in one frame, are one parcel seen first in
-pieces (or by each camera before either saw it whole): they are joined under the older id.
+An observation that holds two or more tracks placed by a whole top face (across the belt and
+along it, and as high as they are: a parcel standing on the one it shows is no second parcel
+in it) is two touching parcels seen as one: it joins the nearest track but is not used to
+measure it. An unassigned observation that lies within a track matched in the same frame is a
+piece of that parcel and is dropped; one that shows a whole top face of its own is a piece
+only of a track a whole top face measured, and only at that parcel's level (a parcel standing
+on it, or one beside it where the track's box had grown over it, is not). Any other unassigned
+observation starts a track. Two tracks whose boxes turn out to lie one within the other, and
+which no camera ever saw in one frame, are one parcel seen first in pieces (or by each camera
+before either saw it whole): they are joined under the older id.
 
 A track's box is the parcel's footprint once a whole top face has been seen (its corners, not
 the seen surface, which includes the side a camera sees in perspective); before that, the union
@@ -223,15 +227,20 @@ class Tracker:
             total = np.minimum(a, b).sum(axis=-1) + 0.1 * centre  # (J, K, S)
             best = np.argmin(total, axis=2)[..., None]
             cost = np.take_along_axis(total, best, axis=2)[..., 0]
-            a = np.take_along_axis(a, best[..., None], axis=2)[:, :, 0, :2]  # (J, K, 2), at the best shift
-            b = np.take_along_axis(b, best[..., None], axis=2)[:, :, 0, :2]
+            b3 = np.take_along_axis(b, best[..., None], axis=2)[:, :, 0, :]  # (J, K, 3), at the best shift
+            a3 = np.take_along_axis(a, best[..., None], axis=2)[:, :, 0, :]
+            a, b = a3[..., :2], b3[..., :2]
             nested = (np.minimum(a, b) == 0).all(axis=-1)
-            # the observation holds a parcel placed by a whole top face, along the belt or across it
-            holds = nested & (b == 0).any(axis=-1) & np.array([tr.measured for tr in tracks])[None, :]
+            # the observation holds a parcel placed by a whole top face, along the belt or across it,
+            # and as high as it (not one standing on the parcel the observation shows)
+            holds = (nested & (b == 0).any(axis=-1) & (b3[..., 2] == 0)
+                     & np.array([tr.measured for tr in tracks])[None, :])
             within = (a == 0).all(axis=-1)  # the observation lies within the track
+            # ... and as high: a part of a parcel its whole top face measured, at its own level
+            level = within & (a3[..., 2] == 0) & np.array([tr.measured for tr in tracks])[None, :]
         else:
             cost = np.full((len(obs), 0), np.inf)
-            holds = within = np.zeros((len(obs), 0), bool)
+            holds = within = level = np.zeros((len(obs), 0), bool)
         gated = cost <= s.gate_mm
         merged = {j for j in range(len(obs)) if np.count_nonzero(holds[j] & gated[j]) >= 2}
         pairs: dict[int, int] = {}
@@ -251,7 +260,7 @@ class Tracker:
                 if free_tracks:
                     matched.add(int(free_tracks[0]))
                 out.append((i, tracks[int(free_tracks[0])] if free_tracks else None, False, True))
-            elif any(within[j, k] and gated[j, k] for k in matched):
+            elif any(gated[j, k] and (level[j, k] if placement_of(obs[j]).size_mm else within[j, k]) for k in matched):
                 self.pieces += 1
                 out.append((i, None, False, False))
             else:

@@ -63,10 +63,12 @@ class ParcelLook:
         if parcel.cable is not None:
             cable = textures.flat_texture(rng, 8, 64, (34.0 * gain, 34.0 * gain, 38.0 * gain), 4.0, 2.0)
             self._cable = _cable_quads(parcel, cable)
+        if parcel.flaps_deg is not None:  # drawn like the cable: seen from either side
+            self._cable += _flap_quads(parcel, self.textures[parcel.top_face])
 
     def quads(self, parcel: Parcel, centre: np.ndarray, camera: CameraModel) -> list[tuple[int, Quad]]:
-        """(face index, quad) of the faces turned towards the camera; a bevel or a cable on
-        the top counts as the top face."""
+        """(face index, quad) of the faces turned towards the camera; a bevel, a cable or an
+        open flap on the top counts as the top face."""
         top = FACE_NAMES.index(parcel.top_face)
         out = []
         for f, quad, normal in self._quads:
@@ -133,6 +135,25 @@ def _cable_quads(parcel: Parcel, texture: np.ndarray) -> list[Quad]:
         + nt * (5.0 + max(parcel.bulge_mm, 0.0))
     rotation = np.column_stack([d, np.cross(nt, d), nt])
     return box_quads(centre, np.array([t1 - t0, 12.0, 10.0]), lambda w, h: texture, rotation)
+
+
+def _flap_quads(parcel: Parcel, top_texture: np.ndarray) -> list[Quad]:
+    """The two outer top flaps of an open carton, about its centre at the origin: hinged along
+    the top face's long edges, each half the top's width deep, turned up from flat outward by
+    its angle (parcel.flaps_deg), printed like the top."""
+    assert parcel.flaps_deg is not None, "only an open carton has open flaps"
+    nt, right, up, hw, hh = parcel.face_in_belt(parcel.top_face)
+    along, across, half_along, half_across = (right, up, hw, hh) if hw >= hh else (up, right, hh, hw)
+    fc = parcel.face_centre(parcel.top_face, np.zeros(3))
+    th, tw = top_texture.shape[:2]
+    out = []
+    for sgn, angle in zip((1.0, -1.0), parcel.flaps_deg, strict=True):
+        a = math.radians(angle)
+        outward = sgn * across * math.cos(a) + nt * math.sin(a)
+        hinge = fc + sgn * across * half_across - along * half_along
+        out.append(Quad(hinge, along * (2 * half_along / tw), outward * (half_across / (th / 2)),
+                        top_texture[: th // 2]))
+    return out
 
 
 class ViewRenderer:

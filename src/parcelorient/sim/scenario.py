@@ -179,6 +179,10 @@ class CartonSpec:
     bulge_mm: [min, max] of how far the middle of the top face bulges up (> 0) or sags (< 0).
     cable_fraction: the share of parcels with a cable or strap lying across the top (12 mm wide,
     10 mm thick, dark), which must not cut the parcel in two.
+    stacked_fraction: the chance that a parcel carries another one on its top (drawn as any
+    other, lying square and wholly on it); stack_max: how many high a stack may grow (2 or 3).
+    open_flaps: the share of parcels whose two outer top flaps (along the top's long sides, each
+    half the top's width deep) stand open, each at 20 to 90 degrees from flat outward.
     """
 
     edge_mm: float = 0.0
@@ -186,8 +190,17 @@ class CartonSpec:
     tilt_deg: float = 0.0
     bulge_mm: tuple[float, float] = (0.0, 0.0)
     cable_fraction: float = 0.0
+    stacked_fraction: float = 0.0
+    stack_max: int = 2
+    open_flaps: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.stacked_fraction <= 1.0:
+            raise ScenarioError(f"cartons.stacked_fraction = {self.stacked_fraction} must be in [0, 1]")
+        if not 0.0 <= self.open_flaps <= 1.0:
+            raise ScenarioError(f"cartons.open_flaps = {self.open_flaps} must be in [0, 1]")
+        if self.stack_max not in (2, 3):
+            raise ScenarioError(f"cartons.stack_max = {self.stack_max!r} must be 2 or 3")
         if not 0.0 <= self.edge_mm <= 30.0:
             raise ScenarioError(f"cartons.edge_mm = {self.edge_mm} must be 0 to 30")
         if self.gap_mm is not None:

@@ -12,7 +12,7 @@ Then the parcel is turned by its yaw about the belt's z axis.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -48,6 +48,9 @@ def rot_z(deg: float) -> np.ndarray:
     return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
 
 
+STACK_TOP_MM = 900.0  # a stack is no higher (a robot unloading a truck sets parcels down, it builds no towers)
+
+
 def base_rotation(family: str, flip: bool) -> np.ndarray:
     """Parcel-to-belt rotation before yaw for an orientation family (columns: images of x_p, y_p, z_p)."""
     s = -1.0 if flip else 1.0
@@ -79,6 +82,8 @@ class Parcel:
     marked_faces: tuple[str, ...]
     bulge_mm: float = 0.0  # the top face's middle stands this far out (< 0: sags in)
     cable: tuple[float, float, float] | None = None  # across the top: (u, v) offset from its centre (mm), angle (deg)
+    base_mm: float = 0.0  # the height it rests on: 0 on the belt, the top of the parcel below in a stack
+    flaps_deg: tuple[float, float] | None = None  # its two outer top flaps stand open this far (0 flat out, 90 up)
     _faces: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -97,7 +102,12 @@ class Parcel:
 
     @property
     def z_mm(self) -> float:
-        return float(self.half_extents_belt[2])
+        return self.base_mm + float(self.half_extents_belt[2])
+
+    @property
+    def top_mm(self) -> float:
+        """The height of its highest point above the belt."""
+        return self.base_mm + 2.0 * float(self.half_extents_belt[2])
 
     def centre_at(self, t_s: float, speed_mm_s: float) -> np.ndarray:
         return np.array([self.x0_mm + speed_mm_s * t_s, self.y_mm, self.z_mm])
@@ -200,8 +210,11 @@ class ParcelStream:
             bulge = float(crng.uniform(*cartons.bulge_mm))
         if cartons.cable_fraction > 0 and crng.random() < cartons.cable_fraction:
             cable = (float(crng.uniform(-40.0, 40.0)), float(crng.uniform(-40.0, 40.0)), float(crng.uniform(0, 180)))
+        flaps = None
+        if cartons.open_flaps > 0 and crng.random() < cartons.open_flaps:
+            flaps = (float(crng.uniform(20.0, 90.0)), float(crng.uniform(20.0, 90.0)))
         return Parcel(pid, (dx, dy, dz), size_class, colour, family, yaw % 360.0, rot, 0.0, 0.0, tuple(marked),
-                      bulge, cable)
+                      bulge, cable, flaps_deg=flaps)
 
     def groups(self, n: int) -> list[list[Parcel]]:
         """The first `n` groups of the stream, each placed as at t = 0 (for judging passages)."""
@@ -239,10 +252,56 @@ class ParcelStream:
             row.append(p)
             width_used += (gap if len(row) > 1 else 0.0) + w
         front = close_row(front)
+        if self.scenario.cartons.stacked_fraction > 0:
+            placed = self._stacked(placed)
         self._parcels.extend(placed)
         self._next_front_x = front - (2 * self._span + 200.0)
         return placed
 
+    def _stacked(self, ground: list[Parcel]) -> list[Parcel]:
+        """The group with parcels put on some of its parcels (`cartons.stacked_fraction`), up to
+        `cartons.stack_max` high: each a parcel drawn as any other, lying square on the one below
+        (turned by 0 or 90 degrees, give or take 4) and wholly on its top, at least 5 mm in from
+        its edges, placed at random there, the stack's top at most STACK_TOP_MM high (and at most
+        0.55 of the top camera's height). A parcel that carries another lies level and flat (it
+        loses its tilt, bulge, cable and open flaps); one that does not fit on the one below is not
+        stacked."""
+        cartons, crng = self.scenario.cartons, self._carton_rng
+        out: list[Parcel] = []
+        for below in ground:
+            level = 1
+            while level < cartons.stack_max and crng.random() < cartons.stacked_fraction:
+                level_below = replace(below, rotation=rot_z(below.yaw_deg) @ base_rotation(below.family,
+                                                                                           _flipped(below)),
+                                      bulge_mm=0.0, cable=None, flaps_deg=None)
+                upper = self._on_top_of(level_below, self._draw_parcel(self._next_id))
+                if upper is None:
+                    break
+                self._next_id += 1
+                out.append(level_below)
+                below, level = upper, level + 1
+            out.append(below)
+        return out
+
+    def _on_top_of(self, below: Parcel, upper: Parcel) -> Parcel | None:
+        """`upper` lying square on `below`'s top (see _stacked), or None where it does not fit."""
+        crng = self._carton_rng
+        half_below = _footprint_half(below)
+        reach = min(STACK_TOP_MM, 0.55 * self.scenario.cameras.top_height_mm)
+        if below.top_mm + 2.0 * float(upper.half_extents_belt[2]) > reach:
+            return None
+        for turn in (0.0, 90.0):
+            half = _footprint_half(upper)[::-1] if turn else _footprint_half(upper)
+            slack = half_below - half - 5.0
+            if (slack < 0).any():
+                continue
+            yaw = below.yaw_deg + turn + float(crng.uniform(-4.0, 4.0))
+            along, across = (float(crng.uniform(-m, m)) for m in slack)
+            c, s = np.cos(np.radians(below.yaw_deg)), np.sin(np.radians(below.yaw_deg))
+            return replace(upper, rotation=rot_z(yaw) @ base_rotation(upper.family, _flipped(upper)),
+                           yaw_deg=yaw % 360.0, x0_mm=below.x0_mm + c * along - s * across,
+                           y_mm=below.y_mm + s * along + c * across, bulge_mm=0.0, base_mm=below.top_mm)
+        return None
 
     def _gap(self, spacing_mm: float) -> float:
         """The gap to the next parcel of a group: the spacing's, or one drawn from `cartons.gap_mm`."""
@@ -259,6 +318,17 @@ def make_parcel(pid: int, size_class: str = "medium", family: str = "z-horizonta
                   MARKED_FACES[marks])
 
 
+def _flipped(p: Parcel) -> bool:
+    """Whether the parcel was drawn upside down: the axis of its own that stands up points down."""
+    up = p.rotation[2]
+    return bool(up[int(np.argmax(np.abs(up)))] < 0)
+
+
+def _footprint_half(p: Parcel) -> np.ndarray:
+    """Half its length and width on the belt when it lies level and square (yaw 0), mm."""
+    return (np.abs(base_rotation(p.family, False)) @ np.asarray(p.size_mm) / 2)[:2]
+
+
 def _moved(p: Parcel, x0: float, y: float) -> Parcel:
     return Parcel(p.id, p.size_mm, p.size_class, p.colour, p.family, p.yaw_deg, p.rotation, float(x0), float(y),
-                  p.marked_faces, p.bulge_mm, p.cable)
+                  p.marked_faces, p.bulge_mm, p.cable, p.base_mm, p.flaps_deg)

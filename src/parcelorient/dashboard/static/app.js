@@ -83,7 +83,8 @@ function renderRecords(records) {
   const shown = records.slice().reverse().filter((r) => (!type || r.orientation_type === type)
     && (!find || Object.values(r).join(" ").toLowerCase().includes(find)));
   $("records").querySelector("tbody").innerHTML = shown.map((r) => {
-    const size = r.length_mm ? `${r.length_mm} x ${r.width_mm} x ${r.height_mm}` : "-";
+    const on = Number(r.resting_on_mm) > 0 ? ` on ${r.resting_on_mm}` : "";  // stacked: on the parcel below
+    const size = r.length_mm ? `${r.length_mm} x ${r.width_mm} x ${r.height_mm}${on}` : "-";
     return `<tr><td>#${escape(r.parcel_id)}</td><td>${escape(r.orientation_type)}</td><td>${escape(r.rotate_angle || "-")}</td>
       <td>${escape(r.angle_type)}</td><td>${escape(r.arrow_position)}</td><td>${escape(r.arrow_direction)}</td>
       <td>${escape(r.up)}</td><td>${size}</td><td>${escape(r.last_seen_s)}</td></tr>`;

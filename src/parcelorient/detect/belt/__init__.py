@@ -31,7 +31,10 @@ gap between them, found in the farthest depth of each cell so that a seam a pixe
 and a top face reaches as far below its highest points as the measured noise needs
 (`settings.plateau_mm`), measured from the plane fitted to it, so that a top that tilts is one
 face (`faces.top_face`; its tilt is taken out when touching parcels are told apart by level).
-What is measured reads the depth as it came.
+What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
+(`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
+not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
+parcel's top stands on it, and is measured from there (`stacks`).
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share
@@ -40,6 +43,7 @@ One module per step, in the order `BeltDetector` (`detector`) runs them:
     touching   touching parcels split by their top faces: levels apart, or (`split`) their shape
     faces      the face each camera reads, told apart by normals, and its outline
     detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
+    stacks     parcels standing on parcels: what each top stands on
 """
 
 from parcelorient.detect.belt.detection import SURFACE_PCT, seen_surface

@@ -8,17 +8,22 @@ pixels as its mask: the face's rectangle may reach over a nearer parcel, which t
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 
+from parcelorient.camera import CameraModel
 from parcelorient.detect.belt.faces import as_rectangles, outline, seen_face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
+from parcelorient.placement import footprint
 from parcelorient.types import Detection, Face, Frame, Point3
 
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
 SURFACE_PCT = {Face.HORIZONTAL: 2.0, Face.VERTICAL: 8.0, Face.ANY: 8.0}
+EDGE_CELLS = 3  # a face this close to the image's edge (grid pixels) is cut by it
 
 
 def seen_surface(points: np.ndarray, pct: float = 2.0) -> tuple[Point3, tuple[Point3, Point3]]:
@@ -104,10 +109,23 @@ def _full_mask(comp: np.ndarray, offset: tuple[int, int], box: tuple[int, int, i
 
 def _truncated(face: np.ndarray, offset: tuple[int, int], border: np.ndarray) -> bool:
     """Does the face (grid pixels of a window starting at `offset`) reach the edge of the image
-    or of the region of interest (`border`, the grid pixels along its edge)?"""
+    or of the region of interest (`border`, the grid pixels along its edge)? Within EDGE_CELLS of
+    the image's edge counts: the depth there is cut short by its edge (the stereo matcher's
+    band, the segmentation's erosion), so a face cut by the image ends a cell or two before it."""
     ys, xs = np.nonzero(face)
     ys, xs = ys + offset[1], xs + offset[0]
     h, w = border.shape
-    if ys.min() <= 1 or xs.min() <= 1 or ys.max() >= h - 2 or xs.max() >= w - 2:
+    m = EDGE_CELLS
+    if ys.min() < m or xs.min() < m or ys.max() >= h - m or xs.max() >= w - m:
         return True
     return bool(border[ys, xs].any())
+
+
+def part_of_a_face(d: Detection, camera: CameraModel, min_face_mm: float) -> Detection:
+    """The detection, marked `truncated` where its top face is narrower on the belt than any
+    parcel's (`min_face_mm`): a sliver of a side seen at a slant, or a top mostly hidden, is a
+    part of a parcel, not its whole top face."""
+    if d.truncated or d.face_height_mm is None or min_face_mm <= 0:
+        return d
+    size, _ = footprint(camera, d)
+    return replace(d, truncated=True) if size is not None and size[1] < min_face_mm else d

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from parcelorient.detect.belt.detection import parcel_detection
+from parcelorient.detect.belt.detection import parcel_detection, part_of_a_face
 from parcelorient.detect.belt.grid import Grid, belt_grid
 from parcelorient.detect.belt.segment import (
     BeltColour,
@@ -20,6 +20,7 @@ from parcelorient.detect.belt.segment import (
     unmeasured_edges,
 )
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
+from parcelorient.detect.belt.stacks import on_layers
 from parcelorient.detect.belt.touching import split_touching
 from parcelorient.types import Detection, Frame
 
@@ -58,6 +59,10 @@ class BeltDetector:
                                  (x0, y0), None if valid is None else valid[win], plateau)
             if d is not None:
                 out.append(d)
+        if points is not None and frame.camera is not None:
+            out = [part_of_a_face(d, frame.camera, self.settings.min_face_mm) for d in out]
+            if len(out) > 1:
+                out = on_layers(out, frame.camera, self.settings.min_height_mm)
         return out
 
     def _depth_labels(self, frame: Frame, grid: Grid, small: np.ndarray,

@@ -149,6 +149,9 @@ def _largest_piece(mask: np.ndarray) -> np.ndarray | None:
     return labels == k
 
 
+_CELL_CORNERS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
 def outline(face: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int) -> tuple[np.ndarray, float] | None:
     """Convex outline of the face (grid pixels of a window starting at `offset`) in
     full-resolution pixels (N x 2), and the face's area there."""
@@ -158,13 +161,15 @@ def outline(face: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int) -
     c = max(contours, key=cv2.contourArea)
     hull = cv2.convexHull(c.reshape(-1, 2).astype(np.float32)).reshape(-1, 2) + np.asarray(offset, np.float32)
     s = scale
-    # grid pixel centres -> full-res pixels; push out by half a cell to the true edge
+    # grid pixel centres -> full-res pixels; each stands for the s x s cell around it, so the
+    # outline is the hull of the cells' corners (the hull grown by half a cell square to every
+    # side, whatever the face's shape: a push along the rays from the middle would grow a long
+    # face's short sides less)
     uv = np.column_stack([grid.u[0] + hull[:, 0] * s, grid.v[0] + hull[:, 1] * s]).astype(np.float64)
-    centre = uv.mean(axis=0)
-    vec = uv - centre
-    norm = np.linalg.norm(vec, axis=1, keepdims=True) + 1e-9
+    corners = (uv[:, None, :] + _CELL_CORNERS[None, :, :] * (s / 2.0)).reshape(-1, 2)
+    grown = cv2.convexHull(corners.astype(np.float32)).reshape(-1, 2).astype(np.float64)
     area = float(np.count_nonzero(face)) * s * s
-    return uv + vec / norm * (s / 2.0), area
+    return grown, area
 
 
 def as_rectangles(seen: SeenFace, points: np.ndarray, measured: np.ndarray, camera: CameraModel, hull: np.ndarray,

@@ -23,6 +23,7 @@ FILL_STEPS = 8  # holes up to this many grid cells from their edge are filled
 GROOVE_MM = 4.0  # a seam: at least this much farther than the surfaces on both sides of it ...
 GROOVE_SPREAD = 2.5  # ... and this many times what noise alone gives there (the top-hat's median)
 SEAM_MM = 40.0  # ... along a line at least this long
+SEAM_RUN_MM = 20.0  # ... made of straight runs at least this long
 NOISE_CLIP = 2.5  # the depth noise's core: within this many robust standard deviations
 _CLIPPED_VARIANCE = 1.0 - 2.0 * NOISE_CLIP * math.exp(-NOISE_CLIP ** 2 / 2) / math.sqrt(2 * math.pi) / math.erf(
     NOISE_CLIP / math.sqrt(2))  # the share of a normal distribution's variance within +-NOISE_CLIP sigma
@@ -70,12 +71,14 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
     make, a valley at most six cells wide that lies farther than the surfaces on both its sides
     (the depth's morphological top-hat: what an opening, 7 x 7, takes away) and runs as a line at
-    least SEAM_MM long. A valley is one by GROOVE_MM, or by GROOVE_SPREAD times the top-hat's
-    median over the parcels `fg` (what noise alone gives at this distance, this grid and this
-    camera's noise, whether fine-grained or smooth), whichever is more; noise gives specks, which
-    the length leaves out. A ridge (a cable over a parcel) and a step (a taller parcel beside) are
-    no valley. Where noise breaks a seam's line, or it fades, the pixels that lie half as deep beside
-    it and ahead of it along its line join it.
+    least SEAM_MM long, made of straight runs at least SEAM_RUN_MM long. A valley is one by
+    GROOVE_MM, or by GROOVE_SPREAD times the top-hat's median over the parcels `fg` (what noise
+    alone gives at this distance, this grid and this camera's noise, whether fine-grained or
+    smooth), whichever is more; noise gives specks and clusters, which the straight runs and the
+    length leave out (clusters joined into 'lines' across noisy tops and cut them). A ridge (a
+    cable over a parcel) and a step (a taller parcel beside) are no valley. Where noise breaks a
+    seam's line, or it fades, the pixels that lie half as deep beside it, and those ahead of it
+    along its line that lie on a run that way, join it.
     `farthest`: the farthest depth within each grid pixel's cell (a seam a pixel wide is all a
     cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself.
     `cell_mm`: the grid's spacing at the parcels' distance."""
@@ -85,8 +88,8 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     on = fg & measured
     spread = float(np.median(valley[on])) if np.count_nonzero(on) >= 50 else 0.0
     groove = max(GROOVE_MM, GROOVE_SPREAD * spread)
-    _, pieces, stats, _ = cv2.connectedComponentsWithStats((measured & (valley > groove)).astype(np.uint8),
-                                                               connectivity=8)
+    deep = _straight_runs(measured & (valley > groove), max(3, int(np.ceil(SEAM_RUN_MM / max(cell_mm, 1e-3)))))
+    _, pieces, stats, _ = cv2.connectedComponentsWithStats(deep.astype(np.uint8), connectivity=8)
     lines = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * cell_mm >= SEAM_MM
     lines[0] = False
     strong = lines[pieces]
@@ -98,14 +101,32 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     return strong | (near_strong & weak) | _continued(strong, weak, reach)
 
 
+def _straight_runs(mask: np.ndarray, length: int) -> np.ndarray:
+    """The pixels of `mask` on a straight run of at least `length` pixels of it, in one of 16
+    directions (an opening by a line that long): a groove is straight for a while, and noise
+    above the threshold makes specks and clusters, seldom a run."""
+    m = mask.astype(np.uint8)
+    out = np.zeros(mask.shape, bool)
+    half = (length - 1) / 2.0
+    size = 2 * int(np.ceil(half)) + 1
+    mid = size // 2
+    for k in range(16):
+        c, s = float(np.cos(np.pi * k / 16)), float(np.sin(np.pi * k / 16))
+        line = np.zeros((size, size), np.uint8)
+        du, dv = round(half * c), round(half * s)
+        cv2.line(line, (mid - du, mid - dv), (mid + du, mid + dv), 1)
+        out |= cv2.morphologyEx(m, cv2.MORPH_OPEN, line) > 0
+    return out
+
+
 def _continued(strong: np.ndarray, weak: np.ndarray, reach: int) -> np.ndarray:
     """The seam lines `strong` carried on along their own direction through the `weak` pixels,
     `reach` pixels at most. In each of eight directions, the straight runs of the lines that way
     (an opening by a line seven pixels long) grow through the neighbours within 30 degrees of
-    it, ahead and behind, that are weak and on no line: only where a faint groove goes on in
-    line does a seam follow it; where the surface beyond is flat (past the stem of a T, into the
-    parcel across), noise makes fewer than half its pixels weak, and the growth dies out within
-    a few steps."""
+    it, ahead and behind, that are weak, on no line, and on a run of weak pixels five long that
+    way: only where a faint groove goes on in line does a seam follow it. Noise makes up to
+    two thirds of a flat top's pixels weak, through which growth by neighbours alone spread
+    over whole tops; it seldom makes five in a row."""
     lines = strong.astype(np.uint8)
     free = (weak & ~strong).astype(np.uint8)
     out = np.zeros(strong.shape, bool)
@@ -116,9 +137,12 @@ def _continued(strong: np.ndarray, weak: np.ndarray, reach: int) -> np.ndarray:
         straight = cv2.morphologyEx(lines, cv2.MORPH_OPEN, run)
         if not straight.any():
             continue
-        ahead, allowed, grown = _ahead(c, s), free | straight, straight
+        short = np.zeros((5, 5), np.uint8)
+        cv2.line(short, (2 - round(2 * c), 2 - round(2 * s)), (2 + round(2 * c), 2 + round(2 * s)), 1)
+        in_line = cv2.morphologyEx(free, cv2.MORPH_OPEN, short)  # weak pixels on a run that way
+        ahead, allowed, grown = _ahead(c, s), cv2.bitwise_or(in_line, straight), straight
         for _ in range(reach):
-            wider = cv2.dilate(grown, ahead) & allowed
+            wider = cv2.bitwise_and(cv2.dilate(grown, ahead), allowed)
             if np.count_nonzero(wider) == np.count_nonzero(grown):
                 break
             grown = wider
