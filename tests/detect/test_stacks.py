@@ -80,6 +80,19 @@ def test_a_carton_on_a_carton_is_measured_by_its_own_height():
     assert np.allclose(footprint(frame.camera, lower)[0], lying_size_mm(truth[1]), atol=6.0)
 
 
+def test_a_carton_on_one_cut_by_the_image_edge_still_stands_on_it():
+    """The lower carton (600 x 400 x 400) runs out of the image upstream, the small one on it is
+    wholly in view: what shows of the lower top carries it, at 400 mm."""
+    lower = make_parcel(1, "large", x0_mm=-450.0)
+    upper = replace(make_parcel(2, "small", yaw_deg=12.0, x0_mm=-300.0), base_mm=400.0)
+    frame, truth, found = detected([lower, upper])
+    cut = [d for d in found if d.truncated]
+    whole = [d for d in found if not d.truncated]
+    assert len(whole) == 1 and cut and all(d.face_height_mm == pytest.approx(400.0, abs=6.0) for d in cut)
+    assert whole[0].rests_on_mm == pytest.approx(400.0, abs=6.0)
+    assert footprint(frame.camera, whole[0])[0][2] == pytest.approx(lying_size_mm(truth[2])[2], abs=6.0)  # its own 120
+
+
 def test_a_carton_beside_a_lower_one_stands_on_the_belt():
     """A tall carton (a medium one on its end, 400 mm) beside a small one, touching: neither
     stands on the other, and each is measured from the belt."""

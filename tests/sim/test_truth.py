@@ -5,6 +5,7 @@ decision table agrees with the truth's own table on every pair of readings."""
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from parcelorient.line.decide import orientation_type
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import load_scenario
 from parcelorient.sim.scene import make_parcel
-from parcelorient.sim.truth import true_orientation, true_type
+from parcelorient.sim.truth import rotate_angle, true_orientation, true_type
 from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
 
 OT = OrientationType
@@ -65,3 +66,12 @@ READINGS = {
 def test_the_decision_table_is_the_truths_table(top, side):
     """A wrong row in parcelorient.line.decide fails here: the truth is written out on its own."""
     assert orientation_type(top, side) == true_type(top, side)
+
+
+@pytest.mark.parametrize("size, symmetry", [((400.0, 300.0, 250.0), 180.0), ((400.0, 393.0, 250.0), 90.0),
+                                            ((400.0, 400.0, 250.0), 90.0), ((400.0, 389.0, 250.0), 180.0)])
+def test_a_top_whose_sides_are_alike_to_a_camera_has_its_angle_known_modulo_90(size, symmetry):
+    """A 400 x 393 top (or a square) has no long edge a depth camera could tell; 400 x 389 has."""
+    parcel = replace(make_parcel(1, "medium", "z-horizontal", yaw_deg=30.0), size_mm=size)
+    angle, got = rotate_angle(parcel)
+    assert got == symmetry and angle == pytest.approx(30.0)

@@ -32,6 +32,10 @@ MIN_MARK_COS = 0.34  # a mark seen more than ~70 degrees off its face normal is 
 MIN_MARK_PX = 14.0
 
 
+# a top's sides this close are alike to a depth camera over a belt (two grid cells at 1.5 m, or
+# the depth's noise): which is the long edge is a coin's toss, so its angle is judged modulo 90
+SQUARE_MM = 10.0
+
 @dataclass(frozen=True, slots=True)
 class ParcelViewTruth:
     """One parcel as one camera sees it in one frame."""
@@ -83,11 +87,13 @@ class FrameTruth:
 
 
 def rotate_angle(parcel: Parcel) -> tuple[float, float]:
-    """(angle in [0, 180), symmetry) of the parcel's top face long edge, seen from above."""
+    """(angle in [0, 180), symmetry) of the parcel's top face long edge, seen from above. A top
+    whose sides differ by less than SQUARE_MM has no long edge a camera could tell: its angle is
+    known modulo 90 degrees only (symmetry 90)."""
     top = parcel.top_face
     _, right, up, hw, hh = parcel.face_in_belt(top)
     edge = right if hw >= hh else up
-    symmetry = 90.0 if abs(hw - hh) < 1e-6 else 180.0
+    symmetry = 90.0 if 2.0 * abs(hw - hh) < SQUARE_MM else 180.0
     return math.degrees(math.atan2(edge[1], edge[0])) % 180.0 % 180.0, symmetry
 
 

@@ -24,6 +24,8 @@ SAMPLE = 500  # points enough for a face's plane and the percentiles of a parcel
 FOOT_MM = 15.0  # a side face whose points reach this far above the low band stands on the belt in view
 LINE_SPREAD = 3.0  # a face's points spread less than this many times as far along it as across make no line
 MAX_TILT = 0.45  # a top face's plane rises at most this much per mm (about 24 degrees): steeper is no top
+FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
+LEVEL_SHARE = 0.2  # a level surface this share of a parcel's pixels, or more, can be its top
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -41,22 +43,52 @@ class SeenFace:
 def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple[np.ndarray, tuple[float, float]]:
     """The top face among a parcel's pixels `c` (their points `p`, belt frame), and the rise of
     its plane along x and y (mm per mm): the plateau at the parcel's top, the pixels within
-    `plateau` below its highest (depth noise is a few mm; side faces fall away), measured from
+    `plateau` of its highest (depth noise is a few mm; side faces fall away), measured from
     the plane fitted to that plateau, so that a top that tilts is one face all over, not only its
-    highest part (a plane steeper than MAX_TILT is none: then from the level)."""
+    highest part (a plane steeper than MAX_TILT is none: then from the level). The top's height
+    is that of the highest level surface of the parcel (`level_pixels`; LEVEL_SHARE of its pixels
+    at least): what stands above it and does not lie level, such as open flaps or a standing
+    label, is no part of its top face (where no surface of that size lies level, all of it counts)."""
     z = p[..., 2]
-    band = c & (z > _pct95(z[c]) - plateau)
+    ref = _level_top(c, p)
+    top = _pct95(z[ref])
+    band = ref & (z > top - plateau) & (z < top + plateau)
     pts = p[band]
     pts = pts[:: max(1, len(pts) // SAMPLE)]
     if len(pts) < 10:
-        return band, (0.0, 0.0)
+        return c & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
     mid = pts.mean(axis=0)
     design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
     (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
     if math.hypot(a, b) > MAX_TILT:
-        return band, (0.0, 0.0)
+        return c & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
     above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
-    return c & (above > _pct95(above[c]) - plateau), (float(a), float(b))
+    high = _pct95(above[ref])
+    return c & (above > high - plateau) & (above < high + plateau), (float(a), float(b))
+
+
+def level_pixels(p: np.ndarray) -> np.ndarray:
+    """Grid pixels where the surface lies level: along both image axes the height changes by less
+    than FLAT_SLOPE of the distance on the belt (smoothed derivatives: depth noise averages out)."""
+    flat = np.ones(p.shape[:2], bool)
+    for dx, dy in ((1, 0), (0, 1)):
+        d = cv2.Sobel(p, cv2.CV_32F, dx, dy, ksize=5)
+        flat &= np.abs(d[..., 2]) < FLAT_SLOPE * np.hypot(d[..., 0], d[..., 1])
+    return flat
+
+
+def _level_top(c: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The highest level surface among the parcel's pixels `c` of at least LEVEL_SHARE of them
+    (a 4-connected piece of `level_pixels`), or all of `c` where there is none."""
+    if p.shape[0] < 5 or p.shape[1] < 5:
+        return c
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((c & level_pixels(np.ascontiguousarray(p))).astype(np.uint8),
+                                                           connectivity=4)
+    big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= LEVEL_SHARE * np.count_nonzero(c)]
+    if not big:
+        return c
+    z = p[..., 2]
+    return labels == max(big, key=lambda k: float(np.median(z[labels == k])))
 
 
 def _pct95(values: np.ndarray) -> float:

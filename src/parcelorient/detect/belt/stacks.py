@@ -26,6 +26,7 @@ STANDS_ON = 0.9  # share of a footprint that must lie on the lower top
 def on_layers(detections: list[Detection], camera: CameraModel, min_step_mm: float) -> list[Detection]:
     """The detections, each that stands on another's top with the height it rests on."""
     feet = [footprint(camera, d)[1] if d.face_height_mm is not None else None for d in detections]
+    tops = [_top_seen(camera, d) for d in detections]
     out = []
     for i, d in enumerate(detections):
         foot = feet[i]
@@ -34,7 +35,7 @@ def on_layers(detections: list[Detection], camera: CameraModel, min_step_mm: flo
             area = cv2.contourArea(foot.astype(np.float32))
             centre = foot.mean(axis=0)
             for j, lower in enumerate(detections):
-                under = feet[j]
+                under = tops[j]
                 if j == i or under is None or lower.face_height_mm is None:
                     continue
                 if lower.face_height_mm > d.face_height_mm - min_step_mm:
@@ -45,3 +46,14 @@ def on_layers(detections: list[Detection], camera: CameraModel, min_step_mm: flo
                     rest = max(rest, lower.face_height_mm + float((centre - under.mean(axis=0)) @ slope))
         out.append(d if rest <= 0 else replace(d, rests_on_mm=round(rest, 1)))
     return out
+
+
+def _top_seen(camera: CameraModel, d: Detection) -> np.ndarray | None:
+    """The convex outline (N x 2, x and y) of as much of a top face as the camera saw, on the
+    belt at the face's height: a lower parcel's top may be cut by the image's edge, or show only
+    as a rim around the parcel on it, and still carry it."""
+    if d.face_height_mm is None or d.face_height_mm <= 0:
+        return None
+    flat = camera.to_plane(np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2), d.face_height_mm)[:, :2]
+    flat = flat[np.all(np.isfinite(flat), axis=1)]
+    return None if len(flat) < 3 else cv2.convexHull(flat.astype(np.float32)).reshape(-1, 2).astype(np.float64)

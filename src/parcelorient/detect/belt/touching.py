@@ -11,12 +11,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from parcelorient.detect.belt.faces import top_face
+from parcelorient.detect.belt.faces import level_pixels, top_face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
 from parcelorient.detect.belt.split import MIN_CELLS, SQUARE, excess, label_top_faces
 
-FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
 CONVEX = 0.95  # a region filling this share of its convex hull is convex
 
 Window = tuple[slice, slice]
@@ -73,13 +72,13 @@ def _levelled(p: np.ndarray, comp: np.ndarray, plateau: float) -> np.ndarray:
 
 def _frame_maps(labels: np.ndarray, small: np.ndarray, points: np.ndarray,
                 valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The seam image (`_seam`) and the level pixels (`_flat`) of the grid, worked out over the
+    """The seam image (`_seam`) and the level pixels (`faces.level_pixels`) of the grid, worked out over the
     window that holds every parcel (zero and False outside it)."""
     bx, by, bw, bh = cv2.boundingRect((labels > 0).astype(np.uint8))
     around = (slice(max(0, by - 2), by + bh + 2), slice(max(0, bx - 2), bx + bw + 2))
     seam, flat = np.zeros(valid.shape, np.float32), np.zeros(valid.shape, bool)
     seam[around] = _seam(np.ascontiguousarray(small[around]), valid[around])
-    flat[around] = _flat(np.ascontiguousarray(points[around]))
+    flat[around] = level_pixels(np.ascontiguousarray(points[around]))
     return seam, flat
 
 
@@ -120,7 +119,7 @@ def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, gr
     z = p[..., 2]
     _, min_px, coarse = _face_scale(comp, win, mm_per_px, grid, s)
     if coarse:
-        return len(_levels(z[comp & _flat(np.ascontiguousarray(p))], min_px, s.jump_mm, plateau)) <= 1
+        return len(_levels(z[comp & level_pixels(np.ascontiguousarray(p))], min_px, s.jump_mm, plateau)) <= 1
     heights = z[comp][::2]  # every other pixel tells the levels as well
     levels = _levels(heights, max(2, min_px // 2), s.jump_mm, plateau)
     if len(levels) > 1:
@@ -196,16 +195,6 @@ def _seam(small: np.ndarray, valid: np.ndarray) -> np.ndarray:
     seam = cv2.magnitude(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
     seam[~valid] = seam.max()
     return cv2.dilate(seam, np.ones((3, 3), np.uint8))  # a cut a pixel off the seam still finds it
-
-
-def _flat(p: np.ndarray) -> np.ndarray:
-    """Grid pixels where the surface lies level: along both image axes the height changes by less
-    than FLAT_SLOPE of the distance on the belt (smoothed derivatives: depth noise averages out)."""
-    flat = np.ones(p.shape[:2], bool)
-    for dx, dy in ((1, 0), (0, 1)):
-        d = cv2.Sobel(p, cv2.CV_32F, dx, dy, ksize=5)
-        flat &= np.abs(d[..., 2]) < FLAT_SLOPE * np.hypot(d[..., 0], d[..., 1])
-    return flat
 
 
 def _solidity(mask: np.ndarray) -> float:
