@@ -23,5 +23,7 @@ def test_bench_writes_its_schema(tmp_path, capsys):
     assert {"p50", "p99", "mean"} <= set(t["ms_per_frame"]) and t["ms_by_load"]
     g = r["load"]  # the camera stage with one parcel in view and with a crowd: both were seen
     assert g["frames"]["one"] > 0 and g["frames"]["crowd"] > 0 and g["ratio"] > 0
+    lens = r["lens"]  # the bench scenario has no lens: realistic/base's D455-like one is timed
+    assert len(lens["distortion"]) == 5 and lens["distortion"][0] < 0 and {"p50", "p99"} <= set(lens["ms_per_frame"])
     out_text = capsys.readouterr().out
     assert "YOLOv3-416" in out_text and "line: pairing, tracking, decision, fusion" in out_text

@@ -16,6 +16,10 @@ tracked parcels sent on), timed on the same frames right after the frame's own w
 The load: the default camera stage per camera frame with one parcel in view and with seven or
 more (a group of ten), and their ratio:
     "load": {"one_ms": F, "crowd_ms": F, "crowd_at_least": 7, "frames": {...}, "ratio": F}
+The lens: what a source whose camera has a distorting lens adds per frame (parcelorient.lens:
+the colour and the depth remapped onto the pinhole image), on the same frames, with the
+scenario's lens or, where it has none, `realistic/base`'s:
+    "lens": {"distortion": [...], "ms_per_frame": {...}}
 Tracking (the decision process's Line: pairing, tracking, decision and per-parcel fusion) is timed
 alone on the observations of both cameras over one passage of `tracking/parcels_10` (10 parcels
 travelling together at 2 m/s).
@@ -86,6 +90,7 @@ def run_bench(config: Config, scenario: Scenario, frames: int, progress=None, mo
         result["methods"][method.value] = {"fps_per_camera": round(1000.0 / float(np.mean(all_ms)), 1),
                                            "latency_ms": _pcts(all_ms), "per_view": per_view}
     result["dashboard"] = dashboard_cost(config, rendered, progress)
+    result["lens"] = lens_cost(scenario, rendered)
     result["detectors"] = detector_costs(config, rendered, model_frames, progress)
     result["tracking"] = tracking_cost(config, progress)
     result["load"] = load_cost(config, progress)
@@ -138,6 +143,26 @@ def dashboard_cost(config: Config, rendered: dict, progress=None) -> dict:
     return {"ms_per_frame": _pcts(board_ms), "fps_without": round(1000.0 / without, 1),
             "fps_with": round(1000.0 / (without + added), 1), "cost_pct": round(100.0 * added / (without + added), 2),
             "frames_per_s": cfg.dashboard.frames_per_s, "width": cfg.dashboard.width}
+
+
+def lens_cost(scenario: Scenario, rendered: dict[View, list[Frame]]) -> dict:
+    """Milliseconds a source's undistortion (parcelorient.lens.Undistortion) takes per frame, both
+    cameras, with the scenario's lens or `realistic/base`'s (module docstring)."""
+    from parcelorient.lens import Lens, Undistortion
+    from parcelorient.sim.scenario import load_scenario
+
+    coefficients = scenario.cameras.distortion or load_scenario("realistic/base").cameras.distortion
+    ms = []
+    for view in View:
+        first = rendered[view][0]
+        assert first.camera is not None, "the simulator's frames carry their camera"
+        undo = Undistortion(Lens(tuple(coefficients)), first.camera.intrinsics)
+        undo.frame(first)  # warm-up
+        for frame in rendered[view]:
+            t0 = time.perf_counter()
+            undo.frame(frame)
+            ms.append((time.perf_counter() - t0) * 1000)
+    return {"distortion": list(coefficients), "ms_per_frame": _pcts(ms)}
 
 
 def tracking_cost(config: Config, progress=None, repeats: int = 5) -> dict:

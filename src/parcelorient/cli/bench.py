@@ -60,6 +60,9 @@ def print_result(result: dict) -> None:
     if "speedup_shipped_over_yolov3" in detectors:
         print(f"the shipped model detects {detectors['speedup_shipped_over_yolov3']}x faster "
               "than the thesis's YOLOv3-416")
+    lens = result["lens"]
+    print(f"lens: undistorting a frame (colour and depth, distortion {lens['distortion']}) takes "
+          f"{lens['ms_per_frame']['mean']} ms, p99 {lens['ms_per_frame']['p99']} ms")
     g = result["load"]
     print(f"load: the default camera stage takes {g['one_ms']} ms a frame with one parcel in view, {g['crowd_ms']} ms "
           f"with {g['crowd_at_least']} or more: {g['ratio']}x")
