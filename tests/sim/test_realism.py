@@ -11,7 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from parcelorient.sim.conveyor import ConveyorSim, ParcelLook
+from parcelorient.sim.conveyor import ConveyorSim
+from parcelorient.sim.look import ParcelLook
 from parcelorient.sim.render import Canvas, rolling_shutter
 from parcelorient.sim.scenario import CartonSpec, DepthSpec, ParcelSpec, Scenario, ScenarioError, scenario_from_dict
 from parcelorient.sim.scene import ParcelStream, make_cameras, make_parcel
