@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from hypothesis import settings
 
@@ -57,3 +58,21 @@ def with_light():
         s = quiet_scenario()
         return replace(s, scene=replace(s.scene, light=light))
     return make
+
+
+def dots(points_uv, width: int, height: int) -> np.ndarray:
+    """A black BGR picture with a small bright blob centred on each (sub-pixel) point (u, v):
+    what a lens moves, its centroid shows to a tenth of a pixel (`centroid_near`)."""
+    v, u = np.mgrid[0:height, 0:width]
+    img = np.zeros((height, width), np.float64)
+    for pu, pv in points_uv:
+        img += 250.0 * np.exp(-((u - pu) ** 2 + (v - pv) ** 2) / (2 * 1.5 ** 2))
+    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def centroid_near(img: np.ndarray, uv) -> np.ndarray:
+    """The centroid (u, v) of the picture's brightness within 6 pixels of `uv`."""
+    u0, v0 = np.rint(uv).astype(int)
+    win = img[v0 - 6:v0 + 7, u0 - 6:u0 + 7, 0].astype(np.float64)
+    v, u = np.mgrid[v0 - 6:v0 + 7, u0 - 6:u0 + 7]
+    return np.array([(u * win).sum(), (v * win).sum()]) / win.sum()

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import quiet_scenario
+from conftest import centroid_near, dots, quiet_scenario
 from parcelorient.camera import Intrinsics
 from parcelorient.config import Config, ConfigError, load_config
 from parcelorient.detect.belt import BeltDetector
@@ -36,22 +36,6 @@ def to_pixels(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([K.fx * x + K.cx, K.fy * y + K.cy], axis=1)
 
 
-def dots(points_uv: np.ndarray) -> np.ndarray:
-    """A black picture with a small bright blob centred on each (sub-pixel) point."""
-    v, u = np.mgrid[0:K.height, 0:K.width]
-    img = np.zeros((K.height, K.width), np.float64)
-    for pu, pv in points_uv:
-        img += 250.0 * np.exp(-((u - pu) ** 2 + (v - pv) ** 2) / (2 * 1.5 ** 2))
-    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
-
-
-def centroid(img: np.ndarray, near_uv: np.ndarray) -> np.ndarray:
-    u0, v0 = np.rint(near_uv).astype(int)
-    win = img[v0 - 6:v0 + 7, u0 - 6:u0 + 7, 0].astype(np.float64)
-    v, u = np.mgrid[v0 - 6:v0 + 7, u0 - 6:u0 + 7]
-    return np.array([(u * win).sum(), (v * win).sum()]) / win.sum()
-
-
 # a 5 x 4 grid of points reaching the image's corners (normalised coordinates of the pinhole image)
 GRID_X, GRID_Y = (a.ravel() for a in np.meshgrid(np.linspace(-0.55, 0.55, 5), np.linspace(-0.4, 0.4, 4)))
 
@@ -63,9 +47,9 @@ def test_a_lens_image_is_undone_to_the_pinhole_places():
     lens_uv = to_pixels(*polynomial(GRID_X, GRID_Y, STRONG))
     pinhole_uv = to_pixels(GRID_X, GRID_Y)
     assert np.abs(lens_uv - pinhole_uv).max() > 30.0
-    out = Undistortion(Lens(STRONG), K).color(dots(lens_uv))
+    out = Undistortion(Lens(STRONG), K).color(dots(lens_uv, K.width, K.height))
     for expected in pinhole_uv:
-        assert np.linalg.norm(centroid(out, expected) - expected) < 0.2
+        assert np.linalg.norm(centroid_near(out, expected) - expected) < 0.2
 
 
 def test_an_inverse_lens_is_undone_too():
@@ -73,9 +57,10 @@ def test_an_inverse_lens_is_undone_too():
     place polynomial(q); a point drawn at q comes out there."""
     imaged = np.stack([GRID_X, GRID_Y], axis=1) * 0.9
     pinhole_uv = to_pixels(*polynomial(imaged[:, 0], imaged[:, 1], STRONG))
-    out = Undistortion(Lens(STRONG, inverse=True), K).color(dots(to_pixels(imaged[:, 0], imaged[:, 1])))
+    drawn = to_pixels(imaged[:, 0], imaged[:, 1])
+    out = Undistortion(Lens(STRONG, inverse=True), K).color(dots(drawn, K.width, K.height))
     for expected in pinhole_uv:
-        assert np.linalg.norm(centroid(out, expected) - expected) < 0.2
+        assert np.linalg.norm(centroid_near(out, expected) - expected) < 0.2
 
 
 def test_depth_is_moved_without_making_up_values():

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import centroid_near, dots
 from parcelorient.camera import Intrinsics
 from parcelorient.sources import realsense, realsense_devices
 from parcelorient.sources.base import SourceError
@@ -173,21 +174,6 @@ def test_frames_pushed_through_the_sdk_come_out_aligned(rs, units_m, to_mm):
 LENS = [-0.12, 0.05, 0.001, -0.0005, -0.01]
 
 
-def dots_at(uv: np.ndarray) -> np.ndarray:
-    v, u = np.mgrid[0:H, 0:W]
-    img = np.zeros((H, W), np.float64)
-    for pu, pv in uv:
-        img += 250.0 * np.exp(-((u - pu) ** 2 + (v - pv) ** 2) / (2 * 1.5 ** 2))
-    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
-
-
-def centroid_near(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    u0, v0 = np.rint(uv).astype(int)
-    win = img[v0 - 6:v0 + 7, u0 - 6:u0 + 7, 0].astype(np.float64)
-    v, u = np.mgrid[v0 - 6:v0 + 7, u0 - 6:u0 + 7]
-    return np.array([(u * win).sum(), (v * win).sum()]) / win.sum()
-
-
 @pytest.mark.parametrize("model", ["brown_conrady", "inverse_brown_conrady"])
 def test_a_colour_lens_the_camera_reports_is_undone(rs, model):
     """A colour stream whose intrinsics carry a Brown-Conrady lens (or librealsense's inverse one):
@@ -208,7 +194,7 @@ def test_a_colour_lens_the_camera_reports_is_undone(rs, model):
     try:
         cam.warm_up(0.0)
         with RealSenseSource.from_frames(View.TOP, cam.syncer, pose=POSE) as source:
-            cam.push(dots_at(drawn), np.full((H, W), 1500, np.uint16), 40.0)
+            cam.push(dots(drawn, W, H), np.full((H, W), 1500, np.uint16), 40.0)
             frame = source.read()
         for uv in expected:
             assert np.linalg.norm(centroid_near(frame.color, uv) - uv) < 0.3
