@@ -330,5 +330,4 @@ def _footprint_half(p: Parcel) -> np.ndarray:
 
 
 def _moved(p: Parcel, x0: float, y: float) -> Parcel:
-    return Parcel(p.id, p.size_mm, p.size_class, p.colour, p.family, p.yaw_deg, p.rotation, float(x0), float(y),
-                  p.marked_faces, p.bulge_mm, p.cable, p.base_mm, p.flaps_deg)
+    return replace(p, x0_mm=float(x0), y_mm=float(y))
