@@ -96,3 +96,73 @@ def test_a_faster_move_than_the_belt_allows_is_not_a_link():
 def test_every_must_be_positive():
     with pytest.raises(ValueError, match="every"):
         ArrowMemory(CountingFinder(), 0)
+
+
+EDGE_MM = 600.0  # the image's downstream edge: a parcel past it is cut there
+
+
+def cut_parcel(x_low: float, x_high: float) -> Detection:
+    """A parcel from x_low to x_high along the belt, cut where it runs past the image's edge at
+    EDGE_MM (downstream) or 0 mm (upstream): its box and its seen extent are of what is in view."""
+    lo, hi = max(x_low, 0.0), min(x_high, EDGE_MM)
+    x0, x1 = int(round(500 + lo / MM_PER_PX)), int(round(500 + hi / MM_PER_PX))
+    outline = np.array([[x0, 100], [x1, 100], [x1, 200], [x0, 200]], float)
+    return Detection((x0, 100, x1, 200), outline, 0.9, centre_mm=((lo + hi) / 2, 0.0, 150.0),
+                     truncated=lo > x_low or hi < x_high, extent_mm=((lo, -100.0, 0.0), (hi, 100.0, 300.0)))
+
+
+def test_a_parcel_leaving_the_view_is_read_every_n_frames():
+    # 1 m/s: its upstream end moves on with the belt, its downstream end is the image's edge
+    finder = CountingFinder()
+    step = 1000.0 / FPS
+    run(ArrowMemory(finder, 4), [(frame(i), [cut_parcel(200.0 + step * i, 700.0 + step * i)]) for i in range(9)])
+    assert [i for i, _ in finder.reads] == [0, 4, 8]
+
+
+def test_a_parcel_entering_the_view_is_read_in_every_frame():
+    # its mark may come into view with the rest of it: the upstream end is cut, the downstream one moves
+    finder = CountingFinder()
+    step = 1000.0 / FPS
+    run(ArrowMemory(finder, 4), [(frame(i), [cut_parcel(-400.0 + step * i, 100.0 + step * i)]) for i in range(5)])
+    assert [i for i, _ in finder.reads] == [0, 1, 2, 3, 4]
+
+
+def test_a_parcel_cut_at_both_ends_is_read_in_every_frame():
+    finder = CountingFinder()
+    step = 1000.0 / FPS
+    run(ArrowMemory(finder, 4), [(frame(i), [cut_parcel(-100.0 + step * i, 900.0 + step * i)]) for i in range(4)])
+    assert [i for i, _ in finder.reads] == [0, 1, 2, 3]
+
+
+def test_a_whole_parcels_reading_is_not_carried_to_its_cut_view():
+    finder = CountingFinder()
+    step = 1000.0 / FPS
+    frames = [(frame(i), [cut_parcel(300.0 + step * i, 590.0 + step * i)]) for i in range(3)]  # whole, then cut
+    run(ArrowMemory(finder, 4), frames)
+    assert [i for i, _ in finder.reads] == [0, 1]
+
+
+class TipAtTheFront(CountingFinder):
+    """Answers LEFT with its tip `margin_px` inside the box's downstream end."""
+
+    def __init__(self, margin_px: float) -> None:
+        super().__init__()
+        self.margin_px = margin_px
+
+    def find(self, frame, detection):
+        super().find(frame, detection)
+        x0, y0, x1, y1 = detection.box_xyxy
+        return ArrowDirection.LEFT, 0.9, 180.0, (x1 - self.margin_px, (y0 + y1) / 2.0)
+
+
+def test_a_leaving_mark_is_carried_only_while_its_tip_stays_in_view():
+    # the tip moves with the parcel's free end, 16.7 px a frame: from 60 px inside the cut end it
+    # stays inside the shrinking box by a tenth of it for two frames, from 25 px it leaves it at once
+    step = 1000.0 / FPS
+    frames = [(frame(i), [cut_parcel(200.0 + step * i, 700.0 + step * i)]) for i in range(4)]
+    far, near = TipAtTheFront(60.0), TipAtTheFront(25.0)
+    answers = run(ArrowMemory(far, 4), frames)
+    run(ArrowMemory(near, 4), frames)
+    assert [i for i, _ in far.reads] == [0, 3]
+    assert answers[1][0][3] == pytest.approx((500 + EDGE_MM / MM_PER_PX - 60.0 + step / MM_PER_PX, 150.0), abs=1.0)
+    assert [i for i, _ in near.reads] == [0, 1, 2, 3]

@@ -4,10 +4,14 @@ A parcel stays in a camera's view for about 30 frames and its mark does not chan
 reading it in every frame is most of a camera's work (docs/BENCHMARKS.md). ArrowMemory links
 each parcel to itself in the camera's previous frame and carries that frame's reading over
 (the tip moved with the parcel) until the reading is `every` frames old, then reads it afresh.
-Ages differ from parcel to parcel, so the fresh readings spread over the frames. A parcel that
-runs out of the image (entering or leaving) is read in every frame, and what was read of it then
-is not carried over: more of it comes into view, or goes out of it, from one frame to the next,
-and its mark with it.
+Ages differ from parcel to parcel, so the fresh readings spread over the frames.
+
+A parcel that runs out of the image is read afresh in every frame while more of it comes into
+view (entering: its upstream end is cut, or both ends are), because its mark may come in with it.
+Leaving, nothing new comes into view: its upstream end moves with the belt and its downstream end
+no further, so what was read of it in the previous frame, also cut, is carried over like a whole
+parcel's, a mark only while its tip (moved with the parcel's free end) stays inside the box by
+TIP_MARGIN of it; a reading of the parcel whole is never carried to a cut view, nor back.
 
 The link is made only where it cannot name another parcel: in belt coordinates (a detection
 without them, from an uncalibrated camera, is read in every frame), within `max_gap_s` of the
@@ -25,6 +29,10 @@ from parcelorient.measure.base import ArrowFinder
 from parcelorient.types import ArrowDirection, Detection, Frame
 
 Answer = tuple[ArrowDirection, float, float | None, tuple[float, float] | None]
+Extent = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+ADVANCE_MM = 5.0  # a cut parcel's upstream end moved on by more than this (depth noise): it is leaving
+TIP_MARGIN = 0.1  # a carried mark's tip stays this share of the box's larger side inside it
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,6 +44,8 @@ class _Reading:
     answer: Answer
     age: int
     whole: bool  # read with the parcel wholly in view
+    box: tuple[int, int, int, int]
+    extent_mm: Extent | None
 
 
 def _box_centre(d: Detection) -> tuple[float, float]:
@@ -65,13 +75,21 @@ class ArrowMemory:
         readings: list[_Reading] = []
         for i, d in enumerate(detections):
             before = links.get(i)
-            if before is not None and before.whole and not d.truncated and before.age + 1 < self.every:
-                answer, age = _moved(before.answer, before.box_centre, _box_centre(d)), before.age + 1
+            carried = None
+            if before is not None and before.age + 1 < self.every:
+                if before.whole and not d.truncated:  # the tip moves as the box does
+                    (u, v), (u0, v0) = _box_centre(d), before.box_centre
+                    carried = _moved(before.answer, u - u0, v - v0)
+                elif not before.whole and d.truncated:
+                    carried = _leaving(before, d)
+            if before is not None and carried is not None:
+                answer, age = carried, before.age + 1
             else:
                 answer, age = self.finder.find(frame, d), 0
             answers.append(answer)
             if d.centre_mm is not None:
-                readings.append(_Reading(d.centre_mm, _box_centre(d), answer, age, not d.truncated))
+                readings.append(_Reading(d.centre_mm, _box_centre(d), answer, age, not d.truncated, d.box_xyxy,
+                                         d.extent_mm))
         self._previous, self._previous_s = readings, frame.timestamp_s
         return answers
 
@@ -95,9 +113,32 @@ class ArrowMemory:
         return {i: self._previous[ks[0]] for i, ks in fits.items() if len(ks) == 1 and taken[ks[0]] == 1}
 
 
-def _moved(answer: Answer, before: tuple[float, float], now: tuple[float, float]) -> Answer:
-    """The answer with its tip moved as the parcel's box moved in the image."""
+def _moved(answer: Answer, du: float, dv: float) -> Answer:
+    """The answer with its tip moved by (du, dv) pixels."""
     direction, confidence, direction_deg, tip = answer
     if tip is not None:
-        tip = (tip[0] + now[0] - before[0], tip[1] + now[1] - before[1])
+        tip = (tip[0] + du, tip[1] + dv)
     return direction, confidence, direction_deg, tip
+
+
+def _leaving(before: _Reading, d: Detection) -> Answer | None:
+    """The previous frame's reading of a cut parcel carried over to `d`, cut too, where the
+    parcel is leaving the view (see the module docstring); None where it must be read afresh."""
+    if before.extent_mm is None or d.extent_mm is None:
+        return None
+    upstream = d.extent_mm[0][0] - before.extent_mm[0][0]
+    downstream = d.extent_mm[1][0] - before.extent_mm[1][0]
+    if upstream <= ADVANCE_MM or downstream > upstream + ADVANCE_MM:
+        return None
+    # the box's free ends move with the parcel, its cut ends stay at the image's edge: the larger move
+    shifts = [b - a for a, b in zip(before.box, d.box_xyxy, strict=True)]
+    du = max(shifts[0], shifts[2], key=abs)
+    dv = max(shifts[1], shifts[3], key=abs)
+    answer = _moved(before.answer, du, dv)
+    tip = answer[3]
+    if answer[0] is not ArrowDirection.NONE:
+        x0, y0, x1, y1 = d.box_xyxy
+        m = TIP_MARGIN * max(x1 - x0, y1 - y0)
+        if tip is None or not (x0 + m <= tip[0] <= x1 - m and y0 + m <= tip[1] <= y1 - m):
+            return None
+    return answer
