@@ -219,6 +219,54 @@ def test_a_parcel_entering_cut_by_the_image_edge_stays_one_parcel():
     assert len(done) == 1
 
 
+def test_one_parcel_that_began_as_two_tracks_is_joined_once_both_placed_it_as_one_box():
+    """For its first three frames the detector sees one parcel twice: its top face, placed 25 mm
+    downstream of where it is (an open flap over its front edge), and the parcel without a level
+    top; each starts a track in the same frames. From then on its whole top face is seen where
+    it is, and placed by the second track: two tracks, one box, never both seen whole in one
+    frame, are one parcel. Stood on each other (another height), they stay two."""
+    def frames(second_height: float):
+        out = []
+        for i in range(25):
+            x = -500 + 1000.0 * i / FPS
+            if i < 3:
+                parcels = [obs(*top_box(x + 25.0)), obs(*top_box(x, height=second_height), size=False)]
+            else:
+                parcels = [obs(*top_box(x, height=second_height))]
+            out.append(frame(View.TOP, i, parcels))
+        return out
+    tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
+    _, done = run(tracker, frames(250.0))
+    assert len(done) == 1 and tracker.joined == 1
+    assert len(done[0].sightings) == 28
+    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=1000.0)), frames(400.0))
+    assert len(done) == 2
+
+
+def test_a_parcel_whose_front_looked_like_a_small_parcel_while_it_came_into_view_is_one_parcel():
+    """Coming into view, the front of a parcel's top (split off by an open flap, say) looks like a
+    small parcel's whole top face, beside the part of the rest the image's edge cuts; each starts
+    a track in the same frames. Once the whole top face is seen, at the small one's level and
+    over it, the two are one parcel."""
+    frames = []
+    for i in range(25):
+        x = -700 + 1000.0 * i / FPS
+        lo, hi = top_box(x)
+        if lo[0] >= TOP_SPAN[0]:
+            parcels = [obs(lo, hi)]
+        else:  # its front 150 mm, and the rest of what is in view, cut by the edge
+            front = obs((hi[0] - 150, lo[1], lo[2]), hi)
+            rest = obs((TOP_SPAN[0], lo[1], lo[2]), (hi[0] - 150, hi[1], hi[2]), truncated=True,
+                       open_low=(True, False, False))
+            parcels = [front, rest]
+        frames.append(frame(View.TOP, i, parcels))
+    assert sum(len(f.parcels) == 2 for f in frames) == 3
+    tracker = Tracker()
+    _, done = run(tracker, frames)
+    assert len(done) == 1 and tracker.joined == 1
+    assert len(done[0].sightings) == 28
+
+
 def test_a_flicker_is_not_a_parcel():
     tracker = Tracker()
     _, done = run(tracker, [frame(View.TOP, 0, [obs(*top_box(0))]), frame(View.TOP, 1, [])])

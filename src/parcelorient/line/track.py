@@ -25,7 +25,12 @@ only of a track a whole top face measured, and only at that parcel's level (a pa
 on it, or one beside it where the track's box had grown over it, is not). Any other unassigned
 observation starts a track. Two tracks whose boxes turn out to lie one within the other, and
 which no camera ever saw in one frame, are one parcel seen first in pieces (or by each camera
-before either saw it whole): they are joined under the older id.
+before either saw it whole): they are joined under the older id. So are two tracks that whole
+top faces placed, one within the other on the belt and both from the same foot to the same top
+(not a parcel standing on another, nor a taller one beside it), where no camera ever saw both
+whole top faces in one frame: one parcel that began as two tracks while it came into view (a
+flap, or the part first seen of it, started one), each then measured by a whole top face in turn
+(two touching parcels are seen whole side by side once they are told apart).
 
 A track's box is the parcel's footprint once a whole top face has been seen (its corners, not
 the seen surface, which includes the side a camera sees in perspective); before that, the union
@@ -156,7 +161,9 @@ class Tracker:
     def _join_twins(self, updated: list[TrackState], t: float) -> dict[int, int]:
         """Join tracks that turn out to be one parcel: their boxes lie one within the other, and
         no camera ever saw both in one frame (a parcel first seen in pieces, or by the two cameras
-        before either saw it whole). The older id stays; returns {dropped id: kept id}."""
+        before either saw it whole), or whole top faces placed both, at one level, and no camera
+        saw both of them whole in one frame (see the module docstring). The older id stays;
+        returns {dropped id: kept id}."""
         renamed: dict[int, int] = {}
         if not updated or len(self._tracks) < 2:
             return renamed
@@ -173,16 +180,18 @@ class Tracker:
             if a.id in renamed or id(a) not in index:
                 continue
             k = index[id(a)]
-            apart = np.minimum(sticks_out(low[k], high[k], low, high, open_low, open_high, tol),
-                               sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol))  # (K, 3)
-            inside = apart[:, :2].sum(axis=1) == 0
+            out_of = sticks_out(low[k], high[k], low, high, open_low, open_high, tol)  # (K, 3): a out of each
+            holds = sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol)  # each out of a
+            inside = np.minimum(out_of, holds)[:, :2].sum(axis=1) == 0
             inside[k] = False
-            candidates = [tracks[j] for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
+            level = np.maximum(out_of, holds)[:, 2] == 0  # from the same foot to the same top
+            candidates = [(tracks[j], bool(level[j])) for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
             if not candidates:
                 continue
-            seen_a = {(s.view, s.frame_index) for s in a.sightings}
-            for b in candidates:
-                if seen_a & {(s.view, s.frame_index) for s in b.sightings}:
+            seen_a, whole_a = _frames_of(a)
+            for b, same_level in candidates:
+                seen_b, whole_b = _frames_of(b)
+                if seen_a & seen_b and not (a.measured and b.measured and same_level and not whole_a & whole_b):
                     continue
                 keep, drop = (a, b) if a.id < b.id else (b, a)
                 if drop.measured and not keep.measured:
@@ -362,3 +371,10 @@ class Tracker:
             sightings = tuple(replace(s, coverage=coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
                                                              s.observation)) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
+
+
+def _frames_of(track: TrackState) -> tuple[set[tuple[View, int]], set[tuple[View, int]]]:
+    """The (camera, frame) pairs that saw the track, and those that saw its whole top face."""
+    seen = {(s.view, s.frame_index) for s in track.sightings}
+    whole = {(s.view, s.frame_index) for s in track.sightings if s.usable and placement_of(s.observation).size_mm}
+    return seen, whole
