@@ -84,6 +84,26 @@ def test_a_cable_over_a_carton_does_not_cut_it():
     assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
 
 
+@pytest.mark.parametrize("offset_mm, angle", [(150.0, 30.0), (150.0, 45.0), (-150.0, 45.0), (150.0, 60.0)])
+def test_an_open_flap_reaching_over_a_taller_neighbour_is_no_part_of_its_top(offset_mm, angle):
+    """A medium carton (400 x 300 x 250) with its flaps open, beside a taller one (400 x 250) and
+    150 mm along from it: the flap on its long edge rises over the neighbour's top and passes
+    through its height along the whole 400 mm hinge. What the flap shows at that height lies level
+    with the neighbour's top but is a slope: the neighbour's top is its own 400 mm long face, not
+    one stretched to the flap's end (550 mm), and so is the carton's."""
+    rise_mm = 150.0 * np.sin(np.radians(angle))
+    parcels = [replace(make_parcel(1, "medium", x0_mm=offset_mm, y_mm=-160.0), flaps_deg=(angle, angle)),
+               replace(make_parcel(2, "medium", y_mm=130.0), size_mm=(400.0, 250.0, 250.0 + rise_mm / 2))]
+    frame, _ = ConveyorSim(realistic(edge_mm=8.0), parcels=parcels).render(View.TOP, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.TOP].face)).detect(frame)
+    sizes = sorted((size for d in found if (size := footprint(frame.camera, d)[0]) is not None), key=lambda s: s[2])
+    assert len(sizes) == 2
+    for (length, _, height), want in zip(sizes, (250.0, 250.0 + rise_mm / 2), strict=True):
+        assert height == pytest.approx(want, abs=5.0)
+        assert length == pytest.approx(400.0, abs=40.0)
+
+
 @pytest.mark.parametrize("depth", [DepthSpec(holes=0.1), DepthSpec(flying_pixels=0.4),
                                    DepthSpec(noise=3.0, speckle=1.0)])
 def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):

@@ -26,6 +26,7 @@ LINE_SPREAD = 3.0  # a face's points spread less than this many times as far alo
 MAX_TILT = 0.45  # a top face's plane rises at most this much per mm (about 24 degrees): steeper is no top
 FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
 LEVEL_SHARE = 0.2  # a level surface this share of a parcel's pixels, or more, can be its top
+LEVEL_REACH = 3  # grid pixels: a top face's pixels lie this near a level one (level_pixels smooths over 2)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -48,23 +49,25 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
     highest part (a plane steeper than MAX_TILT is none: then from the level). The top's height
     is that of the highest level surface of the parcel (`level_pixels`; LEVEL_SHARE of its pixels
     at least): what stands above it and does not lie level, such as open flaps or a standing
-    label, is no part of its top face (where no surface of that size lies level, all of it counts)."""
+    label, is no part of its top face (where no surface of that size lies level, all of it counts),
+    nor is a slope that passes through the top's height (an open flap reaching over a neighbour)
+    further than LEVEL_REACH from any level pixel."""
     z = p[..., 2]
-    ref = _level_top(c, p)
+    ref, near_level = _level_top(c, p)
     top = _pct95(z[ref])
     band = ref & (z > top - plateau) & (z < top + plateau)
     pts = p[band]
     pts = pts[:: max(1, len(pts) // SAMPLE)]
     if len(pts) < 10:
-        return c & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
+        return c & near_level & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
     mid = pts.mean(axis=0)
     design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
     (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
     if math.hypot(a, b) > MAX_TILT:
-        return c & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
+        return c & near_level & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
     above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
     high = _pct95(above[ref])
-    return c & (above > high - plateau) & (above < high + plateau), (float(a), float(b))
+    return c & near_level & (above > high - plateau) & (above < high + plateau), (float(a), float(b))
 
 
 def level_pixels(p: np.ndarray) -> np.ndarray:
@@ -77,18 +80,22 @@ def level_pixels(p: np.ndarray) -> np.ndarray:
     return flat
 
 
-def _level_top(c: np.ndarray, p: np.ndarray) -> np.ndarray:
+def _level_top(c: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The highest level surface among the parcel's pixels `c` of at least LEVEL_SHARE of them
-    (a 4-connected piece of `level_pixels`), or all of `c` where there is none."""
+    (a 4-connected piece of `level_pixels`), or all of `c` where there is none; and the pixels
+    within LEVEL_REACH of a level one (everywhere where none is level): a face's edge cells, whose
+    smoothed slopes mix in the side, are its own, the middle of a slope (an open flap) is not."""
+    everywhere = np.ones(c.shape, bool)
     if p.shape[0] < 5 or p.shape[1] < 5:
-        return c
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((c & level_pixels(np.ascontiguousarray(p))).astype(np.uint8),
-                                                           connectivity=4)
+        return c, everywhere
+    level = (c & level_pixels(np.ascontiguousarray(p))).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(level, connectivity=4)
     big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= LEVEL_SHARE * np.count_nonzero(c)]
     if not big:
-        return c
+        return c, everywhere
     z = p[..., 2]
-    return labels == max(big, key=lambda k: float(np.median(z[labels == k])))
+    near = cv2.dilate(level, np.ones((2 * LEVEL_REACH + 1, 2 * LEVEL_REACH + 1), np.uint8)) > 0
+    return labels == max(big, key=lambda k: float(np.median(z[labels == k]))), near
 
 
 def _pct95(values: np.ndarray) -> float:
