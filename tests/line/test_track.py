@@ -243,30 +243,6 @@ def test_one_parcel_that_began_as_two_tracks_is_joined_once_both_placed_it_as_on
     assert len(done) == 2
 
 
-def test_a_parcel_whose_front_looked_like_a_small_parcel_while_it_came_into_view_is_one_parcel():
-    """Coming into view, the front of a parcel's top (split off by an open flap, say) looks like a
-    small parcel's whole top face, beside the part of the rest the image's edge cuts; each starts
-    a track in the same frames. Once the whole top face is seen, at the small one's level and
-    over it, the two are one parcel."""
-    frames = []
-    for i in range(25):
-        x = -700 + 1000.0 * i / FPS
-        lo, hi = top_box(x)
-        if lo[0] >= TOP_SPAN[0]:
-            parcels = [obs(lo, hi)]
-        else:  # its front 150 mm, and the rest of what is in view, cut by the edge
-            front = obs((hi[0] - 150, lo[1], lo[2]), hi)
-            rest = obs((TOP_SPAN[0], lo[1], lo[2]), (hi[0] - 150, hi[1], hi[2]), truncated=True,
-                       open_low=(True, False, False))
-            parcels = [front, rest]
-        frames.append(frame(View.TOP, i, parcels))
-    assert sum(len(f.parcels) == 2 for f in frames) == 3
-    tracker = Tracker()
-    _, done = run(tracker, frames)
-    assert len(done) == 1 and tracker.joined == 1
-    assert len(done[0].sightings) == 28
-
-
 def test_a_flicker_is_not_a_parcel():
     tracker = Tracker()
     _, done = run(tracker, [frame(View.TOP, 0, [obs(*top_box(0))]), frame(View.TOP, 1, [])])

@@ -26,11 +26,11 @@ on it, or one beside it where the track's box had grown over it, is not). Any ot
 observation starts a track. Two tracks whose boxes turn out to lie one within the other, and
 which no camera ever saw in one frame, are one parcel seen first in pieces (or by each camera
 before either saw it whole): they are joined under the older id. So are two tracks that whole
-top faces placed, one within the other on the belt and both from the same foot to the same top
-(not a parcel standing on another, nor a taller one beside it), where no camera ever saw both
-whole top faces in one frame: one parcel that began as two tracks while it came into view (a
-flap, or the part first seen of it, started one), each then measured by a whole top face in turn
-(two touching parcels are seen whole side by side once they are told apart).
+top faces placed as the same box (each within the other, height and all: not a parcel standing
+on another, a taller one beside it, or two touching ones once seen as one), where no camera ever
+saw both whole top faces in one frame: one parcel that began as two tracks while it came into
+view (a flap, or the part first seen of it, started one), each then measured by its whole top
+face in turn.
 
 A track's box is the parcel's footprint once a whole top face has been seen (its corners, not
 the seen surface, which includes the side a camera sees in perspective); before that, the union
@@ -161,7 +161,7 @@ class Tracker:
     def _join_twins(self, updated: list[TrackState], t: float) -> dict[int, int]:
         """Join tracks that turn out to be one parcel: their boxes lie one within the other, and
         no camera ever saw both in one frame (a parcel first seen in pieces, or by the two cameras
-        before either saw it whole), or whole top faces placed both, at one level, and no camera
+        before either saw it whole), or whole top faces placed both as one box, and no camera
         saw both of them whole in one frame (see the module docstring). The older id stays;
         returns {dropped id: kept id}."""
         renamed: dict[int, int] = {}
@@ -184,14 +184,14 @@ class Tracker:
             holds = sticks_out(low, high, low[k], high[k], open_low[k], open_high[k], tol)  # each out of a
             inside = np.minimum(out_of, holds)[:, :2].sum(axis=1) == 0
             inside[k] = False
-            level = np.maximum(out_of, holds)[:, 2] == 0  # from the same foot to the same top
-            candidates = [(tracks[j], bool(level[j])) for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
+            same = np.maximum(out_of, holds).sum(axis=1) == 0  # each within the other: one box, height and all
+            candidates = [(tracks[j], bool(same[j])) for j in np.flatnonzero(inside) if tracks[j].id not in renamed]
             if not candidates:
                 continue
             seen_a, whole_a = _frames_of(a)
-            for b, same_level in candidates:
+            for b, same_box in candidates:
                 seen_b, whole_b = _frames_of(b)
-                if seen_a & seen_b and not (a.measured and b.measured and same_level and not whole_a & whole_b):
+                if seen_a & seen_b and not (a.measured and b.measured and same_box and not whole_a & whole_b):
                     continue
                 keep, drop = (a, b) if a.id < b.id else (b, a)
                 if drop.measured and not keep.measured:
