@@ -30,7 +30,9 @@ gap between them, found in the farthest depth of each cell so that a seam a pixe
 (`segment.seams`: a valley deeper than noise gives there, along a line at least 40 mm long);
 and a top face reaches as far below its highest points as the measured noise needs
 (`settings.plateau_mm`), measured from the plane fitted to it, so that a top that tilts is one
-face (`faces.top_face`; its tilt is taken out when touching parcels are told apart by level).
+face, made of the parcel's highest level surface and the cells beside it (`faces.top_face`: a
+flap sloping through its height is none of it; its tilt is taken out when touching parcels are
+told apart by level).
 What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
 (`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
