@@ -40,7 +40,6 @@ class _Reading:
     """What was answered for one parcel in the previous frame, and how many frames ago it was read."""
 
     centre_mm: tuple[float, float, float]
-    box_centre: tuple[float, float]
     answer: Answer
     age: int
     whole: bool  # read with the parcel wholly in view
@@ -48,8 +47,8 @@ class _Reading:
     extent_mm: Extent | None
 
 
-def _box_centre(d: Detection) -> tuple[float, float]:
-    x0, y0, x1, y1 = d.box_xyxy
+def _box_centre(box: tuple[int, int, int, int]) -> tuple[float, float]:
+    x0, y0, x1, y1 = box
     return (x0 + x1) / 2.0, (y0 + y1) / 2.0
 
 
@@ -78,7 +77,7 @@ class ArrowMemory:
             carried = None
             if before is not None and before.age + 1 < self.every:
                 if before.whole and not d.truncated:  # the tip moves as the box does
-                    (u, v), (u0, v0) = _box_centre(d), before.box_centre
+                    (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
                     carried = _moved(before.answer, u - u0, v - v0)
                 elif not before.whole and d.truncated:
                     carried = _leaving(before, d)
@@ -88,7 +87,7 @@ class ArrowMemory:
                 answer, age = self.finder.find(frame, d), 0
             answers.append(answer)
             if d.centre_mm is not None:
-                readings.append(_Reading(d.centre_mm, _box_centre(d), answer, age, not d.truncated, d.box_xyxy,
+                readings.append(_Reading(d.centre_mm, answer, age, not d.truncated, d.box_xyxy,
                                          d.extent_mm))
         self._previous, self._previous_s = readings, frame.timestamp_s
         return answers

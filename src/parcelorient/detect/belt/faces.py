@@ -58,16 +58,15 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
     band = ref & (z > top - plateau) & (z < top + plateau)
     pts = p[band]
     pts = pts[:: max(1, len(pts) // SAMPLE)]
-    if len(pts) < 10:
-        return c & near_level & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
-    mid = pts.mean(axis=0)
-    design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
-    (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
-    if math.hypot(a, b) > MAX_TILT:
-        return c & near_level & (z > top - plateau) & (z < top + plateau), (0.0, 0.0)
-    above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
-    high = _pct95(above[ref])
-    return c & near_level & (above > high - plateau) & (above < high + plateau), (float(a), float(b))
+    above, high, slope = z, top, (0.0, 0.0)  # level, unless a plane fits the plateau
+    if len(pts) >= 10:
+        mid = pts.mean(axis=0)
+        design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
+        (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
+        if math.hypot(a, b) <= MAX_TILT:
+            above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
+            high, slope = _pct95(above[ref]), (float(a), float(b))
+    return c & near_level & (above > high - plateau) & (above < high + plateau), slope
 
 
 def level_pixels(p: np.ndarray) -> np.ndarray:
