@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from parcelorient.camera import CameraModel
-from parcelorient.sim import textures
+from parcelorient.sim import printing, textures
 from parcelorient.sim.render import Quad, box_quads
 from parcelorient.sim.scenario import Scenario
 from parcelorient.sim.scene import FACE_NAMES, Parcel
@@ -28,19 +28,33 @@ class ParcelLook:
         rng = np.random.default_rng([scenario.seed, 7, parcel.id])
         gain, _, ambient = LIGHT[scenario.scene.light]
         self.textures: dict[str, np.ndarray] = {}
-        self.mark_places: dict[str, tuple[float, float, float]] = {}
+        self.mark_places: dict[str, list[tuple[float, float, float]]] = {}
         label_face = str(rng.choice(["+z", "+y", "-y", "+x"]))
+        spec = scenario.print
+        real = spec.style == "real"
         for face in FACE_NAMES:
             n, _, _, hw, hh = parcel.face_in_belt(face)
             w, h = max(8, int(2 * hw * PARCEL_PX_PER_MM)), max(8, int(2 * hh * PARCEL_PX_PER_MM))
-            tex = textures.cardboard(rng, h, w, parcel.colour)
+            tex = (np.clip(printing.corrugated(rng, h, w, textures.BASE_BGR[parcel.colour]), 0, 255).astype(np.uint8)
+                   if real else textures.cardboard(rng, h, w, parcel.colour))
             if face == "+z" or face in ("+x", "-x"):
                 textures.add_tape(tex, rng, PARCEL_PX_PER_MM, along_rows=face != "+z")
             if face == label_face and rng.random() < 0.7:
                 textures.add_label(tex, rng, PARCEL_PX_PER_MM)
-            if face in parcel.marked_faces:
+            if real:  # printed after the tape and label, which so never hide a mark the truth counts
+                marked = face in parcel.marked_faces
+                style = printing.PrintStyle(
+                    mark_px=(spec.mark_mm[0] * PARCEL_PX_PER_MM, spec.mark_mm[1] * PARCEL_PX_PER_MM),
+                    marks=spec.marks if marked else (0, 0), panel=spec.panel, distractors=spec.distractors,
+                    cover=spec.cover, up_deg=90.0, inks=spec.inks, contrast=spec.contrast, wear=spec.wear)
+                printed, marks = printing.printed_face(rng, h, w, style, board=tex)
+                tex = np.clip(printed, 0, 255).astype(np.uint8)
+                legible = [m for m in marks if m.visible >= printing.LEGIBLE]
+                if marked and legible:
+                    self.mark_places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in legible]
+            elif face in parcel.marked_faces:
                 cu, cv, side = textures.add_mark(tex, PARCEL_PX_PER_MM, parcel.colour, rng)
-                self.mark_places[face] = (cu / w, cv / h, side / min(w, h))
+                self.mark_places[face] = [(cu / w, cv / h, side / min(w, h))]
             shade = gain * (ambient + (1 - ambient) * max(0.0, float(n @ light_dir)))
             self.textures[face] = np.clip(tex.astype(np.float32) * shade, 0, 255).astype(np.uint8)
         cartons = scenario.cartons

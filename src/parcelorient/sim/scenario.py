@@ -1,9 +1,8 @@
-"""Scenario files: the thesis's test parameters (Tables 6.2 and 6.3) as small TOML files.
+"""Scenario files: the thesis's test parameters (Tables 6.2 and 6.3) and more, as small TOML files.
 
 A scenario may name a `base` scenario file (relative to itself) whose keys it overrides, so each
 test file states only the parameter it varies. Every key, its unit and default is documented here
-and in the README.
-"""
+and in docs/SIMULATOR.md."""
 
 from __future__ import annotations
 
@@ -23,7 +22,7 @@ SPACING_MM: dict[str, float] = {"attached": 0.0, "short": 50.0, "medium": 200.0,
 SPEEDS_MM_S: dict[str, float] = {"slow": 300.0, "normal": 1000.0, "high": 2000.0}
 COLOURS = ("kraft", "white", "black", "blue", "printed")
 ORIENTATIONS = ("vertical", "horizontal", "z-horizontal")
-MARKS = ("none", "two", "four")
+PRINTS, MARKS = ("plain", "real"), ("none", "two", "four")
 LIGHTS = ("dim", "normal", "bright")
 NOISES = ("clean", "medium", "hard")
 
@@ -251,6 +250,39 @@ class DepthSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class PrintSpec:
+    """How cartons are printed (docs/SIMULATOR.md, "Real print"): style "plain", the crisp mark of
+    parcelorient.iso780 on flat board; or "real" (parcelorient.sim.printing): corrugated board,
+    `marks` [min, max] per marked face of `mark_mm` [min, max], a share `panel` among pictograms,
+    `wear`, a share `cover` under tape or labels, one of `inks` at a strength in `contrast`, and
+    `distractors` [min, max] arrow-like graphics that are no mark on every face."""
+
+    style: str = "plain"
+    mark_mm: tuple[float, float] = (20.0, 150.0)
+    marks: tuple[int, int] = (1, 2)
+    panel: float = 0.5
+    cover: float = 0.2
+    wear: float = 0.6
+    inks: tuple[str, ...] = ("black", "red", "green", "blue")
+    contrast: tuple[float, float] = (0.35, 1.0)
+    distractors: tuple[int, int] = (0, 2)
+
+    def __post_init__(self) -> None:
+        from parcelorient.sim.printing import INKS
+
+        _one_of("print.style", self.style, PRINTS)
+        _range("print.mark_mm", self.mark_mm, 5.0, 1000.0)
+        _range("print.contrast", self.contrast, 0.0, 1.0)
+        for key, pair in (("marks", self.marks), ("distractors", self.distractors)):
+            if not all(isinstance(v, int) for v in pair) or len(pair) != 2 or not 0 <= pair[0] <= pair[1] <= 8:
+                raise ScenarioError(f"print.{key} = {list(pair)} must be [min, max], whole numbers 0 to 8")
+        if bad := [k for k in ("panel", "cover", "wear") if not 0.0 <= getattr(self, k) <= 1.0]:
+            raise ScenarioError(f"print.{bad[0]} = {getattr(self, bad[0])} must be in [0, 1]")
+        for ink in self.inks or ("none",):
+            _one_of("print.inks", ink, tuple(INKS))
+
+
+@dataclass(frozen=True, slots=True)
 class Scenario:
     """One simulated run. duration_s: default length of a run on it (0 = endless). bucket: the
     parameter and value this scenario stands for in an evaluation ("parcels=2"); its name if empty."""
@@ -265,14 +297,16 @@ class Scenario:
     scene: SceneSpec = field(default_factory=SceneSpec)
     cartons: CartonSpec = field(default_factory=CartonSpec)
     depth: DepthSpec = field(default_factory=DepthSpec)
+    print: PrintSpec = field(default_factory=PrintSpec)
 
     def with_seed(self, seed: int) -> Scenario:
         return replace(self, seed=seed)
 
 
 _SECTIONS = {"belt": BeltSpec, "cameras": RigSpec, "parcels": ParcelSpec, "scene": SceneSpec,
-             "cartons": CartonSpec, "depth": DepthSpec}
-_RANGES = ("yaw_deg", "gap_mm", "bulge_mm")  # [min, max] pairs, not lists of choices
+             "cartons": CartonSpec, "depth": DepthSpec, "print": PrintSpec}
+# [min, max] pairs, not lists of choices
+_RANGES = ("yaw_deg", "gap_mm", "bulge_mm", "mark_mm", "marks", "contrast", "distractors")
 _NAMED_VALUES = {("belt", "speed_mm_s"): SPEEDS_MM_S}
 
 

@@ -5,6 +5,8 @@ field     thesis Table 6.3 (orientation, size, spacing, speed)
 tracking  parcels close together at 2 and 2.5 m/s, 1 to 10 in view, attached
 realistic real cartons under a real depth camera: rounded edges, 0-5 mm gaps, tilted and bulging
           tops, cables, RealSense-like depth errors, exposure drift, rolling shutter (issue 15)
+marks     real printed marks on realistic cartons: inks, contrast, sizes, panels, wear, covers,
+          arrow-like graphics that are no mark, a fast dim belt (issue 16)
 thesis    lab and field; all: lab, field and tracking (the suites figures have been compared on
           since before `realistic`, which is judged on its own)
 """
@@ -22,13 +24,14 @@ class Suite(enum.Enum):
     FIELD = "field"
     TRACKING = "tracking"
     REALISTIC = "realistic"
+    MARKS = "marks"
     THESIS = "thesis"
     ALL = "all"
 
 
 FOLDERS: dict[Suite, tuple[str, ...]] = {
     Suite.LAB: ("lab",), Suite.FIELD: ("field",), Suite.TRACKING: ("tracking",),
-    Suite.REALISTIC: ("realistic",),
+    Suite.REALISTIC: ("realistic",), Suite.MARKS: ("marks",),
     Suite.THESIS: ("lab", "field"), Suite.ALL: ("lab", "field", "tracking"),
 }
 

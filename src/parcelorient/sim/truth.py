@@ -105,44 +105,54 @@ def mark_centre(parcel: Parcel, face: str, centre: np.ndarray, mark_uv_frac: tup
     return fc + right * (2 * fu - 1) * hw + up * (1 - 2 * fv) * hh
 
 
+def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraModel, codes: np.ndarray, slot: int,
+               place: tuple[float, float, float]) -> tuple[float, ArrowDirection] | None:
+    """(how squarely the camera sees it, where its arrows point in the image) of one mark printed
+    on `face` at `place` (fractions of the texture and of its shorter side), or None where the
+    camera cannot read it (module docstring)."""
+    k = camera.intrinsics
+    n = parcel.face_in_belt(face)[0]
+    fu, fv, side_frac = place
+    m = mark_centre(parcel, face, centre, (fu, fv))
+    to_cam = camera.centre_mm - m
+    dist = float(np.linalg.norm(to_cam))
+    cos = float(n @ to_cam) / dist
+    if cos < MIN_MARK_COS:
+        return None
+    size_mm = side_frac * min(parcel.face_in_belt(face)[3] * 2, parcel.face_in_belt(face)[4] * 2)
+    if size_mm * k.fx / dist * math.sqrt(cos) < MIN_MARK_PX:
+        return None
+    uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
+    u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
+    if not (0 <= u < k.width and 0 <= v < k.height):
+        return None
+    if codes[v, u] != CODE_PARCEL0 + 6 * slot + FACE_NAMES.index(face):
+        return None
+    d = uv[1] - uv[0]
+    return cos, ArrowDirection.from_image_vector(float(d[0]), float(d[1]))
+
+
 def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                slot: int, mark_places: dict[str, tuple[float, float, float]]) -> tuple[ArrowPosition, ArrowDirection]:
+                slot: int,
+                mark_places: dict[str, list[tuple[float, float, float]]]) -> tuple[ArrowPosition, ArrowDirection]:
     """The mark this camera can really read on the parcel, by the rules in the module docstring."""
     top = parcel.top_face
-    k = camera.intrinsics
     best: tuple[float, ArrowDirection] | None = None
     for face in parcel.marked_faces:
         is_top = face == top
         if (view is View.TOP) != is_top:
             continue
-        n = parcel.face_in_belt(face)[0]
-        fu, fv, side_frac = mark_places[face]
-        m = mark_centre(parcel, face, centre, (fu, fv))
-        to_cam = camera.centre_mm - m
-        dist = float(np.linalg.norm(to_cam))
-        cos = float(n @ to_cam) / dist
-        if cos < MIN_MARK_COS:
-            continue
-        size_mm = side_frac * min(parcel.face_in_belt(face)[3] * 2, parcel.face_in_belt(face)[4] * 2)
-        if size_mm * k.fx / dist * math.sqrt(cos) < MIN_MARK_PX:
-            continue
-        uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
-        u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
-        if not (0 <= u < k.width and 0 <= v < k.height):
-            continue
-        if codes[v, u] != CODE_PARCEL0 + 6 * slot + FACE_NAMES.index(face):
-            continue
-        d = uv[1] - uv[0]
-        direction = ArrowDirection.from_image_vector(float(d[0]), float(d[1]))
-        if best is None or cos > best[0]:
-            best = (cos, direction)
+        for place in mark_places.get(face, []):
+            seen = _mark_seen(parcel, face, centre, camera, codes, slot, place)
+            if seen is not None and (best is None or seen[0] > best[0]):
+                best = seen
     if best is None:
         return ArrowPosition.NONE, ArrowDirection.NONE
     return (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE), best[1]
 
 
 def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                      slot: int, mark_places: dict[str, tuple[float, float, float]]) -> ParcelViewTruth | None:
+                      slot: int, mark_places: dict[str, list[tuple[float, float, float]]]) -> ParcelViewTruth | None:
     """Truth of one parcel in one rendered frame, or None when none of it is in view."""
     corners = parcel.corners(centre)
     uv, z = camera.project(corners)
