@@ -41,6 +41,9 @@ def add_parser(subparsers) -> None:
                    help="scenario files (or built-in names) to evaluate")
     p.add_argument("--dataset", metavar="DIR",
                    help="labelled real images (YOLO-OBB or labelme, and/or arrows.csv), or RGB-D frames (rgbd.json)")
+    p.add_argument("--marks", metavar="FILE",
+                   help="crops of real printed marks (JSON: boxes on photos under --dataset DIR, or beside the file), "
+                        "each read in four turns")
     p.add_argument("--method", choices=choices(Method) + [BOTH], default=BOTH, help="default: both")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
     p.add_argument("--step-mm", type=float, default=None, metavar="MM",
@@ -80,10 +83,10 @@ def _request(args: argparse.Namespace) -> EvaluationRequest:
     from parcelorient.evaluate.run import EvaluationRequest
     from parcelorient.evaluate.simrun import DEFAULT_GROUPS
 
-    suite = args.suite or (None if args.scenario or args.dataset else Suite.ALL.value)
+    suite = args.suite or (None if args.scenario or args.dataset or args.marks else Suite.ALL.value)
     return EvaluationRequest(
         suite=None if suite is None else Suite(suite), scenarios=tuple(args.scenario),
-        dataset=Path(args.dataset) if args.dataset else None,
+        dataset=Path(args.dataset) if args.dataset else None, marks=Path(args.marks) if args.marks else None,
         methods=tuple(Method) if args.method == BOTH else (Method(args.method),), seed=args.seed,
         step_mm=STEP_MM if args.step_mm is None else args.step_mm,
         groups=DEFAULT_GROUPS if args.groups is None else args.groups, workers=args.workers,
@@ -106,6 +109,11 @@ def print_summary(result: dict, console: Console) -> None:
         console.print(f"dataset, {m}: detection precision {_pct(d['precision'])} recall {_pct(d['recall'])}; "
                       f"angle within 5 deg {_pct(a['within_5deg'])}; arrows on crops {_pct(r['accuracy'])} "
                       f"of {r['n']}")
+    for m, f in result.get("marks", {}).get("per_method", {}).items():
+        k, p = f["marks"], f["panels"]
+        console.print(f"real marks, {m}: direction right {_pct(f['direction_right'])} of {k['n']} "
+                      f"(missed {k['missed']}, another way {k['wrong']}); false marks {_pct(f['false_marks'])} "
+                      f"of {p['n']} crops without the mark")
     if "rgbd" in result:
         g = result["rgbd"]
         console.print(f"RGB-D frames ({g['frames']}, {g['faces']} labelled top faces): separated {g['separated']}, "
@@ -136,6 +144,10 @@ def _print_stages(result: dict, console: Console) -> None:
         worst = sorted(f["per_bucket"].items(), key=lambda kv: kv[1]["good"] if kv[1]["good"] is not None else 2)[:3]
         console.print(f"{m}: weakest buckets by good share: " +
                       ", ".join(f"{b} {_pct(v['good'])}" for b, v in worst))
+        if len(f["per_bucket"]) <= 10:
+            console.print(f"{m}: arrow position + direction (false marks where none is) per bucket: " + ", ".join(
+                f"{b} {_pct(v['arrow']['accuracy'])} ({_pct(v['arrow']['false_marks'])} of {v['arrow']['unmarked']})"
+                for b, v in sorted(f["per_bucket"].items())))
 
 
 def _print_parcels(method: str, f: dict, groups: int, console: Console) -> None:

@@ -25,12 +25,14 @@ SCHEMA_VERSION = 2  # 2: per-frame figures judged on the passages' frames, throu
 class EvaluationRequest:
     """What to evaluate: built-in `suite` scenarios and `scenarios` files (or built-in names), each
     with `groups` passages judged per frame every `step_mm` of belt; labelled real images in
-    `dataset`; by `methods`; figures to `json_path` and a report into `report_dir` (both checked
+    `dataset`, and crops of real marks listed in `marks` (their photos under `dataset`, or beside
+    the file); by `methods`; figures to `json_path` and a report into `report_dir` (both checked
     writable before any work starts, so that no result is lost to them)."""
 
     suite: Suite | None = Suite.ALL
     scenarios: tuple[str, ...] = ()
     dataset: Path | None = None
+    marks: Path | None = None
     methods: tuple[Method, ...] = (Method.DEFAULT, Method.THESIS)
     seed: int | None = None
     step_mm: float = STEP_MM
@@ -82,9 +84,14 @@ def evaluate(request: EvaluationRequest, config: Config, progress: Callable[[int
 
         result["rgbd"] = evaluate_rgbd(r.dataset, config, report_dir)
     if r.dataset and not rgbd:
-        from parcelorient.evaluate.dataset import evaluate_dataset
+        from parcelorient.evaluate.dataset import evaluate_dataset, labelled_images
 
-        result["dataset"] = evaluate_dataset(r.dataset, r.methods, config)
+        if not r.marks or labelled_images(r.dataset) or (r.dataset / "arrows.csv").exists():
+            result["dataset"] = evaluate_dataset(r.dataset, r.methods, config)
+    if r.marks:
+        from parcelorient.evaluate.marks import evaluate_mark_crops
+
+        result["marks"] = evaluate_mark_crops(r.marks, r.dataset or r.marks.parent, r.methods, config)
     result.setdefault("run", {})["elapsed_s"] = round(time.perf_counter() - started, 1)
     result["thesis"] = PUBLISHED
     if json_path:

@@ -144,12 +144,16 @@ def arrow_figures(
     pairs: list[tuple[tuple[ArrowPosition, ArrowDirection], tuple[ArrowPosition, ArrowDirection]]],
 ) -> dict:
     position, direction = Confusion(POSITIONS), Confusion(DIRECTIONS)
-    both = 0
+    both = unmarked = false = 0
     for truth, predicted in pairs:
         position.add(truth[0], predicted[0])
         direction.add(truth[1], predicted[1])
         both += truth == predicted
+        if truth[1] is ArrowDirection.NONE:
+            unmarked += 1
+            false += predicted[1] is not ArrowDirection.NONE
     return {"n": len(pairs), "accuracy": _ratio(both, len(pairs)),
+            "unmarked": unmarked, "false_marks": _ratio(false, unmarked),
             "position_accuracy": _round(position.accuracy()), "direction_accuracy": _round(direction.accuracy()),
             "position_confusion": _confusion_dict(position), "direction_confusion": _confusion_dict(direction)}
 
