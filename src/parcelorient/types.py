@@ -375,6 +375,8 @@ class ParcelRecord:
     unknown_reason: str = ""
     ended: str = ""
     resting_on_mm: float | None = None
+    arrow_views: int | None = None
+    arrow_agreed: int | None = None
 
     def __post_init__(self) -> None:
         if self.parcel_id < 1:

@@ -67,13 +67,22 @@ def test_a_side_mark_read_in_part_of_the_passage_is_seen():
           for i in range(8)]
     r = fuse(track(s), AngleTypes())
     assert r.orientation_type is OrientationType.Z_HORIZONTAL_UP and r.upright is True
+    assert (r.arrow_views, r.arrow_agreed) == (8, 3)  # the side camera's 8 views decided, 3 of them read it
+
+
+def test_the_record_says_how_many_views_read_its_mark():
+    s = [sighting(View.TOP, i, arrow=arrow(View.TOP, ArrowDirection.RIGHT if i else ArrowDirection.LEFT,
+                                           BeltDirection.DOWNSTREAM)) for i in range(9)]
+    s += [sighting(View.TOP, 9)]  # one view read no mark
+    r = fuse(track(s), AngleTypes())
+    assert r.arrow_direction is ArrowDirection.RIGHT and (r.arrow_views, r.arrow_agreed) == (10, 8)
 
 
 def test_no_mark_seen_by_cameras_that_saw_the_parcel_well_is_none_not_unknown():
     s = [sighting(v, i) for v in View for i in range(8)]
     r = fuse(track(s), AngleTypes())
     assert r.orientation_type is OrientationType.NONE and r.up is UpDirection.UNKNOWN and r.upright is None
-    assert r.unknown_reason == "up: no mark seen"
+    assert r.unknown_reason == "up: no mark seen" and (r.arrow_views, r.arrow_agreed) == (16, 16)
 
 
 def test_no_mark_seen_on_a_parcel_mostly_hidden_from_the_side_says_nothing():

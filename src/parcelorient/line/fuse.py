@@ -17,6 +17,9 @@ least 3 to 1; no mark, when the camera had at least MIN_VIEWS usable sightings a
 fewer; otherwise that camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side
 camera's, else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
 
+The record says how many of the deciding camera's views counted and how many of them read the
+direction given (for no mark: both cameras' views, and those that read none).
+
 Up: where the chosen mark's arrows point in the belt frame (the vote of the readings behind it),
 told relative to the side camera. Size: the median of the top camera's measurements.
 """
@@ -57,6 +60,8 @@ class CameraArrow:
     up: BeltDirection
     confidence: float | None
     reason: str = ""
+    views: int = 0  # the camera's views that counted
+    agreed: int = 0  # ... and of them, those that read `direction` (a mark's, or none)
 
 
 def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] = frozenset(View)) -> ParcelRecord:
@@ -76,6 +81,7 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] =
     if chosen is None and View.TOP not in views and arrows[View.SIDE].direction not in (None, ArrowDirection.NONE):
         chosen = View.SIDE  # without a top camera the type cannot be told, but the side's mark says where up is
     up = UpDirection.UNKNOWN if chosen is None else UpDirection.of(arrows[chosen].up, side_y)
+    arrow_views, arrow_agreed = _agreement(arrows, chosen, kind)
     up_reason = ""
     if up is UpDirection.UNKNOWN and not arrow_reason:
         up_reason = ("up: no mark seen" if kind is OrientationType.NONE
@@ -93,8 +99,20 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] =
         orientation_type=kind, up=up, upright=None if up is UpDirection.UNKNOWN else up is UpDirection.UP,
         size_mm=size, confidence_top=_mean_confidence(top), confidence_side=_mean_confidence(side),
         arrow_confidence=None if chosen is None else arrows[chosen].confidence,
+        arrow_views=arrow_views, arrow_agreed=arrow_agreed,
         unknown_reason="; ".join(reasons), ended=track.reason, resting_on_mm=_resting_on(usable_top),
     )
+
+
+def _agreement(arrows: dict[View, CameraArrow], chosen: View | None,
+               kind: OrientationType) -> tuple[int | None, int | None]:
+    """(views, agreed) behind the record's arrow: the deciding camera's; for no mark, both
+    cameras' views and those that read none; (None, None) where the arrow is unknown."""
+    if chosen is not None:
+        return arrows[chosen].views, arrows[chosen].agreed
+    if kind is OrientationType.NONE:
+        return sum(a.views for a in arrows.values()), sum(a.agreed for a in arrows.values())
+    return None, None
 
 
 def _absent(view: View) -> str:
@@ -143,7 +161,8 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
         return CameraArrow(None, BeltDirection.NONE, None,
                            f"the {view.value} camera saw the parcel whole {n} time{'s' * (n != 1)}")
     if len(found) < max(MIN_MARK_READINGS, MARK_SHARE * n):
-        return CameraArrow(ArrowDirection.NONE, BeltDirection.NONE, round(1.0 - len(found) / n, 3))
+        return CameraArrow(ArrowDirection.NONE, BeltDirection.NONE, round(1.0 - len(found) / n, 3), "", n,
+                           n - len(found))
     votes = Counter(d for d, _ in found)
     direction, count = votes.most_common(1)[0]
     if count < AGREEMENT * len(found):
@@ -152,7 +171,7 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
                            f"the {view.value} camera's arrow readings disagree ({told})")
     ups = Counter(up for d, up in found if d is direction and up is not BeltDirection.NONE)
     up = ups.most_common(1)[0][0] if ups else BeltDirection.NONE
-    return CameraArrow(direction, up, round(count / n, 3))
+    return CameraArrow(direction, up, round(count / n, 3), "", n, count)
 
 
 def decide_orientation(

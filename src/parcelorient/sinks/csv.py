@@ -32,7 +32,7 @@ COLUMNS = ("box_number", "rotate_angle", "arrow_position", "arrow_direction", "o
 PARCEL_COLUMNS = ("parcel_id", "first_seen_s", "last_seen_s", "sightings_top", "sightings_side", "rotate_angle",
                   "angle_spread", "angle_type", "arrow_position", "arrow_direction", "orientation_type", "up",
                   "upright", "length_mm", "width_mm", "height_mm", "resting_on_mm", "confidence_top", "confidence_side",
-                  "arrow_confidence", "unknown_reason", "ended", "data_write_time")
+                  "arrow_confidence", "arrow_views", "arrow_agreed", "unknown_reason", "ended", "data_write_time")
 
 
 class HistoryError(RuntimeError):
@@ -61,7 +61,8 @@ def record_row(r: ParcelRecord, now: dt.datetime | None = None) -> list[str]:
             r.arrow_position.value, r.arrow_direction.value, r.orientation_type.value, r.up.value,
             "" if r.upright is None else str(r.upright).lower(), *(_num(v, 0) for v in size),
             _num(r.resting_on_mm, 0), _num(r.confidence_top, 3), _num(r.confidence_side, 3),
-            _num(r.arrow_confidence, 3), r.unknown_reason,
+            _num(r.arrow_confidence, 3), "" if r.arrow_views is None else str(r.arrow_views),
+            "" if r.arrow_agreed is None else str(r.arrow_agreed), r.unknown_reason,
             r.ended, (now or dt.datetime.now()).isoformat(timespec="microseconds")]
 
 
