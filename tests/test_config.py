@@ -221,3 +221,15 @@ def test_docs_config_md_is_what_the_dataclasses_make():
     path = Path(__file__).resolve().parents[1] / "docs" / "CONFIG.md"
     assert path.read_text(encoding="utf-8") == config_markdown(), \
         "docs/CONFIG.md differs from the config dataclasses' metadata: run `make config-docs` and commit it"
+
+
+def test_the_learned_mark_reader_needs_its_model_and_a_missing_one_stops_the_run_before_it_starts(tmp_path,
+                                                                                                   capsys):
+    with pytest.raises(ConfigError, match="measure.mark_model"):
+        config_from_dict({"measure": {"reader": "learned"}})
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[measure]\nreader = "learned"\nmark_model = "{tmp_path / "gone.onnx"}"\n')
+    history = tmp_path / "h.csv"
+    assert main(["run", "--config", str(cfg), "--duration", "1", "--no-dashboard", "--history", str(history),
+                 "--parcels", str(tmp_path / "p.csv")]) == 2
+    assert "gone.onnx does not exist" in capsys.readouterr().err and not history.exists()

@@ -14,9 +14,10 @@ PACKAGE = Path(parcelorient.__file__).parent
 # the stages and wiring of a running line (the simulator's own source adapter is the one door to sim/)
 RUNTIME = ["types.py", "camera.py", "placement.py", "iso780.py", "observe.py", "messages.py", "health.py",
            "pipeline.py", "config.py", "config_keys.py", "config_sections.py", "config_doc.py", "detect", "measure",
-           "line", "sinks", "sources"]
+           "line", "sinks", "sources", "marks/__init__.py", "marks/reader.py"]
 ABOVE = ("parcelorient.sim", "parcelorient.evaluate", "parcelorient.dashboard", "parcelorient.cli",
-         "parcelorient.bench", "parcelorient.datasets", "parcelorient.train")
+         "parcelorient.bench", "parcelorient.datasets", "parcelorient.train", "parcelorient.marks.data",
+         "parcelorient.marks.train")
 DOORS = {"sources/sim.py"}  # the simulated conveyor as a frame source
 MAX_LINES = 400
 

@@ -37,3 +37,29 @@ def test_a_smoke_run_trains_offline_and_exports_onnx(tmp_path):
 def test_training_refuses_a_folder_without_data_yaml(tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path)]) == 2
     assert "dataset export" in capsys.readouterr().err
+
+
+def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
+    """`train-marks` draws its printed faces, trains and exports a model that MarkNet runs (with
+    a few steps it has learnt nothing: only the plumbing is checked here; the shipped model's
+    reading is checked in tests/measure/test_arrows.py)."""
+    import json
+
+    import numpy as np
+
+    from parcelorient.marks.reader import MarkNet
+    from parcelorient.types import Detection, Frame, View
+
+    out = tmp_path / "marks"
+    done = subprocess.run([sys.executable, "-m", "parcelorient", "train-marks", "--out", str(out), "--samples", "64",
+                           "--val-samples", "32", "--epochs", "1", "--canvas", "96", "--batch", "16", "--width", "8"],
+                          capture_output=True, text=True, env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"},
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    (epoch,) = json.loads((out / "history.json").read_text())
+    assert epoch["epoch"] == 1 and epoch["marked"] + epoch["unmarked"] <= 32
+    reader = MarkNet(out / "marks.onnx")
+    face = np.full((150, 230, 3), (120, 165, 200), np.uint8)
+    answer = reader.find(Frame(View.SIDE, 0, 0.0, face),
+                         Detection((0, 0, 230, 150), np.array([[0, 0], [230, 0], [230, 150], [0, 150]], float), 0.9))
+    assert len(answer) == 4 and 0.0 <= answer[1] <= 1.0

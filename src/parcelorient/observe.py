@@ -16,7 +16,8 @@ from parcelorient.detect.base import Detector
 from parcelorient.detect.kinds import build_detector
 from parcelorient.measure.angle import OutlineAngle
 from parcelorient.measure.arrows import MarkArrows
-from parcelorient.measure.base import AngleMeasure, EveryFace, Rescaled
+from parcelorient.marks.reader import MarkNet
+from parcelorient.measure.base import AngleMeasure, ArrowFinder, EveryFace, MarkReader, Rescaled
 from parcelorient.measure.memory import Answer, ArrowMemory
 from parcelorient.measure.thesis import ThesisAngle, ThesisArrows
 from parcelorient.placement import arrow_in_belt, place, view_span_x
@@ -44,7 +45,9 @@ class CameraStage:
             arrows = ArrowMemory(ThesisArrows())  # the thesis reads every frame
         else:
             angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
-            arrows = ArrowMemory(EveryFace(Rescaled(MarkArrows())), config.measure.reread_every,
+            finder: ArrowFinder = (MarkNet(config.measure.mark_model) if config.measure.reader is MarkReader.LEARNED
+                                   else Rescaled(MarkArrows()))
+            arrows = ArrowMemory(EveryFace(finder), config.measure.reread_every,
                                  max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0)
         return cls(detector, angle if camera.measure_angle else None, arrows, camera)
 

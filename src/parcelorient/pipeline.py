@@ -40,10 +40,12 @@ from parcelorient.sinks import close_sinks, open_sinks
 from parcelorient.sinks.base import Sink
 from parcelorient.sinks.csv import HistoryError
 from parcelorient.detect.kinds import check_detector
+from parcelorient.marks.reader import MarkNet
+from parcelorient.measure.base import MarkReader
 from parcelorient.sources.base import SourceError
 from parcelorient.sources.factory import Serials, kind_of
 from parcelorient.sources.factory import preflight as source_preflight
-from parcelorient.types import View
+from parcelorient.types import Method, View
 
 log = logging.getLogger(__name__)
 
@@ -197,6 +199,8 @@ def preflight(config: Config) -> Serials:
     serials = source_preflight(config)  # a missing camera, recording or scenario fails here
     for view in config.views:
         check_detector(config, config.cameras[view])  # so does a missing or broken model file
+    if config.method is Method.DEFAULT and config.measure.reader is MarkReader.LEARNED:
+        MarkNet(config.measure.mark_model)  # and the mark reader's
     if config.annotate:
         _writable_folder(Path(config.annotate))
     close_sinks(open_sinks(config))  # and an unusable CSV file, once all else is known to be there

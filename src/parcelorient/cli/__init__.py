@@ -15,7 +15,8 @@ from types import ModuleType
 from parcelorient import __version__
 from parcelorient.belt_plane import PlaneError
 from parcelorient.calibrate import CalibrationError
-from parcelorient.cli import bench, calibrate, cameras, config, dataset, evaluate, model, run, sim, snapshot, train
+from parcelorient.cli import (bench, calibrate, cameras, config, dataset, evaluate, model, run, sim, snapshot, train,
+                              train_marks)
 from parcelorient.config import ConfigError
 from parcelorient.datasets import DatasetError
 from parcelorient.detect.yolo import ModelError
@@ -30,7 +31,8 @@ USER_ERRORS = (ConfigError, ScenarioError, SourceError, HistoryError, Evaluation
                TrainingError, CalibrationError, PlaneError, PoseError)
 COMMANDS: dict[str, ModuleType] = {
     "run": run, "sim": sim, "cameras": cameras, "bench": bench, "evaluate": evaluate, "dataset": dataset,
-    "train": train, "model": model, "calibrate": calibrate, "config": config, "snapshot": snapshot,
+    "train": train, "train-marks": train_marks, "model": model, "calibrate": calibrate, "config": config,
+    "snapshot": snapshot,
 }
 
 

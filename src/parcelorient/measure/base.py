@@ -7,6 +7,7 @@ Both are pure: they read the frame and the detection and return new values.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import replace
 from typing import Protocol
@@ -16,6 +17,13 @@ import numpy as np
 
 from parcelorient.camera import CameraModel
 from parcelorient.types import ArrowDirection, Detection, Frame
+
+
+class MarkReader(enum.Enum):
+    """Which ArrowFinder the default method reads marks with."""
+
+    LEARNED = "learned"  # a network from `parcelorient train-marks` (parcelorient.marks.reader)
+    STRUCTURAL = "structural"  # the mark's structure fitted to the face's ink (parcelorient.measure.arrows)
 
 
 class AngleMeasure(Protocol):
