@@ -27,12 +27,13 @@ import numpy as np
 
 from parcelorient.config import Config
 from parcelorient.evaluate import EvaluationError
+from parcelorient.evaluate.marks import read_as_face
 from parcelorient.evaluate.metrics import match
 from parcelorient.evaluate.samples import (DetectionSample, ParcelSample, angle_figures, arrow_figures,
                                            detection_figures)
 from parcelorient.measure.base import image_direction_deg
 from parcelorient.observe import CameraStage
-from parcelorient.types import ArrowDirection, ArrowPosition, Detection, Frame, Method, View
+from parcelorient.types import ArrowDirection, ArrowPosition, Frame, Method, View
 
 MAX_SIDE_PX = 1600
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
@@ -166,10 +167,7 @@ def _crop_pairs(folder: Path, crops: list[tuple[Path, ArrowDirection]], config: 
     pairs = []
     for path, direction in crops:
         image, _ = _scaled(_load(path))
-        h, w = image.shape[:2]
-        face = Detection(box_xyxy=(0, 0, w, h), outline_uv=np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64),
-                         confidence=1.0)
-        (found, *_), = stage.arrows.find_all(Frame(View.SIDE, 0, 0.0, image, None, None), [face])
+        found = read_as_face(stage, image)
         side = ArrowPosition.SIDE
         pairs.append(((ArrowPosition.NONE if direction is ArrowDirection.NONE else side, direction),
                       (ArrowPosition.NONE if found is ArrowDirection.NONE else side, found)))

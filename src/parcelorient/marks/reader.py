@@ -26,12 +26,13 @@ from parcelorient.types import ArrowDirection, Detection, Frame
 TIP_FRACTION = 0.4
 
 
-def standardised(image: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 BGR -> (1, 3, H, W) float32, each channel standardised (as in training)."""
-    x = image.astype(np.float32)
-    mean = x.mean(axis=(0, 1), keepdims=True)
-    std = x.std(axis=(0, 1), keepdims=True) + 4.0
-    return np.ascontiguousarray(((x - mean) / std).transpose(2, 0, 1)[None])
+def standardised(images: np.ndarray) -> np.ndarray:
+    """(H, W, 3) or (N, H, W, 3) uint8 BGR -> (1 or N, 3, H, W) float32, each colour channel of
+    each picture standardised over it (in training and at run time alike)."""
+    x = images.astype(np.float32).reshape(-1, *images.shape[-3:])
+    mean = x.mean(axis=(1, 2), keepdims=True)
+    std = x.std(axis=(1, 2), keepdims=True) + 4.0
+    return np.ascontiguousarray(((x - mean) / std).transpose(0, 3, 1, 2))
 
 
 class MarkNet:

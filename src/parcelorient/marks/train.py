@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from parcelorient.marks import STRIDE_PX
+from parcelorient.marks.reader import standardised
 from parcelorient.train import TrainingError
 
 INSTALL = "pip install 'parcelorient[train]' (make setup-train)"
@@ -82,15 +83,6 @@ def build_network(width: int = 24):
             return self.head(t)
 
     return MarkNet()
-
-
-def standardise(images: np.ndarray) -> np.ndarray:
-    """(N, H, W, 3) uint8 BGR -> (N, 3, H, W) float32, each channel standardised over its image
-    (as parcelorient.marks.reader does at run time)."""
-    x = images.astype(np.float32)
-    mean = x.mean(axis=(1, 2), keepdims=True)
-    std = x.std(axis=(1, 2), keepdims=True) + 4.0
-    return np.ascontiguousarray(((x - mean) / std).transpose(0, 3, 1, 2))
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,7 +184,7 @@ def train_marks(out: Path, samples: int = 24000, epochs: int = 12, canvas: int =
         total = [0.0, 0.0, 0.0]
         for k in range(samples // batch):
             idx = np.sort(order[k * batch:(k + 1) * batch])
-            x = torch.from_numpy(standardise(train_set.images[idx]))
+            x = torch.from_numpy(standardised(train_set.images[idx]))
             t = torch.from_numpy(train_set.targets[idx].astype(np.float32))
             parts = losses(torch, net(x), t)
             loss = parts[0] + DIRECTION_WEIGHT * parts[1] + 0.5 * parts[2]
@@ -221,7 +213,7 @@ def validate(torch, net, val: Arrays, threshold: float = 0.5) -> dict:
     marked = right = false = unmarked = 0
     with torch.no_grad():
         for a in range(0, len(val.images), 64):
-            out = net(torch.from_numpy(standardise(val.images[a:a + 64]))).numpy()
+            out = net(torch.from_numpy(standardised(val.images[a:a + 64]))).numpy()
             tg = val.targets[a:a + 64].astype(np.float32)
             for o, t in zip(out, tg, strict=True):
                 heat = 1 / (1 + np.exp(-o[0]))
