@@ -17,7 +17,7 @@ at and next to the centre; a mark too small to read (under MIN_SIDE_PX) or mostl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -26,7 +26,7 @@ from parcelorient.marks import STRIDE_PX
 from parcelorient.sim.printing import LEGIBLE, PrintedMark, PrintStyle, corrugated, printed_face
 from parcelorient.sim.textures import flat_texture
 
-VERSION = 1  # of what `sample` draws: a drawn set of another version is drawn again
+VERSION = 2  # of what `sample` draws: a drawn set of another version is drawn again
 MIN_SIDE_PX = 8.0  # smaller marks (canvas pixels) are not asked for
 MIN_VISIBLE = LEGIBLE  # ... nor marks with less of their ink uncovered
 
@@ -135,9 +135,7 @@ def sample(rng: np.random.Generator, canvas: int, style: PrintStyle | None = Non
     inside = cv2.warpPerspective(np.ones((th, tw), np.float32), warp, (canvas, canvas), flags=cv2.INTER_AREA)
     sheet = cv2.warpPerspective(texture, warp, (canvas, canvas), flags=cv2.INTER_AREA)
     img = img * (1 - inside[..., None]) + sheet * inside[..., None]
-    mapped = tuple(_map_mark(replace(m, centre=(m.centre[0] + 0.5, m.centre[1] + 0.5)), warp) for m in marks)
-    mapped = tuple(replace(m, centre=(m.centre[0] - 0.5, m.centre[1] - 0.5)) for m in mapped)
-    return _targets(_camera(rng, img.astype(np.float32)), mapped)
+    return _targets(_camera(rng, img.astype(np.float32)), tuple(_map_mark(m, warp) for m in marks))
 
 
 def _targets(image: np.ndarray, marks: tuple[PrintedMark, ...]) -> Sample:

@@ -111,7 +111,7 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
     on `face` at `place` (fractions of the texture and of its shorter side), or None where the
     camera cannot read it (module docstring)."""
     k = camera.intrinsics
-    n = parcel.face_in_belt(face)[0]
+    n, _, _, hw, hh = parcel.face_in_belt(face)
     fu, fv, side_frac = place
     m = mark_centre(parcel, face, centre, (fu, fv))
     to_cam = camera.centre_mm - m
@@ -119,7 +119,7 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
     cos = float(n @ to_cam) / dist
     if cos < MIN_MARK_COS:
         return None
-    size_mm = side_frac * min(parcel.face_in_belt(face)[3] * 2, parcel.face_in_belt(face)[4] * 2)
+    size_mm = side_frac * 2 * min(hw, hh)
     if size_mm * k.fx / dist * math.sqrt(cos) < MIN_MARK_PX:
         return None
     uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
