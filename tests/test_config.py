@@ -223,10 +223,12 @@ def test_docs_config_md_is_what_the_dataclasses_make():
         "docs/CONFIG.md differs from the config dataclasses' metadata: run `make config-docs` and commit it"
 
 
-def test_the_learned_mark_reader_needs_its_model_and_a_missing_one_stops_the_run_before_it_starts(tmp_path,
-                                                                                                   capsys):
-    with pytest.raises(ConfigError, match="measure.mark_model"):
-        config_from_dict({"measure": {"reader": "learned"}})
+def test_the_learned_mark_reader_runs_the_shipped_model_and_a_missing_one_stops_the_run_before_it_starts(
+        tmp_path, capsys):
+    from parcelorient.marks.reader import SHIPPED, MarkNet
+
+    assert config_from_dict({"measure": {"reader": "learned"}}).measure.mark_model == ""
+    assert MarkNet("").path == SHIPPED  # the shipped model, there in every install
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'[measure]\nreader = "learned"\nmark_model = "{tmp_path / "gone.onnx"}"\n')
     history = tmp_path / "h.csv"

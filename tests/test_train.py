@@ -40,9 +40,9 @@ def test_training_refuses_a_folder_without_data_yaml(tmp_path, capsys):
 
 
 def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
-    """`train-marks` draws its printed faces, trains and exports a model that MarkNet runs (with
-    a few steps it has learnt nothing: only the plumbing is checked here; the shipped model's
-    reading is checked in tests/measure/test_arrows.py)."""
+    """`train-marks` draws its printed windows, trains in rounds with the hard negatives found
+    between them and exports a model that MarkNet runs (with a few steps it has learnt nothing:
+    only the plumbing is checked here; what a trained one reads: docs/MODEL.md)."""
     import json
 
     import numpy as np
@@ -51,13 +51,15 @@ def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
     from parcelorient.types import Detection, Frame, View
 
     out = tmp_path / "marks"
-    done = subprocess.run([sys.executable, "-m", "parcelorient", "train-marks", "--out", str(out), "--samples", "64",
-                           "--val-samples", "32", "--epochs", "1", "--canvas", "96", "--batch", "16", "--width", "8"],
+    done = subprocess.run([sys.executable, "-m", "parcelorient", "train-marks", "--out", str(out), "--faces", "40",
+                           "--val-faces", "6", "--rounds", "2", "--steps", "10", "--batch", "16", "--width", "8"],
                           capture_output=True, text=True, env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"},
                           timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
-    (epoch,) = json.loads((out / "history.json").read_text())
-    assert epoch["epoch"] == 1 and epoch["marked"] + epoch["unmarked"] <= 32
+    first, last = json.loads((out / "history.json").read_text())
+    assert first["round"] == 1 and first["hard_negatives"] == 0 and first["hard_negatives_found"] >= 0
+    assert last["round"] == 2 and last["hard_negatives"] == first["hard_negatives_found"]
+    assert last["faces_marked"] + last["faces_unmarked"] <= 6
     reader = MarkNet(out / "marks.onnx")
     face = np.full((150, 230, 3), (120, 165, 200), np.uint8)
     answer = reader.find(Frame(View.SIDE, 0, 0.0, face),

@@ -116,10 +116,11 @@ class QueueConfig:
 class MeasureConfig:
     reader: MarkReader = key(
         MarkReader.STRUCTURAL, "how the default method reads the \"this way up\" mark: structural (the mark's shape "
-        "fitted to the face's ink) or learned (a network from parcelorient train-marks, in mark_model)",
-        details="figures in [MODEL.md](MODEL.md); no learned model is shipped yet")
+        "fitted to the face's ink) or learned (a network trained by parcelorient train-marks: the shipped one, "
+        "or mark_model)",
+        details="figures in [MODEL.md](MODEL.md)")
     mark_model: str = key("", "the learned reader's ONNX file (parcelorient train-marks writes marks.onnx); "
-                          "needed by reader = learned")
+                          "empty: the shipped one")
     reread_every: int = key(
         4, "read a parcel's mark afresh every this many frames, carry it over between (1: every frame)",
         details="carried over only where the parcel is unmistakably the same one in belt coordinates; the thesis "
@@ -128,9 +129,6 @@ class MeasureConfig:
         2.5, "the fastest the belt runs, m/s: how far a parcel may move between two frames and be the same one")
 
     def __post_init__(self) -> None:
-        if self.reader is MarkReader.LEARNED and not self.mark_model:
-            raise ConfigError("measure.reader = \"learned\" needs measure.mark_model, a model made by parcelorient "
-                              "train-marks (none is shipped yet); or use reader = \"structural\"")
         if not isinstance(self.reread_every, int) or self.reread_every < 1:
             raise ConfigError(f"measure.reread_every = {self.reread_every!r} must be an integer >= 1")
         if self.max_belt_speed_m_s <= 0:

@@ -10,21 +10,22 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("train-marks",
                               help="train the mark reader's network on simulated printed faces and export it to "
                                    "ONNX (train extra)")
-    p.add_argument("--out", default="runs/marks", help="where the drawn samples, the weights and marks.onnx go")
-    p.add_argument("--samples", type=int, default=24000, help="training faces drawn (default 24000)")
-    p.add_argument("--val-samples", type=int, default=1000, help="validation faces, drawn with another seed")
-    p.add_argument("--epochs", type=int, default=12)
-    p.add_argument("--canvas", type=int, default=192, help="side of a training picture, pixels (a multiple of 32)")
-    p.add_argument("--batch", type=int, default=32)
-    p.add_argument("--width", type=int, default=24, help="the network's channels at stride 4")
+    p.add_argument("--out", default="runs/marks", help="where the drawn windows, the weights and marks.onnx go")
+    p.add_argument("--faces", type=int, default=16000, help="printed faces the training windows are cut from")
+    p.add_argument("--val-faces", type=int, default=200,
+                   help="whole faces, drawn with another seed, read as the reader reads them after the last round")
+    p.add_argument("--rounds", type=int, default=4, help="training rounds, hard negatives found between them")
+    p.add_argument("--steps", type=int, default=2000, help="batches per round")
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument("--width", type=int, default=16, help="the network's channels at full resolution")
     p.add_argument("--seed", type=int, default=0)
 
 
 def command(args: argparse.Namespace) -> int:
     from parcelorient.marks.train import train_marks
 
-    result = train_marks(Path(args.out), args.samples, args.epochs, args.canvas, args.batch, args.seed, args.width,
-                         args.val_samples)
-    print(f"trained {result.epochs} epochs in {result.seconds:.0f} s: {result.figures}")
+    result = train_marks(Path(args.out), args.faces, args.rounds, args.steps, args.batch, args.seed, args.width,
+                         args.val_faces)
+    print(f"trained {result.rounds} rounds in {result.seconds:.0f} s: {result.figures}")
     print(f"onnx {result.onnx}")
     return 0

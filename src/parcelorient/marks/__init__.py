@@ -1,17 +1,23 @@
-"""The learned mark reader: a small fully convolutional network that finds the ISO 780 mark on a
-face and says where its arrows point, trained here on printed faces drawn by the simulator.
+"""The learned mark reader: a small network that tells, for a window of a face, whether the ISO
+780 mark is at its centre and which quarter its arrows point to, trained here on printed faces
+drawn by the simulator.
 
-    reader  MarkNet: the ArrowFinder that runs a trained ONNX model (ONNX Runtime, CPU)
-    data    the training faces and their targets (parcelorient.sim.printing, then camera effects)
-    train   the network and its training loop (PyTorch, the `train` extra), and the ONNX export
+    reader  MarkNet: the ArrowFinder that runs a trained ONNX model over the face (ONNX Runtime, CPU)
+    data    the training windows and faces (parcelorient.sim.printing, then camera effects)
+    train   the network, its training with hard negatives, and the ONNX export (PyTorch, the `train` extra)
 
-The network's input is the face's crop scaled so that its longer side is at most INPUT_PX, each
-colour channel standardised over the face (so that the light level and the board's colour drop
-out), padded to a multiple of PAD_TO. Its output, every STRIDE_PX input pixels: how
-likely a mark's centre lies there (a heat map, after a sigmoid), where its arrows point (a unit
-vector, image u right and v down) and its side (log of input pixels).
+The network reads WINDOW_PX square windows in which a mark, if there is one, is about MARK_PX
+wide and at the centre; it answers five classes: no mark, or a mark whose arrows point right, up,
+left or down in the window. Being fully convolutional, it reads every window STRIDE_PX apart
+over a whole picture in one pass, and the reader runs it over a pyramid of the face (each level
+LEVEL_STEP smaller than the one before) so that marks of any size meet it at about MARK_PX.
+A picture is normalised before it (parcelorient.marks.reader.normalised): each colour channel's
+local mean taken away and divided by its local spread, so light, shading and ink colour drop out.
 """
 
-INPUT_PX = 320  # the longest side of a face as the network reads it
-STRIDE_PX = 4  # input pixels per output cell
-PAD_TO = 32  # input sides are padded to a multiple of this (the network's deepest stride)
+WINDOW_PX = 48  # the side of a window the network reads
+MARK_PX = 32  # a mark's side in it
+STRIDE_PX = 8  # windows step by this over a picture (the network's stride)
+LEVEL_STEP = 1.3  # between the scales of the face's pyramid
+SMALLEST_PX = 24  # marks smaller than this in the frame are not looked for (too few pixels to read)
+CLASSES = ("none", "right", "up", "left", "down")  # the network's outputs, in order

@@ -1,51 +1,163 @@
 """MarkNet: the ArrowFinder that reads the ISO 780 mark with a trained network (ONNX Runtime, CPU).
 
 The face is the detection's box in the frame with everything outside its outline (and its mask)
-filled with the face's median colour, scaled so that its longer side is at most INPUT_PX (never
-up), padded with the same colour to a multiple of PAD_TO, and each colour channel standardised
-over it: what the network was trained on (parcelorient.marks.data). Of the network's heat map,
-only cells inside the face count; the strongest is the mark when it reaches `threshold`, and its
-cell says where the arrows point (the mean of the direction vectors around it, weighted by the
-heat) and how large the mark is. The tip is the point 0.4 of the mark's side from its centre
-along that direction (parcelorient.iso780's arrows end there).
+filled with the face's median colour, turned so that the outline's edges run along the picture's
+(real marks are printed square to a carton's edges, so they then point one of four ways). The
+network reads it at every level of a pyramid (parcelorient.marks): scales from MARK_PX /
+SMALLEST_PX down to where a mark would fill the face's shorter side. A window's score is one
+less its "no mark" class; the strongest windows inside the face are read again in the three
+other quarter turns of their neighbourhood (`read`), and the best of them so scored is the mark
+when it reaches `threshold`: its class says where the arrows point, its level how large the
+mark is. The tip is the point 0.4 of the mark's side from its centre along that direction
+(parcelorient.iso780's arrows end there), in frame pixels.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from parcelorient.detect.yolo import ModelError
-from parcelorient.marks import INPUT_PX, PAD_TO, STRIDE_PX
+from parcelorient.marks import LEVEL_STEP, MARK_PX, SMALLEST_PX, STRIDE_PX, WINDOW_PX
 from parcelorient.measure.base import image_direction_deg
 from parcelorient.types import ArrowDirection, Detection, Frame
 
+SHIPPED = Path(__file__).resolve().parent.parent / "models" / "marks.onnx"  # docs/MODEL.md
 TIP_FRACTION = 0.4
+THRESHOLD = 0.95  # the score from which a mark is reported (see MarkNet)
+LOCAL_SIGMA_PX = 12.0  # the reach of the normalisation's local mean and spread
+SPREAD_FLOOR = 6.0  # added to the local spread, so flat board stays flat rather than blown-up noise
+LARGEST_SHARE = 0.95  # a mark spans at most this share of the face's shorter side
+VECTORS = ((1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 1.0))  # classes 1..4 as image (u right, v down)
+# the class a mark of class c shows as in the picture turned by q quarters counter-clockwise (np.rot90)
+TURNED = np.array([[0, 1, 2, 3, 4], [0, 2, 3, 4, 1], [0, 3, 4, 1, 2], [0, 4, 1, 2, 3]])
+TURNS = 4  # the reader reads a face in this many quarter turns
+CANDIDATE_SCORE = 0.3  # windows scored this much or more are candidates ...
+CANDIDATES_PER_LEVEL = 12  # ... the strongest this many of each level
+
+Run = Callable[[np.ndarray], np.ndarray]  # (1, 3, H, W) float32 -> (1, 5, h, w) logits
 
 
-def standardised(images: np.ndarray) -> np.ndarray:
-    """(H, W, 3) or (N, H, W, 3) uint8 BGR -> (1 or N, 3, H, W) float32, each colour channel of
-    each picture standardised over it (in training and at run time alike)."""
-    x = images.astype(np.float32).reshape(-1, *images.shape[-3:])
-    mean = x.mean(axis=(1, 2), keepdims=True)
-    std = x.std(axis=(1, 2), keepdims=True) + 4.0
-    return np.ascontiguousarray(((x - mean) / std).transpose(0, 3, 1, 2))
+def normalised(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 or float -> (H, W, 3) float32: each channel less its local mean, over its
+    local spread (Gaussians of LOCAL_SIGMA_PX); in training and at run time alike."""
+    x = image.astype(np.float32)
+    mean = cv2.GaussianBlur(x, (0, 0), LOCAL_SIGMA_PX)
+    d = x - mean
+    spread = cv2.GaussianBlur(d * d, (0, 0), LOCAL_SIGMA_PX)
+    return d / (np.sqrt(spread) + SPREAD_FLOOR)
+
+
+@dataclass(frozen=True, slots=True)
+class Level:
+    """One level of the pyramid as the network read it: its scale (level px per face px), the
+    padded normalised picture (H, W, 3), and per window the score of a mark there (one less the
+    "no mark" class, (h, w)) and where its arrows point (class 1 to 4), window (i, j) being
+    centred on level pixel (STRIDE_PX * j, STRIDE_PX * i)."""
+
+    scale: float
+    picture: np.ndarray
+    score: np.ndarray
+    cls: np.ndarray
+
+
+def scales(h: int, w: int) -> Iterator[float]:
+    """The pyramid's scales for an h x w face (module docstring)."""
+    k = MARK_PX / SMALLEST_PX
+    while MARK_PX / k <= LARGEST_SHARE * min(h, w):
+        yield k
+        k /= LEVEL_STEP
+
+
+def pyramid(face: np.ndarray, run: Run) -> Iterator[Level]:
+    """The network (`run`) over every level of the face (uint8 BGR)."""
+    h, w = face.shape[:2]
+    pad = WINDOW_PX // 2
+    for k in scales(h, w):
+        size = (max(pad, round(w * k)), max(pad, round(h * k)))
+        level = cv2.resize(face, size, interpolation=cv2.INTER_AREA if k < 1 else cv2.INTER_LINEAR)
+        x = cv2.copyMakeBorder(normalised(level), pad, pad, pad, pad, cv2.BORDER_REFLECT)
+        logits = run(np.ascontiguousarray(x.transpose(2, 0, 1)[None]))[0].astype(np.float64)
+        e = np.exp(logits - logits.max(axis=0))
+        probs = e / e.sum(axis=0)
+        yield Level(k, x, 1.0 - probs[0], 1 + np.argmax(probs[1:], axis=0))
+
+
+def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS) -> tuple[float, int, float, float, float]:
+    """(score, class 1..4, centre u, v and side in face pixels) of the face's mark.
+
+    The network is not turn-invariant, and what it mistakes for a mark it seldom mistakes the
+    same way in every quarter turn; so each candidate window of the face's pyramid (`candidates`)
+    is read again in the other `turns` - 1 quarter turns of its neighbourhood at its level, and
+    scores the least of its turns' scores (in a turn: the strongest window within half a mark's
+    side of it that points the same way). The strongest candidate so scored is the mark; score 0
+    where there is none."""
+    levels = list(pyramid(face, run))
+    best = (0.0, 1, 0.0, 0.0, 0.0)
+    for score, cls, i, j, lv in sorted(candidates(levels, inside), key=lambda c: -c[0]):
+        if score <= best[0]:
+            break
+        for q in range(1, turns):
+            score = min(score, _turned_score(lv, i, j, cls, q, run))
+        if score > best[0]:
+            best = (score, cls, STRIDE_PX * j / lv.scale, STRIDE_PX * i / lv.scale, MARK_PX / lv.scale)
+    return best
+
+
+def _turned_score(lv: Level, i: int, j: int, cls: int, q: int, run: Run) -> float:
+    """The score of window (i, j) of level `lv` as a mark of class `cls`, read in its
+    neighbourhood turned by `q` quarters (`read`)."""
+    reach = 2  # windows each way: half a mark's side
+    gh, gw = lv.score.shape
+    i0, j0 = max(0, min(i - reach, gh - 1 - 2 * reach)), max(0, min(j - reach, gw - 1 - 2 * reach))
+    side = WINDOW_PX + 2 * reach * STRIDE_PX
+    patch = lv.picture[STRIDE_PX * i0:STRIDE_PX * i0 + side, STRIDE_PX * j0:STRIDE_PX * j0 + side]
+    logits = run(np.ascontiguousarray(np.rot90(patch, q).transpose(2, 0, 1)[None]))[0].astype(np.float64)
+    e = np.exp(logits - logits.max(axis=0))
+    probs = np.rot90(e / e.sum(axis=0), -q, axes=(1, 2))[TURNED[q]]  # back in the level's cells and classes
+    a, b = i - i0, j - j0
+    near = probs[:, max(0, a - reach):a + reach + 1, max(0, b - reach):b + reach + 1]
+    same = 1 + np.argmax(near[1:], axis=0) == cls
+    return float(np.max(np.where(same, 1.0 - near[0], 0.0)))
+
+
+def candidates(levels: list[Level], inside: np.ndarray, floor: float = CANDIDATE_SCORE,
+               per_level: int = CANDIDATES_PER_LEVEL) -> list[tuple[float, int, int, int, Level]]:
+    """(score, class 1..4, window row and column, level) of the strongest windows of each level
+    (at most `per_level`, scored `floor` or more) whose centres lie inside the face (`inside`,
+    a face-sized mask)."""
+    out = []
+    h, w = inside.shape
+    for lv in levels:
+        gh, gw = lv.score.shape
+        uu = np.minimum(w - 1, (STRIDE_PX * np.arange(gw) / lv.scale).astype(int))
+        vv = np.minimum(h - 1, (STRIDE_PX * np.arange(gh) / lv.scale).astype(int))
+        score = np.where(inside[np.ix_(vv, uu)], lv.score, 0.0)
+        cells = np.argwhere(score >= floor)
+        for i, j in cells[np.argsort(-score[cells[:, 0], cells[:, 1]])][:per_level]:
+            out.append((float(score[i, j]), int(lv.cls[i, j]), int(i), int(j), lv))
+    return out
 
 
 class MarkNet:
-    """The learned ArrowFinder (module docstring). `threshold`: the heat from which a mark is reported."""
+    """The learned ArrowFinder (module docstring): the model in `path`, or "" for the shipped one.
+    `threshold`: the score from which a mark is reported."""
 
-    def __init__(self, path: str | Path, *, threshold: float = 0.5, threads: int = 1) -> None:
+    def __init__(self, path: str | Path = "", *, threshold: float = THRESHOLD, threads: int = 1) -> None:
         import onnxruntime as ort
 
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"threshold {threshold} must be in (0, 1)")
-        self.path, self.threshold = Path(path), float(threshold)
+        self.path, self.threshold = (Path(path) if str(path) else SHIPPED), float(threshold)
         if not self.path.is_file():
-            raise ModelError(f"mark model {self.path} does not exist (parcelorient train-marks makes one)")
+            made = ("is missing from this install; reinstall parcelorient" if self.path == SHIPPED
+                    else "does not exist (parcelorient train-marks makes one)")
+            raise ModelError(f"mark model {self.path} {made}")
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
@@ -54,65 +166,69 @@ class MarkNet:
             self._session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types for a broken or foreign file
             raise ModelError(f"cannot load mark model {self.path}: {str(e).splitlines()[0]}") from None
+        self._input = self._session.get_inputs()[0].name
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        return self._session.run(None, {self._input: x})[0]
 
     def find(self, frame: Frame, detection: Detection) -> tuple[ArrowDirection, float, float | None,
                                                                tuple[float, float] | None]:
-        prepared = self._prepare(frame, detection)
+        prepared = face_of(frame, detection)
         if prepared is None:
             return ArrowDirection.NONE, 0.5, None, None
-        image, inside, scale, origin = prepared
-        maps = self._session.run(None, {"image": standardised(image)})[0][0]
-        heat = 1.0 / (1.0 + np.exp(-maps[0]))
-        heat = np.where(inside, heat, 0.0)
-        cell = np.unravel_index(int(np.argmax(heat)), heat.shape)
-        peak = float(heat[cell])
-        if peak < self.threshold:
-            return ArrowDirection.NONE, 1.0 - peak, None, None
-        r, c = cell
-        win = (slice(max(0, r - 1), r + 2), slice(max(0, c - 1), c + 2))
-        w = heat[win]
-        du, dv = float((maps[1][win] * w).sum()), float((maps[2][win] * w).sum())
+        face, inside, to_frame = prepared
+        score, cls, u, v, side = read(face, inside, self.run)
+        if score < self.threshold:
+            return ArrowDirection.NONE, 1.0 - score, None, None
+        du, dv = to_frame[:, :2] @ np.array(VECTORS[cls - 1])
         norm = math.hypot(du, dv)
-        if norm < 1e-6:
-            return ArrowDirection.NONE, 1.0 - peak, None, None
         du, dv = du / norm, dv / norm
-        side = math.exp(float(maps[3][cell])) / scale
-        u = ((c + 0.5) * STRIDE_PX - 0.5) / scale + origin[0]
-        v = ((r + 0.5) * STRIDE_PX - 0.5) / scale + origin[1]
-        tip = (u + TIP_FRACTION * side * du, v + TIP_FRACTION * side * dv)
-        return ArrowDirection.from_image_vector(du, dv), peak, image_direction_deg(du, dv), tip
+        cu, cv_ = to_frame @ np.array([u, v, 1.0])
+        tip = (float(cu + TIP_FRACTION * side * du), float(cv_ + TIP_FRACTION * side * dv))
+        return ArrowDirection.from_image_vector(du, dv), score, image_direction_deg(du, dv), tip
 
-    def _prepare(self, frame: Frame, d: Detection):
-        """(input picture, the output cells inside the face, scale, crop origin), or None for a face too small."""
-        h, w = frame.color.shape[:2]
-        x0, y0, x1, y1 = max(0, d.box_xyxy[0]), max(0, d.box_xyxy[1]), min(w, d.box_xyxy[2]), min(h, d.box_xyxy[3])
-        if x1 - x0 < 8 or y1 - y0 < 8:
-            return None
-        crop = frame.color[y0:y1, x0:x1]
-        face: np.ndarray = np.zeros(crop.shape[:2], np.uint8)
-        outline = np.asarray(d.outline_uv, np.float64).reshape(-1, 2) - (x0, y0)
-        if len(outline) >= 3:
-            cv2.fillPoly(face, [np.round(outline * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
-        else:
-            face[:] = 1
-        if d.mask is not None:
-            bx0, by0, bx1, by1 = d.box_xyxy
-            if d.mask.shape != (by1 - by0, bx1 - bx0):
-                raise ValueError(f"detection mask {d.mask.shape} does not match its box {d.box_xyxy}")
-            face &= d.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0].astype(np.uint8)
-        if face.sum() < 64:
-            return None
-        fill = np.median(crop[face > 0], axis=0).astype(np.uint8)
-        scale = min(1.0, INPUT_PX / max(crop.shape[:2]))
-        size = (max(8, round(crop.shape[1] * scale)), max(8, round(crop.shape[0] * scale)))
-        if scale < 1.0:
-            crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
-            face = cv2.resize(face, size, interpolation=cv2.INTER_NEAREST)
-        ph, pw = -(-size[1] // PAD_TO) * PAD_TO, -(-size[0] // PAD_TO) * PAD_TO
-        image = np.empty((ph, pw, 3), np.uint8)
-        image[:] = fill
-        image[:size[1], :size[0]] = np.where(face[..., None] > 0, crop, fill)
-        cells = np.zeros((ph // STRIDE_PX, pw // STRIDE_PX), bool)
-        small = cv2.resize(face, (size[0] // STRIDE_PX or 1, size[1] // STRIDE_PX or 1), interpolation=cv2.INTER_AREA)
-        cells[:small.shape[0], :small.shape[1]] = small > 0
-        return image, cells, scale, (x0, y0)
+
+def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(the face turned square to the picture, uint8 BGR; the mask of its pixels; the 2 x 3 map
+    from its pixels to the frame's), or None for a face too small to hold a mark."""
+    h, w = frame.color.shape[:2]
+    x0, y0, x1, y1 = max(0, d.box_xyxy[0]), max(0, d.box_xyxy[1]), min(w, d.box_xyxy[2]), min(h, d.box_xyxy[3])
+    if min(x1 - x0, y1 - y0) < SMALLEST_PX:
+        return None
+    crop = frame.color[y0:y1, x0:x1]
+    mask: np.ndarray = np.zeros(crop.shape[:2], np.uint8)
+    outline = np.asarray(d.outline_uv, np.float64).reshape(-1, 2) - (x0, y0)
+    if len(outline) >= 3:
+        cv2.fillPoly(mask, [np.round(outline * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
+    else:
+        mask[:] = 1
+    if d.mask is not None:
+        bx0, by0, bx1, by1 = d.box_xyxy
+        if d.mask.shape != (by1 - by0, bx1 - bx0):
+            raise ValueError(f"detection mask {d.mask.shape} does not match its box {d.box_xyxy}")
+        mask &= d.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0].astype(np.uint8)
+    if mask.sum() < SMALLEST_PX * SMALLEST_PX:
+        return None
+    fill = np.median(crop[mask > 0], axis=0).astype(np.uint8)
+    face = np.where(mask[..., None] > 0, crop, fill).astype(np.uint8)
+    turn = _square_turn_deg(outline) if len(outline) >= 3 else 0.0
+    to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0]])
+    if abs(turn) < 2.0:
+        return face, mask > 0, to_frame
+    ch, cw = face.shape[:2]
+    rot = cv2.getRotationMatrix2D((cw / 2, ch / 2), turn, 1.0)  # crop -> turned, counter-clockwise by `turn`
+    c, s = abs(rot[0, 0]), abs(rot[0, 1])
+    tw, th = int(math.ceil(cw * c + ch * s)), int(math.ceil(cw * s + ch * c))
+    rot[:, 2] += (tw / 2 - cw / 2, th / 2 - ch / 2)
+    turned = cv2.warpAffine(face, rot, (tw, th), flags=cv2.INTER_LINEAR, borderValue=tuple(int(f) for f in fill))
+    inside = cv2.warpAffine(mask, rot, (tw, th), flags=cv2.INTER_NEAREST, borderValue=0) > 0
+    back = cv2.invertAffineTransform(rot)  # turned -> crop
+    return turned, inside, np.vstack([to_frame, [0.0, 0.0, 1.0]])[:2] @ np.vstack([back, [0.0, 0.0, 1.0]])
+
+
+def _square_turn_deg(outline: np.ndarray) -> float:
+    """The turn (degrees, counter-clockwise in the picture, within +-45) that brings the outline's
+    edges square to the picture's axes."""
+    (_, _), (_, _), a = cv2.minAreaRect(outline.astype(np.float32))
+    a = ((a + 45.0) % 90.0) - 45.0
+    return float(a)

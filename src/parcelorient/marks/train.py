@@ -4,22 +4,23 @@ Needs PyTorch (the `train` extra); the runtime runs the exported file with ONNX 
 imports this module. Plain PyTorch is BSD-licensed, so the model it makes is the project's own
 (MIT), unlike the YOLO detector trained with Ultralytics (docs/MODEL.md).
 
-The network (MarkNet): four stages of 3x3 convolutions, each halving the resolution (strides 2,
-4, 8, 16, 32: its deepest cells see about 200 input pixels, a large mark and the paper around
-it), merged back top-down to stride 4 (a feature pyramid), then a head of four outputs per cell:
-the centre heat map's logit, the arrows' direction (u, v) and log of the mark's side. Losses:
-the centre-net focal loss on the heat map, L1 on the direction and the side where a mark's
-centre is (parcelorient.marks.data), the direction's weighed DIRECTION_WEIGHT times and taken
-only on marks of MIN_DIRECTION_PX and more. AdamW at 2e-3 for 60% of the steps, then a cosine to 0.
+The network (parcelorient.marks): 3x3 convolutions at strides 1, 2, 4 and 8 (width, 2x, 4x, 4x,
+4x channels, each with batch norm and ReLU, a max-pool between strides), then a 6 x 6
+convolution over the last 6 x 6 cells (the whole window) and a 1 x 1 one to the five classes.
+On a WINDOW_PX window it answers once; on a larger picture, once every STRIDE_PX pixels.
 
-Training samples are drawn once into memory-mapped arrays in the run folder (drawing a printed
-face costs about 20 ms, training on it about 2), in worker processes, each with its own seed.
+Training, in rounds: the windows drawn (parcelorient.marks.data) into the run folder, each
+batch turned by a random quarter and mirrored at random (the class turned along); cross-entropy,
+the mark classes weighed MARK_WEIGHT. Read over whole faces, the network sees thousands of
+windows per face, so a window wrongly read as a mark one time in a hundred is a false mark on
+every face: after each round it reads whole drawn faces (parcelorient.marks.reader's pyramid)
+and every window it took for a mark where there is none (`data.near`) joins the training set,
+HARD_REPEAT times, for the next round. AdamW with a one-cycle rate per round.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
@@ -27,16 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-from parcelorient.marks import STRIDE_PX
-from parcelorient.marks.reader import standardised
+from parcelorient.marks import MARK_PX, STRIDE_PX, WINDOW_PX
+from parcelorient.marks.reader import TURNED
 from parcelorient.train import TrainingError
 
 INSTALL = "pip install 'parcelorient[train]' (make setup-train)"
-# the direction's loss weighs this much beside the heat map's: where a mark points is learnt late
-# (after where marks are), and a heavier weight brings it forward (on 2000 printed faces, to 90% of
-# the directions right after 4 epochs instead of 5)
-DIRECTION_WEIGHT = 4.0
-MIN_DIRECTION_PX = 14.0  # smaller marks teach where marks are, not where they point (too few pixels)
+MARK_WEIGHT = 2.0  # marks are a quarter of the windows drawn: their classes weigh this much more
+HARD_REPEAT = 3  # each hard negative found is trained on this many times as often as a drawn window
+HARD_SCORE = 0.3  # a window read as a mark at this score where there is none is a hard negative
+HARD_PER_LEVEL = 6  # at most this many of them per level of a face
+MINED_SHARE = 40  # whole faces read for them after a round: the training faces over this
+MIRRORED = np.array([0, 3, 2, 1, 4])  # the class after mirroring left to right
 
 
 def _torch():
@@ -47,200 +49,191 @@ def _torch():
     return torch
 
 
-def build_network(width: int = 24):
-    """MarkNet (module docstring), `width` channels at stride 4."""
-    torch = _torch()
-    nn = torch.nn
+def build_network(width: int = 16):
+    """The window classifier (module docstring)."""
+    nn = _torch().nn
 
-    def conv(cin: int, cout: int, stride: int = 1):
-        return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout),
-                             nn.ReLU(inplace=True))
+    def conv(cin: int, cout: int, k: int = 3):
+        return [nn.Conv2d(cin, cout, k, padding=1 if k == 3 else 0, bias=False), nn.BatchNorm2d(cout),
+                nn.ReLU(inplace=True)]
 
     w = width
-
-    class MarkNet(nn.Module):  # type: ignore[name-defined]
-        def __init__(self) -> None:
-            super().__init__()
-            self.s4 = nn.Sequential(conv(3, w // 2, 2), conv(w // 2, w, 2), conv(w, w))
-            self.s8 = nn.Sequential(conv(w, 2 * w, 2), conv(2 * w, 2 * w))
-            self.s16 = nn.Sequential(conv(2 * w, 3 * w, 2), conv(3 * w, 3 * w))
-            self.s32 = nn.Sequential(conv(3 * w, 4 * w, 2), conv(4 * w, 4 * w))
-            self.l16, self.l8, self.l4 = (nn.Conv2d(c, w, 1) for c in (3 * w, 2 * w, w))
-            self.t32 = nn.Conv2d(4 * w, w, 1)
-            self.head = nn.Sequential(conv(w, w), nn.Conv2d(w, 4, 1))
-            self.head[-1].bias.data[0] = -4.0  # marks are rare: start from a low heat everywhere
-
-        def forward(self, x):
-            f4 = self.s4(x)
-            f8 = self.s8(f4)
-            f16 = self.s16(f8)
-            f32 = self.s32(f16)
-            up = nn.functional.interpolate
-            t = self.t32(f32)
-            t = self.l16(f16) + up(t, size=f16.shape[-2:], mode="nearest")
-            t = self.l8(f8) + up(t, size=f8.shape[-2:], mode="nearest")
-            t = self.l4(f4) + up(t, size=f4.shape[-2:], mode="nearest")
-            return self.head(t)
-
-    return MarkNet()
+    cells = WINDOW_PX // STRIDE_PX
+    return nn.Sequential(*conv(3, w), nn.MaxPool2d(2), *conv(w, 2 * w), nn.MaxPool2d(2), *conv(2 * w, 4 * w),
+                         nn.MaxPool2d(2), *conv(4 * w, 4 * w), *conv(4 * w, 4 * w), *conv(4 * w, 6 * w, cells),
+                         nn.Conv2d(6 * w, 5, 1))
 
 
-@dataclass(frozen=True, slots=True)
-class Arrays:
-    """A drawn training set, memory-mapped: images (N, C, C, 3) uint8 and the targets stacked
-    (N, 6, C/S, C/S) float16: heat, weight, vector u, vector v, log side, fit."""
+def _draw_chunk(args: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    from parcelorient.marks.data import windows
 
-    images: np.ndarray
-    targets: np.ndarray
+    seed, chunk, faces = args
+    return windows(np.random.default_rng([seed, chunk]), faces)
 
 
-def _draw_chunk(args: tuple[Path, int, int, int, int]) -> None:
-    from parcelorient.marks.data import sample
-
-    folder, seed, start, stop, canvas = args
-    images = np.load(folder / "images.npy", mmap_mode="r+")
-    targets = np.load(folder / "targets.npy", mmap_mode="r+")
-    rng = np.random.default_rng([seed, start])
-    for i in range(start, stop):
-        s = sample(rng, canvas)
-        images[i] = s.image
-        targets[i] = np.stack([s.heat, s.weight, s.vector[0], s.vector[1], s.log_side, s.fit]).astype(np.float16)
-    images.flush()
-    targets.flush()
-
-
-def draw(folder: Path, n: int, canvas: int, seed: int, workers: int = 2) -> Arrays:
-    """`n` samples on a `canvas` px square, drawn into `folder` (kept: drawn again only when asked
-    for more or other samples)."""
+def draw(folder: Path, faces: int, seed: int, workers: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """The windows of `faces` printed faces, drawn into `folder` (kept: drawn again only when
+    asked for other ones)."""
     from parcelorient.marks.data import VERSION
 
     folder.mkdir(parents=True, exist_ok=True)
-    meta = {"n": n, "canvas": canvas, "seed": seed, "stride": STRIDE_PX, "version": VERSION}
+    meta = {"faces": faces, "seed": seed, "window": WINDOW_PX, "mark": MARK_PX, "version": VERSION}
     tag = folder / "drawn.json"
     if not (tag.exists() and json.loads(tag.read_text()) == meta):
-        cells = canvas // STRIDE_PX
-        np.lib.format.open_memmap(folder / "images.npy", "w+", np.uint8, (n, canvas, canvas, 3))
-        np.lib.format.open_memmap(folder / "targets.npy", "w+", np.float16, (n, 6, cells, cells))
-        chunk = 256
-        jobs = [(folder, seed, a, min(n, a + chunk), canvas) for a in range(0, n, chunk)]
+        per = 25
+        jobs = [(seed, a, min(per, faces - a * per)) for a in range(-(-faces // per))]
         with mp.get_context("spawn").Pool(workers) as pool:
-            for _ in pool.imap_unordered(_draw_chunk, jobs):
-                pass
+            parts = pool.map(_draw_chunk, jobs)
+        np.save(folder / "windows.npy", np.concatenate([x for x, _ in parts]))
+        np.save(folder / "classes.npy", np.concatenate([y for _, y in parts]))
         tag.write_text(json.dumps(meta))
-    return Arrays(np.load(folder / "images.npy", mmap_mode="r"), np.load(folder / "targets.npy", mmap_mode="r"))
-
-
-def losses(torch, out, targets):
-    """(heat, direction, side) losses of a batch: the focal loss of CenterNet on the heat map,
-    normalised by the number of marks; L1 where marks are."""
-    heat, weight, vec, log_side, fit = targets[:, 0], targets[:, 1], targets[:, 2:4], targets[:, 4], targets[:, 5]
-    p = torch.sigmoid(out[:, 0]).clamp(1e-4, 1 - 1e-4)
-    peak = (heat > 0.99).float()
-    pos = -torch.log(p) * (1 - p) ** 2 * peak
-    neg = -torch.log(1 - p) * p ** 2 * (1 - heat) ** 4 * (1 - peak)
-    n = peak.sum().clamp(min=1.0)
-    heat_loss = ((pos + neg) * weight).sum() / n
-    m = fit.sum().clamp(min=1.0)
-    legible = fit * (log_side >= math.log(MIN_DIRECTION_PX))
-    unit = out[:, 1:3] / (out[:, 1:3].norm(dim=1, keepdim=True) + 1e-6)
-    direction_loss = ((unit - vec).abs().sum(dim=1) * legible).sum() / legible.sum().clamp(min=1.0)
-    side_loss = ((out[:, 3] - log_side).abs() * fit).sum() / m
-    return heat_loss, direction_loss, side_loss
+    return np.load(folder / "windows.npy", mmap_mode="r"), np.load(folder / "classes.npy")
 
 
 @dataclass(frozen=True, slots=True)
 class MarkTraining:
     onnx: Path
     weights: Path
-    epochs: int
+    rounds: int
     seconds: float
     figures: dict
 
 
-def train_marks(out: Path, samples: int = 24000, epochs: int = 12, canvas: int = 192, batch: int = 32,
-                seed: int = 0, width: int = 24, val_samples: int = 1000, progress=print) -> MarkTraining:
-    """Draw the training and validation sets, train MarkNet on them, export ONNX to
-    out/marks.onnx; figures of the validation set per epoch in out/history.json."""
+def train_marks(out: Path, faces: int = 16000, rounds: int = 4, steps: int = 2000, batch: int = 128,
+                seed: int = 0, width: int = 16, val_faces: int = 200, progress=print) -> MarkTraining:
+    """Draw the training windows, train the network in `rounds` (hard negatives between them),
+    export ONNX to out/marks.onnx; the figures of each round in out/history.json."""
     torch = _torch()
-    if samples < batch or epochs < 1:
-        raise TrainingError(f"need at least one batch ({batch}) of samples and one epoch")
+    if faces < 1 or rounds < 1 or steps < 4 or batch < 2:
+        raise TrainingError("need at least one face, one round, four steps a round and a batch of two")
     torch.manual_seed(seed)
     torch.set_num_threads(2)
     started = time.perf_counter()
-    train_set = draw(out / "train", samples, canvas, seed)
-    val_set = draw(out / "val", val_samples, canvas, seed + 1_000_003)
-    progress(f"drew {samples} + {val_samples} samples in {time.perf_counter() - started:.0f} s")
+    x, y = draw(out / "train", faces, seed)
+    vx, vy = draw(out / "val", val_faces, seed + 1_000_003)
+    progress(f"drew {len(y)} training windows ({int((y > 0).sum())} marks) and {len(vy)} validation ones "
+             f"in {time.perf_counter() - started:.0f} s")
     net = build_network(width)
-    steps = epochs * (samples // batch)
-    opt = torch.optim.AdamW(net.parameters(), lr=2e-3, weight_decay=1e-2)
-    hold = int(0.6 * steps)  # the full rate, then a cosine down to nothing
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda k: 1.0 if k < hold else 0.5 * (1 + math.cos(math.pi * (k - hold) / max(1, steps - hold))))
+    hard = np.zeros((0, 3, WINDOW_PX, WINDOW_PX), np.float16)
+    history: list[dict] = []
     rng = np.random.default_rng(seed)
-    history = []
-    for epoch in range(epochs):
-        net.train()
-        order = rng.permutation(samples)
-        total = [0.0, 0.0, 0.0]
-        for k in range(samples // batch):
-            idx = np.sort(order[k * batch:(k + 1) * batch])
-            x = torch.from_numpy(standardised(train_set.images[idx]))
-            t = torch.from_numpy(train_set.targets[idx].astype(np.float32))
-            parts = losses(torch, net(x), t)
-            loss = parts[0] + DIRECTION_WEIGHT * parts[1] + 0.5 * parts[2]
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            sched.step()
-            total = [a + float(b.detach()) for a, b in zip(total, parts, strict=True)]
-        n = samples // batch
-        figures = validate(torch, net, val_set)
-        figures |= {"epoch": epoch + 1, "loss_heat": round(total[0] / n, 4), "loss_direction": round(total[1] / n, 4),
-                    "loss_side": round(total[2] / n, 4), "elapsed_s": round(time.perf_counter() - started)}
+    for r in range(rounds):
+        _fit(torch, net, x, y, hard, steps, batch, rng, lr=3e-3 if r == 0 else 1.5e-3)
+        figures = {"round": r + 1, "hard_negatives": len(hard)} | validate(torch, net, vx, vy)
+        if r + 1 < rounds:
+            found = mine(torch, net, np.random.default_rng([seed, 11, r]), max(1, faces // MINED_SHARE))
+            hard = np.concatenate([hard, found])
+            figures["hard_negatives_found"] = len(found)
+        else:
+            net.eval()
+            figures |= read_faces(_runner(torch, net), np.random.default_rng([seed, 7]), val_faces)
+        figures["elapsed_s"] = round(time.perf_counter() - started)
         history.append(figures)
         progress(json.dumps(figures))
         (out / "history.json").write_text(json.dumps(history, indent=1) + "\n")
     weights = out / "marks.pt"
     torch.save(net.state_dict(), weights)
-    onnx = export(torch, net, out / "marks.onnx", canvas)
-    return MarkTraining(onnx, weights, epochs, time.perf_counter() - started, history[-1])
+    onnx = export(torch, net, out / "marks.onnx")
+    return MarkTraining(onnx, weights, rounds, time.perf_counter() - started, history[-1])
 
 
-def validate(torch, net, val: Arrays, threshold: float = 0.5) -> dict:
-    """Per validation face: is its strongest peak a mark (>= threshold) where a mark is, and
-    does it point the right quarter? Faces with no mark: is any peak reported?"""
+def _fit(torch, net, x: np.ndarray, y: np.ndarray, hard: np.ndarray, steps: int, batch: int,
+         rng: np.random.Generator, lr: float) -> None:
+    """`steps` batches drawn from the windows and, HARD_REPEAT times as often each, the hard negatives."""
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-3)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=steps, pct_start=max(0.1, 2.0 / steps))
+    weight = torch.tensor([1.0] + [MARK_WEIGHT] * 4)
+    share = HARD_REPEAT * len(hard) / (len(y) + HARD_REPEAT * len(hard))
+    net.train()
+    for _ in range(steps):
+        n_hard = int(rng.binomial(batch, share)) if len(hard) else 0
+        idx = np.sort(rng.choice(len(y), batch - n_hard))
+        xb = np.concatenate([x[idx], hard[rng.choice(len(hard), n_hard)] if n_hard else x[:0]]).astype(np.float32)
+        yb = np.concatenate([y[idx], np.zeros(n_hard, np.int8)]).astype(np.int64)
+        k = int(rng.integers(0, 4))
+        xb, yb = np.rot90(xb, k, axes=(2, 3)), TURNED[k][yb]
+        if rng.random() < 0.5:
+            xb, yb = xb[..., ::-1], MIRRORED[yb]
+        logits = net(torch.from_numpy(np.ascontiguousarray(xb))).flatten(1)
+        loss = torch.nn.functional.cross_entropy(logits, torch.from_numpy(yb), weight=weight, label_smoothing=0.02)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+
+
+def _runner(torch, net):
+    def run(picture: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return net(torch.from_numpy(picture)).numpy()
+    return run
+
+
+def mine(torch, net, rng: np.random.Generator, faces: int) -> np.ndarray:
+    """The hard negatives of `faces` whole drawn faces (module docstring)."""
+    from parcelorient.marks.data import face, near
+    from parcelorient.marks.reader import pyramid
+
     net.eval()
-    marked = right = false = unmarked = 0
+    found: list[np.ndarray] = []
+    for _ in range(faces):
+        picture, marks = face(rng, int(rng.choice([160, 224, 288])))
+        for lv in pyramid(picture, _runner(torch, net)):
+            score = lv.score
+            cells = np.argwhere(score > HARD_SCORE)
+            cells = cells[np.argsort(-score[cells[:, 0], cells[:, 1]])][:HARD_PER_LEVEL]
+            for i, j in cells:
+                centre = np.array([STRIDE_PX * j, STRIDE_PX * i]) / lv.scale
+                if not any(near(m, centre, lv.scale) for m in marks):
+                    top, left = STRIDE_PX * i, STRIDE_PX * j
+                    window = lv.picture[top:top + WINDOW_PX, left:left + WINDOW_PX]
+                    found.append(window.transpose(2, 0, 1).astype(np.float16))
+    net.train()
+    return np.array(found, np.float16).reshape(-1, 3, WINDOW_PX, WINDOW_PX)
+
+
+def validate(torch, net, x: np.ndarray, y: np.ndarray, threshold: float = 0.5) -> dict:
+    """Per validation window: a mark's read right (scored >= threshold, the right class); a
+    window without one taken for a mark."""
+    net.eval()
     with torch.no_grad():
-        for a in range(0, len(val.images), 64):
-            out = net(torch.from_numpy(standardised(val.images[a:a + 64]))).numpy()
-            tg = val.targets[a:a + 64].astype(np.float32)
-            for o, t in zip(out, tg, strict=True):
-                heat = 1 / (1 + np.exp(-o[0]))
-                has_mark = bool((t[0] > 0.99).any())
-                cell = np.unravel_index(int(np.argmax(heat)), heat.shape)
-                found = heat[cell] >= threshold
-                if has_mark:
-                    marked += 1
-                    peaks = np.argwhere(t[0] > 0.99)
-                    near = np.abs(peaks - np.asarray(cell)).max(axis=1).min() <= 2
-                    if found and near:
-                        j = peaks[np.abs(peaks - np.asarray(cell)).max(axis=1).argmin()]
-                        du, dv = o[1][cell], o[2][cell]
-                        tu, tv = t[2][tuple(j)], t[3][tuple(j)]
-                        right += math.cos(math.atan2(dv, du) - math.atan2(tv, tu)) > math.cos(math.radians(45))
-                elif t[1].min() > 0:  # a face with no mark, none hidden or too small
-                    unmarked += 1
-                    false += bool(found)
-    return {"marked": marked, "read_right": round(right / max(marked, 1), 4), "unmarked": unmarked,
-            "false": round(false / max(unmarked, 1), 4)}
+        probs = np.concatenate([torch.softmax(net(torch.from_numpy(x[a:a + 512].astype(np.float32))).flatten(1), 1)
+                                .numpy() for a in range(0, len(y), 512)])
+    net.train()
+    found = 1.0 - probs[:, 0] >= threshold
+    right = found & (1 + probs[:, 1:].argmax(axis=1) == y)
+    marked = y > 0
+    return {"windows_marked": int(marked.sum()), "windows_read_right": round(float(right[marked].mean()), 4),
+            "windows_false": round(float(found[~marked].mean()), 4)}
 
 
-def export(torch, net, path: Path, canvas: int) -> Path:
-    """The network as ONNX (opset 17), any input size: input "image" (1, 3, H, W) standardised,
-    output "maps" (1, 4, H/4, W/4)."""
+def read_faces(run, rng: np.random.Generator, faces: int, threshold: float | None = None) -> dict:
+    """Whole drawn faces read as the reader reads them (parcelorient.marks.reader.read, the
+    network being `run`): of those with a legible mark, the share read right (a mark's place,
+    the way it points: data.read_right); of those with none, the share with a false mark."""
+    from parcelorient.marks.data import face, legible, read_right
+    from parcelorient.marks.reader import THRESHOLD, read
+
+    threshold = THRESHOLD if threshold is None else threshold
+    marked = right = unmarked = false = 0
+    for _ in range(faces):
+        picture, marks = face(rng, int(rng.choice([160, 224, 288])))
+        score, cls, u, v, _ = read(picture, np.ones(picture.shape[:2], bool), run)
+        if not marks:
+            unmarked += 1
+            false += score >= threshold
+        elif legible(marks):
+            marked += 1
+            right += score >= threshold and read_right(marks, cls, u, v)
+    return {"faces_marked": marked, "faces_read_right": round(right / max(marked, 1), 4),
+            "faces_unmarked": unmarked, "faces_false": round(false / max(unmarked, 1), 4)}
+
+
+def export(torch, net, path: Path) -> Path:
+    """The network as ONNX (opset 17), any input size: input "window" (1, 3, H, W) normalised
+    (parcelorient.marks.reader.normalised), output "classes" (1, 5, h, w) logits."""
     net.eval()
-    dummy = torch.zeros(1, 3, canvas, canvas)
-    torch.onnx.export(net, dummy, str(path), input_names=["image"], output_names=["maps"], opset_version=17,
-                      dynamic_axes={"image": {2: "h", 3: "w"}, "maps": {2: "h4", 3: "w4"}}, dynamo=False)
+    dummy = torch.zeros(1, 3, 2 * WINDOW_PX, 2 * WINDOW_PX)
+    torch.onnx.export(net, dummy, str(path), input_names=["window"], output_names=["classes"], opset_version=17,
+                      dynamic_axes={"window": {2: "h", 3: "w"}, "classes": {2: "gh", 3: "gw"}}, dynamo=False)
     return path

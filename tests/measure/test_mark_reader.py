@@ -1,0 +1,104 @@
+"""The learned mark reader's geometry, with hand-made "networks" whose answers are known: its
+pyramid, the turns it reads a face in and how their answers come back, and the face turned
+square to the picture. (That a trained network reads marks: tests/test_train.py and docs/MODEL.md.)"""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from parcelorient.marks import MARK_PX, SMALLEST_PX, STRIDE_PX, WINDOW_PX
+from parcelorient.marks.reader import face_of, normalised, read, scales
+from parcelorient.types import Detection, Frame, View
+
+
+def test_the_pyramid_meets_marks_from_the_smallest_to_the_whole_face_at_the_windows_size():
+    ks = list(scales(200, 300))
+    assert ks[0] == pytest.approx(MARK_PX / SMALLEST_PX)  # a SMALLEST_PX mark is read at MARK_PX
+    assert MARK_PX / ks[-1] <= 0.95 * 200 < MARK_PX / (ks[-1] / 1.3)  # the largest: nearly the shorter side
+    assert all(a / b == pytest.approx(1.3) for a, b in zip(ks, ks[1:], strict=False))
+
+
+def test_normalising_takes_away_light_and_colour_and_turns_with_the_picture():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 255, (64, 80, 3)).astype(np.float32)
+    flat = normalised(np.full((40, 40, 3), 90, np.uint8))
+    assert np.abs(flat).max() < 1e-4
+    assert np.allclose(normalised(0.5 * x + 40), normalised(0.5 * x + 90), atol=1e-3)  # brighter, same print
+    assert np.allclose(normalised(np.rot90(x)), np.rot90(normalised(x)), atol=1e-3)
+
+
+def _stand_in(equivariant: bool = True):
+    """A hand-made "network" over a picture whose blue channel has a dot at a mark's centre and
+    whose green channel has one at its tip: it reports that mark in the window nearest the blue
+    dot, pointing the quarter of blue -> green (or, not `equivariant`, always "up", as a network
+    that has learnt a picture's turn rather than the mark's would)."""
+    def run(x):
+        _, _, hh, ww = x.shape
+        gh, gw = (hh - WINDOW_PX) // STRIDE_PX + 1, (ww - WINDOW_PX) // STRIDE_PX + 1
+        logits = np.zeros((1, 5, gh, gw))
+        logits[0, 0] = 9.0
+        (r, c), (tr, tc) = (np.unravel_index(int(np.argmax(x[0, ch])), (hh, ww)) for ch in (0, 1))
+        if math.hypot(tr - r, tc - c) >= 2.0:
+            i = min(gh - 1, max(0, round((r - WINDOW_PX / 2) / STRIDE_PX)))
+            j = min(gw - 1, max(0, round((c - WINDOW_PX / 2) / STRIDE_PX)))
+            quarter = round(math.degrees(math.atan2(-(tr - r), tc - c)) / 90) % 4  # 0 right, 1 up ...
+            logits[0, 0, i, j], logits[0, 1 + quarter if equivariant else 2, i, j] = -9.0, 9.0
+        return logits
+    return run
+
+
+def _face(centre, tip):
+    face = np.zeros((150, 200, 3), np.uint8)
+    for ch, (u, v) in ((0, centre), (1, tip)):
+        face[v - 1:v + 2, u - 1:u + 2, ch] = 255
+    return face
+
+
+@pytest.mark.parametrize("centre, tip, cls", [((90, 45), (110, 42), 1), ((90, 45), (90, 30), 2),
+                                             ((90, 45), (70, 45), 3), ((90, 45), (92, 64), 4),
+                                             ((194, 144), (194, 132), 2), ((186, 138), (174, 138), 3)])  # corners
+def test_a_face_read_in_four_turns_gives_its_marks_place_and_direction_back_in_the_face(centre, tip, cls):
+    """Read in four quarter turns, a mark comes back to its own place and way in the face."""
+    face = _face(centre, tip)
+    score, got, u, v, side = read(face, np.ones(face.shape[:2], bool), _stand_in())
+    assert score > 0.99 and got == cls
+    cell = STRIDE_PX * side / MARK_PX  # a window step, in face pixels, at the level it was read at
+    assert abs(u - centre[0]) <= cell and abs(v - centre[1]) <= cell
+
+
+def test_what_the_turns_do_not_all_read_the_same_way_is_no_mark():
+    face = _face((90, 45), (90, 30))  # pointing up: the not equivariant stand-in is right only unturned
+    inside = np.ones(face.shape[:2], bool)
+    assert read(face, inside, _stand_in(equivariant=False), turns=1)[:2] == (pytest.approx(1.0, abs=1e-3), 2)
+    assert read(face, inside, _stand_in(equivariant=False))[0] == 0.0
+    assert read(face, np.zeros_like(inside), _stand_in())[0] == 0.0  # nor a mark outside the face
+
+
+def test_a_turned_face_is_squared_to_the_picture_and_maps_back_to_the_frame():
+    frame = np.full((240, 320, 3), 60, np.uint8)
+    a = math.radians(25.0)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    corners = np.array([[-60, -40], [60, -40], [60, 40], [-60, 40]], float) @ rot.T + (160, 120)
+    cv2.fillPoly(frame, [np.round(corners).astype(np.int32)], (200, 200, 200))
+    x0, y0 = np.floor(corners.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
+    face, inside, to_frame = face_of(Frame(View.TOP, 0, 0.0, frame), Detection((x0, y0, x1, y1), corners, 1.0))
+    ys, xs = np.nonzero(inside)
+    # squared: the face's pixels fill an upright rectangle of its sides (120 x 80)
+    assert xs.max() - xs.min() == pytest.approx(120, abs=3) and ys.max() - ys.min() == pytest.approx(80, abs=3)
+    # and its centre maps back onto the face's centre in the frame
+    centre = to_frame @ np.array([(xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2, 1.0])
+    assert np.allclose(centre, (160, 120), atol=2.0)
+
+
+def test_the_shipped_model_reads_printed_faces_it_was_not_trained_on():
+    """Whole faces drawn by the simulator's printing with a seed training never used: the marks'
+    places and ways are the truth (docs/MODEL.md has the figures on 300 such faces)."""
+    from parcelorient.marks.reader import MarkNet
+    from parcelorient.marks.train import read_faces  # needs no PyTorch to judge an ONNX model
+
+    figures = read_faces(MarkNet().run, np.random.default_rng([2026, 12, 18]), 60)
+    assert figures["faces_marked"] >= 15 and figures["faces_unmarked"] >= 15
+    assert figures["faces_read_right"] >= 0.7 and figures["faces_false"] <= 0.1
