@@ -82,10 +82,15 @@ def pyramid(face: np.ndarray, run: Run) -> Iterator[Level]:
         size = (max(pad, round(w * k)), max(pad, round(h * k)))
         level = cv2.resize(face, size, interpolation=cv2.INTER_AREA if k < 1 else cv2.INTER_LINEAR)
         x = cv2.copyMakeBorder(normalised(level), pad, pad, pad, pad, cv2.BORDER_REFLECT)
-        logits = run(np.ascontiguousarray(x.transpose(2, 0, 1)[None]))[0].astype(np.float64)
-        e = np.exp(logits - logits.max(axis=0))
-        probs = e / e.sum(axis=0)
+        probs = _classes(run, x)
         yield Level(k, x, 1.0 - probs[0], 1 + np.argmax(probs[1:], axis=0))
+
+
+def _classes(run: Run, picture: np.ndarray) -> np.ndarray:
+    """The network's class probabilities (5, h, w) over a normalised picture (H, W, 3)."""
+    logits = run(np.ascontiguousarray(picture.transpose(2, 0, 1)[None]))[0].astype(np.float64)
+    e = np.exp(logits - logits.max(axis=0))
+    return e / e.sum(axis=0)
 
 
 def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS) -> tuple[float, int, float, float, float]:
@@ -117,9 +122,8 @@ def _turned_score(lv: Level, i: int, j: int, cls: int, q: int, run: Run) -> floa
     i0, j0 = max(0, min(i - reach, gh - 1 - 2 * reach)), max(0, min(j - reach, gw - 1 - 2 * reach))
     side = WINDOW_PX + 2 * reach * STRIDE_PX
     patch = lv.picture[STRIDE_PX * i0:STRIDE_PX * i0 + side, STRIDE_PX * j0:STRIDE_PX * j0 + side]
-    logits = run(np.ascontiguousarray(np.rot90(patch, q).transpose(2, 0, 1)[None]))[0].astype(np.float64)
-    e = np.exp(logits - logits.max(axis=0))
-    probs = np.rot90(e / e.sum(axis=0), -q, axes=(1, 2))[TURNED[q]]  # back in the level's cells and classes
+    # read turned, then turned back into the level's cells and classes
+    probs = np.rot90(_classes(run, np.rot90(patch, q)), -q, axes=(1, 2))[TURNED[q]]
     a, b = i - i0, j - j0
     near = probs[:, max(0, a - reach):a + reach + 1, max(0, b - reach):b + reach + 1]
     same = 1 + np.argmax(near[1:], axis=0) == cls
