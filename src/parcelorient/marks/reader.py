@@ -24,7 +24,7 @@ import numpy as np
 
 from parcelorient.detect.yolo import ModelError
 from parcelorient.marks import LEVEL_STEP, MARK_PX, SMALLEST_PX, STRIDE_PX, WINDOW_PX
-from parcelorient.measure.base import image_direction_deg
+from parcelorient.measure.base import face_region, image_direction_deg
 from parcelorient.types import ArrowDirection, Detection, Frame
 
 SHIPPED = Path(__file__).resolve().parent.parent / "models" / "marks.onnx"  # docs/MODEL.md
@@ -195,22 +195,12 @@ class MarkNet:
 def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(the face turned square to the picture, uint8 BGR; the mask of its pixels; the 2 x 3 map
     from its pixels to the frame's), or None for a face too small to hold a mark."""
-    h, w = frame.color.shape[:2]
-    x0, y0, x1, y1 = max(0, d.box_xyxy[0]), max(0, d.box_xyxy[1]), min(w, d.box_xyxy[2]), min(h, d.box_xyxy[3])
+    (x0, y0, x1, y1), inside = face_region(d, *frame.color.shape[:2])
     if min(x1 - x0, y1 - y0) < SMALLEST_PX:
         return None
     crop = frame.color[y0:y1, x0:x1]
-    mask: np.ndarray = np.zeros(crop.shape[:2], np.uint8)
+    mask = inside.astype(np.uint8)
     outline = np.asarray(d.outline_uv, np.float64).reshape(-1, 2) - (x0, y0)
-    if len(outline) >= 3:
-        cv2.fillPoly(mask, [np.round(outline * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
-    else:
-        mask[:] = 1
-    if d.mask is not None:
-        bx0, by0, bx1, by1 = d.box_xyxy
-        if d.mask.shape != (by1 - by0, bx1 - bx0):
-            raise ValueError(f"detection mask {d.mask.shape} does not match its box {d.box_xyxy}")
-        mask &= d.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0].astype(np.uint8)
     if mask.sum() < SMALLEST_PX * SMALLEST_PX:
         return None
     fill = np.median(crop[mask > 0], axis=0).astype(np.uint8)

@@ -66,6 +66,25 @@ def image_direction_deg(du: float, dv: float) -> float:
     return math.degrees(math.atan2(-dv, du)) % 360.0
 
 
+def face_region(detection: Detection, height: int, width: int) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The detection's box clipped to a height x width frame, and which of its pixels are the
+    face's (bool, box-sized): inside its outline (where that has three corners or more) and its
+    mask."""
+    bx0, by0, bx1, by1 = (int(round(v)) for v in detection.box_xyxy)
+    x0, y0, x1, y1 = max(0, bx0), max(0, by0), min(width, bx1), min(height, by1)
+    region = np.ones((max(0, y1 - y0), max(0, x1 - x0)), bool)
+    if detection.mask is not None:
+        if detection.mask.shape != (by1 - by0, bx1 - bx0):
+            raise ValueError(f"detection mask {detection.mask.shape} does not match its box {detection.box_xyxy}")
+        region &= detection.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0].astype(bool)
+    outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
+    if len(outline) >= 3 and region.size:
+        poly = np.zeros(region.shape, np.uint8)
+        cv2.fillPoly(poly, [np.round((outline - (x0, y0)) * 16).astype(np.int32)], 1, shift=4)
+        region &= poly > 0
+    return (x0, y0, x1, y1), region
+
+
 def shrink(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """`image` resized down to `size` (w, h), area-averaged: halvings by OpenCV's exact 2x2 area
     path (ten times faster than its general area resampling), then one bilinear step of less than

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from parcelorient.measure.base import face_region
 from parcelorient.types import Detection, Frame
 
 Vec = tuple[float, float]  # an image point or vector (u right, v down), pixels
@@ -32,22 +33,11 @@ class Face:
 
 def face_of(frame: Frame, detection: Detection, erosion_frac: float) -> Face | None:
     """The detection's crop in grey with the pixels to search: the mask and the eroded face polygon."""
-    h, w = frame.color.shape[:2]
-    bx0, by0, bx1, by1 = (int(round(v)) for v in detection.box_xyxy)
-    x0, y0, x1, y1 = max(0, bx0), max(0, by0), min(w, bx1), min(h, by1)
+    (x0, y0, x1, y1), inside = face_region(detection, *frame.color.shape[:2])
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
     color = frame.color[y0:y1, x0:x1]
-    region: np.ndarray = np.full(color.shape[:2], 255, np.uint8)
-    if detection.mask is not None:
-        if detection.mask.shape != (by1 - by0, bx1 - bx0):
-            raise ValueError(f"detection mask {detection.mask.shape} does not match its box {detection.box_xyxy}")
-        region[~detection.mask[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]] = 0
-    outline = np.asarray(detection.outline_uv, dtype=np.float64).reshape(-1, 2)
-    if len(outline) >= 3:
-        poly = np.zeros_like(region)
-        cv2.fillPoly(poly, [np.round((outline - (x0, y0)) * 16).astype(np.int32)], 255, shift=4)
-        region &= poly
+    region: np.ndarray = inside.astype(np.uint8) * 255
     _, _, rw, rh = cv2.boundingRect(region)
     e = max(1, round(erosion_frac * min(rw, rh)))
     region = cv2.erode(region, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * e + 1, 2 * e + 1)))
