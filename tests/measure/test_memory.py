@@ -119,12 +119,16 @@ def test_a_parcel_leaving_the_view_is_read_every_n_frames():
     assert [i for i, _ in finder.reads] == [0, 4, 8]
 
 
-def test_a_parcel_entering_the_view_is_read_in_every_frame():
-    # its mark may come into view with the rest of it: the upstream end is cut, the downstream one moves
-    finder = CountingFinder()
+def test_a_parcel_entering_the_view_is_read_every_n_frames_its_tip_moving_with_its_free_end():
+    # the upstream end is cut at the image's edge, the downstream one moves on with the belt
     step = 1000.0 / FPS
-    run(ArrowMemory(finder, 4), [(frame(i), [cut_parcel(-400.0 + step * i, 100.0 + step * i)]) for i in range(5)])
-    assert [i for i, _ in finder.reads] == [0, 1, 2, 3, 4]
+    frames = [(frame(i), [cut_parcel(-400.0 + step * i, 100.0 + step * i)]) for i in range(9)]
+    finder = TipAtTheFront(20.0)
+    answers = run(ArrowMemory(finder, 4), frames)
+    assert [i for i, _ in finder.reads] == [0, 4, 8]
+    for i in (1, 2, 3):  # carried from frame 0: 20 px inside the downstream end, which moved on i steps
+        assert answers[i][0][3] == pytest.approx((500 + 100.0 / MM_PER_PX - 20.0 + i * step / MM_PER_PX, 150.0),
+                                                 abs=1.0)
 
 
 def test_a_parcel_cut_at_both_ends_is_read_in_every_frame():

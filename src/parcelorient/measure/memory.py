@@ -6,12 +6,15 @@ each parcel to itself in the camera's previous frame and carries that frame's re
 (the tip moved with the parcel) until the reading is `every` frames old, then reads it afresh.
 Ages differ from parcel to parcel, so the fresh readings spread over the frames.
 
-A parcel that runs out of the image is read afresh in every frame while more of it comes into
-view (entering: its upstream end is cut, or both ends are), because its mark may come in with it.
-Leaving, nothing new comes into view: its upstream end moves with the belt and its downstream end
-no further, so what was read of it in the previous frame, also cut, is carried over like a whole
-parcel's, a mark only while its tip (moved with the parcel's free end) stays inside the box by
-TIP_MARGIN of it; a reading of the parcel whole is never carried to a cut view, nor back.
+A parcel that runs out of the image is carried over the same way while one of its ends moves
+with the belt (the free end; the cut one stays at the image's edge): its reading moves with that
+end, a mark only while its tip stays inside the box by TIP_MARGIN of it (leaving, the box shrinks
+towards the cut end). Entering, more of it comes into view frame by frame, and a mark that comes
+in with it is read when the reading is next renewed, at most `every` - 1 frames late: a cut view
+never counts in the parcel's record (parcelorient.line.fuse counts whole views only), and reading
+every entering face afresh was most of a learned reader's work (docs/BENCHMARKS.md). A parcel cut
+at both ends is read in every frame; a reading of the parcel whole is never carried to a cut
+view, nor back.
 
 The link is made only where it cannot name another parcel: in belt coordinates (a detection
 without them, from an uncalibrated camera, is read in every frame), within `max_gap_s` of the
@@ -31,7 +34,7 @@ from parcelorient.types import ArrowDirection, Detection, Frame
 Answer = tuple[ArrowDirection, float, float | None, tuple[float, float] | None]
 Extent = tuple[tuple[float, float, float], tuple[float, float, float]]
 
-ADVANCE_MM = 5.0  # a cut parcel's upstream end moved on by more than this (depth noise): it is leaving
+ADVANCE_MM = 5.0  # a cut parcel's end moved on by more than this (depth noise): it is its free end
 TIP_MARGIN = 0.1  # a carried mark's tip stays this share of the box's larger side inside it
 
 
@@ -80,7 +83,7 @@ class ArrowMemory:
                     (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
                     carried = _moved(before.answer, u - u0, v - v0)
                 elif not before.whole and d.truncated:
-                    carried = _leaving(before, d)
+                    carried = _cut(before, d)
             if before is not None and carried is not None:
                 answer, age = carried, before.age + 1
             else:
@@ -120,14 +123,14 @@ def _moved(answer: Answer, du: float, dv: float) -> Answer:
     return direction, confidence, direction_deg, tip
 
 
-def _leaving(before: _Reading, d: Detection) -> Answer | None:
-    """The previous frame's reading of a cut parcel carried over to `d`, cut too, where the
-    parcel is leaving the view (see the module docstring); None where it must be read afresh."""
+def _cut(before: _Reading, d: Detection) -> Answer | None:
+    """The previous frame's reading of a cut parcel carried over to `d`, cut too, where one of
+    its ends moved on with the belt (see the module docstring); None where it must be read afresh."""
     if before.extent_mm is None or d.extent_mm is None:
         return None
     upstream = d.extent_mm[0][0] - before.extent_mm[0][0]
     downstream = d.extent_mm[1][0] - before.extent_mm[1][0]
-    if upstream <= ADVANCE_MM or downstream > upstream + ADVANCE_MM:
+    if max(upstream, downstream) <= ADVANCE_MM:  # cut at both ends, or not moving
         return None
     # the box's free ends move with the parcel, its cut ends stay at the image's edge: the larger move
     shifts = [b - a for a, b in zip(before.box, d.box_xyxy, strict=True)]
