@@ -95,4 +95,4 @@ def test_the_shipped_learned_reader_reads_the_real_marks_and_few_false_ones(tmp_
     assert main(["evaluate", "--marks", str(REAL_CROPS), "--dataset", str(REALDATA), "--method", "default",
                  "--config", str(cfg), "--json", str(out)]) == 0
     figures = json.loads(out.read_text())["marks"]["per_method"]["default"]
-    assert figures["direction_right"] >= 0.8 and figures["false_marks"] <= 0.12
+    assert figures["direction_right"] >= 0.83 and figures["false_marks"] <= 0.04

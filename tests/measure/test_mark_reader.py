@@ -8,16 +8,30 @@ import cv2
 import numpy as np
 import pytest
 
-from parcelorient.marks import MARK_PX, SMALLEST_PX, STRIDE_PX, WINDOW_PX
-from parcelorient.marks.reader import face_of, normalised, read, scales
+from parcelorient.marks import LEVEL_STEP, MARK_PX, SIZE_SPREAD, SMALLEST_PX, STRIDE_PX, WINDOW_PX
+from parcelorient.marks.reader import (LOCAL_SIGMA_PX, SPREAD_FLOOR, Level, candidates, face_of, normalised, read,
+                                       scales)
 from parcelorient.types import Detection, Frame, View
 
 
 def test_the_pyramid_meets_marks_from_the_smallest_to_the_whole_face_at_the_windows_size():
     ks = list(scales(200, 300))
-    assert ks[0] == pytest.approx(MARK_PX / SMALLEST_PX)  # a SMALLEST_PX mark is read at MARK_PX
-    assert MARK_PX / ks[-1] <= 0.95 * 200 < MARK_PX / (ks[-1] / 1.3)  # the largest: nearly the shorter side
-    assert all(a / b == pytest.approx(1.3) for a, b in zip(ks, ks[1:], strict=False))
+    band = math.sqrt(LEVEL_STEP)  # a level reads marks from MARK_PX / band to MARK_PX * band
+    assert SMALLEST_PX * ks[0] == pytest.approx(MARK_PX / band)  # a SMALLEST_PX mark: the first level's smallest
+    assert MARK_PX / ks[-1] <= 0.95 * 200 < MARK_PX / (ks[-1] / LEVEL_STEP)  # the largest: nearly the shorter side
+    assert all(a / b == pytest.approx(LEVEL_STEP) for a, b in zip(ks, ks[1:], strict=False))
+    assert math.log(band) < SIZE_SPREAD  # every level's marks are inside the sizes training drew
+
+
+def test_the_local_mean_and_spread_are_the_gaussians_they_stand_for():
+    rng = np.random.default_rng(2)
+    x = cv2.GaussianBlur(rng.uniform(0, 255, (120, 200, 3)).astype(np.float32), (0, 0), 2.0) * 3 - 200
+    exact_mean = cv2.GaussianBlur(x, (0, 0), LOCAL_SIGMA_PX)
+    d = x - exact_mean
+    exact = d / (np.sqrt(cv2.GaussianBlur(d * d, (0, 0), LOCAL_SIGMA_PX)) + SPREAD_FLOOR)
+    r = 3 * int(LOCAL_SIGMA_PX)
+    inner = np.s_[r:-r, r:-r]  # the borders are extrapolated either way
+    assert np.abs(normalised(x) - exact)[inner].mean() < 0.03 * np.abs(exact)[inner].mean()
 
 
 def test_normalising_takes_away_light_and_colour_and_turns_with_the_picture():
@@ -74,6 +88,18 @@ def test_what_the_turns_do_not_all_read_the_same_way_is_no_mark():
     assert read(face, inside, _stand_in(equivariant=False), turns=1)[:2] == (pytest.approx(1.0, abs=1e-3), 2)
     assert read(face, inside, _stand_in(equivariant=False))[0] == 0.0
     assert read(face, np.zeros_like(inside), _stand_in())[0] == 0.0  # nor a mark outside the face
+
+
+def test_candidates_are_the_strongest_windows_inside_the_face():
+    score = np.zeros((10, 12))
+    score[4, 4], score[4, 5], score[8, 1], score[3, 3] = 0.9, 0.8, 0.5, 0.2
+    score[1, 11] = 0.95  # outside the face
+    lv = Level(1.0, np.zeros((1, 1, 3), np.float32), score, np.ones_like(score, int))
+    inside = np.ones((STRIDE_PX * 10, STRIDE_PX * 12), bool)
+    inside[:STRIDE_PX * 2, STRIDE_PX * 10:] = False
+    assert [(s, i, j) for s, _, i, j, _ in candidates([lv], inside)] == [(0.9, 4, 4), (0.8, 4, 5), (0.5, 8, 1)]
+    assert [(i, j) for _, _, i, j, _ in candidates([lv], inside, floor=0.6)] == [(4, 4), (4, 5)]
+    assert [(i, j) for _, _, i, j, _ in candidates([lv], inside, per_level=1)] == [(4, 4)]
 
 
 def test_a_turned_face_is_squared_to_the_picture_and_maps_back_to_the_frame():

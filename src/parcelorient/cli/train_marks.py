@@ -11,11 +11,11 @@ def add_parser(subparsers) -> None:
                               help="train the mark reader's network on simulated printed faces and export it to "
                                    "ONNX (train extra)")
     p.add_argument("--out", default="runs/marks", help="where the drawn windows, the weights and marks.onnx go")
-    p.add_argument("--faces", type=int, default=16000, help="printed faces the training windows are cut from")
+    p.add_argument("--faces", type=int, default=32000, help="printed faces the training windows are cut from")
     p.add_argument("--val-faces", type=int, default=200,
                    help="whole faces, drawn with another seed, read as the reader reads them after the last round")
     p.add_argument("--rounds", type=int, default=4, help="training rounds, hard negatives found between them")
-    p.add_argument("--steps", type=int, default=2000, help="batches per round")
+    p.add_argument("--steps", type=int, default=3000, help="batches per round")
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--width", type=int, default=16, help="the network's channels at full resolution")
     p.add_argument("--seed", type=int, default=0)

@@ -24,12 +24,12 @@ import math
 import cv2
 import numpy as np
 
-from parcelorient.marks import MARK_PX, SMALLEST_PX, WINDOW_PX
+from parcelorient.marks import MARK_PX, SIZE_SPREAD, SMALLEST_PX, WINDOW_PX
 from parcelorient.marks.reader import VECTORS, normalised
 from parcelorient.sim.printing import LEGIBLE, PrintedMark, PrintStyle, corrugated, printed_face
 from parcelorient.sim.textures import flat_texture
 
-VERSION = 3  # of what `windows` draws: a drawn set of another version is drawn again
+VERSION = 4  # of what `windows` draws: a drawn set of another version is drawn again
 MIN_VISIBLE = LEGIBLE  # marks with less of their ink uncovered are not asked for
 TURN_LIMIT_DEG = 30.0  # a mark turned further from a quarter is not one of the four classes
 
@@ -169,7 +169,7 @@ def windows(rng: np.random.Generator, faces: int) -> tuple[np.ndarray, np.ndarra
         places += [(np.array([rng.uniform(0, w), rng.uniform(0, h)]), None) for _ in range(4)]
         for centre, mark in places:
             side = mark.side if mark is not None else math.exp(rng.uniform(math.log(24), math.log(100)))
-            scale = MARK_PX * math.exp(rng.uniform(-0.3, 0.3)) / side
+            scale = MARK_PX * math.exp(rng.uniform(-SIZE_SPREAD, SIZE_SPREAD)) / side
             turn = float(rng.normal(0, 8))
             if mark is None:
                 if any(near(m, centre, scale) for m in marks):

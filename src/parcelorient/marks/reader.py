@@ -3,8 +3,9 @@
 The face is the detection's box in the frame with everything outside its outline (and its mask)
 filled with the face's median colour, turned so that the outline's edges run along the picture's
 (real marks are printed square to a carton's edges, so they then point one of four ways). The
-network reads it at every level of a pyramid (parcelorient.marks): scales from MARK_PX /
-SMALLEST_PX down to where a mark would fill the face's shorter side. A window's score is one
+network reads it at every level of a pyramid (parcelorient.marks): from the scale that brings a
+SMALLEST_PX mark to MARK_PX / sqrt(LEVEL_STEP), the smallest a level reads, down to where a mark
+would fill the face's shorter side. A window's score is one
 less its "no mark" class; the strongest windows inside the face are read again in the three
 other quarter turns of their neighbourhood (`read`), and the best of them so scored is the mark
 when it reaches `threshold`: its class says where the arrows point, its level how large the
@@ -31,6 +32,7 @@ SHIPPED = Path(__file__).resolve().parent.parent / "models" / "marks.onnx"  # do
 TIP_FRACTION = 0.4
 THRESHOLD = 0.95  # the score from which a mark is reported (see MarkNet)
 LOCAL_SIGMA_PX = 12.0  # the reach of the normalisation's local mean and spread
+LOCAL_COARSE = 4  # ... worked out on a picture this many times smaller (a 12 px Gaussian is that smooth)
 SPREAD_FLOOR = 6.0  # added to the local spread, so flat board stays flat rather than blown-up noise
 LARGEST_SHARE = 0.95  # a mark spans at most this share of the face's shorter side
 VECTORS = ((1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 1.0))  # classes 1..4 as image (u right, v down)
@@ -47,10 +49,19 @@ def normalised(image: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 or float -> (H, W, 3) float32: each channel less its local mean, over its
     local spread (Gaussians of LOCAL_SIGMA_PX); in training and at run time alike."""
     x = image.astype(np.float32)
-    mean = cv2.GaussianBlur(x, (0, 0), LOCAL_SIGMA_PX)
-    d = x - mean
-    spread = cv2.GaussianBlur(d * d, (0, 0), LOCAL_SIGMA_PX)
-    return d / (np.sqrt(spread) + SPREAD_FLOOR)
+    d = x - _local(x)
+    return d / (np.sqrt(np.maximum(_local(d * d), 0.0)) + SPREAD_FLOOR)
+
+
+def _local(x: np.ndarray) -> np.ndarray:
+    """A Gaussian of LOCAL_SIGMA_PX over x, taken LOCAL_COARSE times smaller and brought back:
+    the same to a few hundredths of the spread, at a fraction of the cost."""
+    h, w = x.shape[:2]
+    if min(h, w) < 8 * LOCAL_COARSE:
+        return cv2.GaussianBlur(x, (0, 0), LOCAL_SIGMA_PX)
+    small = cv2.resize(x, (w // LOCAL_COARSE, h // LOCAL_COARSE), interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), LOCAL_SIGMA_PX / LOCAL_COARSE)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +79,7 @@ class Level:
 
 def scales(h: int, w: int) -> Iterator[float]:
     """The pyramid's scales for an h x w face (module docstring)."""
-    k = MARK_PX / SMALLEST_PX
+    k = MARK_PX / SMALLEST_PX / math.sqrt(LEVEL_STEP)
     while MARK_PX / k <= LARGEST_SHARE * min(h, w):
         yield k
         k /= LEVEL_STEP
@@ -93,21 +104,26 @@ def _classes(run: Run, picture: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=0)
 
 
-def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS) -> tuple[float, int, float, float, float]:
+def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS,
+         floor: float = CANDIDATE_SCORE) -> tuple[float, int, float, float, float]:
     """(score, class 1..4, centre u, v and side in face pixels) of the face's mark.
 
     The network is not turn-invariant, and what it mistakes for a mark it seldom mistakes the
-    same way in every quarter turn; so each candidate window of the face's pyramid (`candidates`)
-    is read again in the other `turns` - 1 quarter turns of its neighbourhood at its level, and
-    scores the least of its turns' scores (in a turn: the strongest window within half a mark's
-    side of it that points the same way). The strongest candidate so scored is the mark; score 0
-    where there is none."""
+    same way in every quarter turn; so each candidate window of the face's pyramid (`candidates`
+    from `floor`) is read again in the other `turns` - 1 quarter turns of its neighbourhood at its
+    level, and scores the least of its turns' scores (in a turn: the strongest window within half
+    a mark's side of it that points the same way). The strongest candidate so scored is the mark;
+    score 0 where there is none. A candidate is read no further once it scores under `floor`: a
+    reader that reports marks from a threshold passes it as `floor`, and only the candidates that
+    can still reach it cost turned reads (the mark it reports is the same)."""
     levels = list(pyramid(face, run))
     best = (0.0, 1, 0.0, 0.0, 0.0)
-    for score, cls, i, j, lv in sorted(candidates(levels, inside), key=lambda c: -c[0]):
+    for score, cls, i, j, lv in sorted(candidates(levels, inside, floor), key=lambda c: -c[0]):
         if score <= best[0]:
             break
         for q in range(1, turns):
+            if score < floor:
+                break
             score = min(score, _turned_score(lv, i, j, cls, q, run))
         if score > best[0]:
             best = (score, cls, STRIDE_PX * j / lv.scale, STRIDE_PX * i / lv.scale, MARK_PX / lv.scale)
@@ -181,7 +197,7 @@ class MarkNet:
         if prepared is None:
             return ArrowDirection.NONE, 0.5, None, None
         face, inside, to_frame = prepared
-        score, cls, u, v, side = read(face, inside, self.run)
+        score, cls, u, v, side = read(face, inside, self.run, floor=self.threshold)
         if score < self.threshold:
             return ArrowDirection.NONE, 1.0 - score, None, None
         du, dv = to_frame[:, :2] @ np.array(VECTORS[cls - 1])

@@ -4,10 +4,11 @@ Needs PyTorch (the `train` extra); the runtime runs the exported file with ONNX 
 imports this module. Plain PyTorch is BSD-licensed, so the model it makes is the project's own
 (MIT), unlike the YOLO detector trained with Ultralytics (docs/MODEL.md).
 
-The network (parcelorient.marks): 3x3 convolutions at strides 1, 2, 4 and 8 (width, 2x, 4x, 4x,
-4x channels, each with batch norm and ReLU, a max-pool between strides), then a 6 x 6
-convolution over the last 6 x 6 cells (the whole window) and a 1 x 1 one to the five classes.
-On a WINDOW_PX window it answers once; on a larger picture, once every STRIDE_PX pixels.
+The network (parcelorient.marks): 3x3 convolutions at strides 1, 2 and 4 (width, 2x and 4x
+channels, each with batch norm and ReLU, a max-pool after each), then, on the window's 6 x 6 cells
+of STRIDE_PX, two unpadded 3x3 convolutions (6 -> 4 -> 2 cells) and an unpadded 2x2 one (-> 1,
+6x channels) that see the whole window and nothing beyond it, and a 1 x 1 one to the five
+classes. On a WINDOW_PX window it answers once; on a larger picture, once every STRIDE_PX pixels.
 
 Training, in rounds: the windows drawn (parcelorient.marks.data) into the run folder, each
 batch turned by a random quarter and mirrored at random (the class turned along); cross-entropy,
@@ -53,15 +54,14 @@ def build_network(width: int = 16):
     """The window classifier (module docstring)."""
     nn = _torch().nn
 
-    def conv(cin: int, cout: int, k: int = 3):
-        return [nn.Conv2d(cin, cout, k, padding=1 if k == 3 else 0, bias=False), nn.BatchNorm2d(cout),
-                nn.ReLU(inplace=True)]
+    def conv(cin: int, cout: int, k: int = 3, pad: int = 1):
+        return [nn.Conv2d(cin, cout, k, padding=pad, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
     w = width
-    cells = WINDOW_PX // STRIDE_PX
+    # on a window: 6 x 6 cells after the pools, 4 x 4 and 2 x 2 after the unpadded 3x3s, one after the 2x2
     return nn.Sequential(*conv(3, w), nn.MaxPool2d(2), *conv(w, 2 * w), nn.MaxPool2d(2), *conv(2 * w, 4 * w),
-                         nn.MaxPool2d(2), *conv(4 * w, 4 * w), *conv(4 * w, 4 * w), *conv(4 * w, 6 * w, cells),
-                         nn.Conv2d(6 * w, 5, 1))
+                         nn.MaxPool2d(2), *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0),
+                         *conv(4 * w, 6 * w, 2, pad=0), nn.Conv2d(6 * w, 5, 1))
 
 
 def _draw_chunk(args: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +99,7 @@ class MarkTraining:
     figures: dict
 
 
-def train_marks(out: Path, faces: int = 16000, rounds: int = 4, steps: int = 2000, batch: int = 128,
+def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 3000, batch: int = 128,
                 seed: int = 0, width: int = 16, val_faces: int = 200, progress=print) -> MarkTraining:
     """Draw the training windows, train the network in `rounds` (hard negatives between them),
     export ONNX to out/marks.onnx; the figures of each round in out/history.json."""
@@ -218,7 +218,7 @@ def read_faces(run, rng: np.random.Generator, faces: int, threshold: float | Non
     marked = right = unmarked = false = 0
     for _ in range(faces):
         picture, marks = face(rng, int(rng.choice([160, 224, 288])))
-        score, cls, u, v, _ = read(picture, np.ones(picture.shape[:2], bool), run)
+        score, cls, u, v, _ = read(picture, np.ones(picture.shape[:2], bool), run, floor=threshold)
         if not marks:
             unmarked += 1
             false += score >= threshold
