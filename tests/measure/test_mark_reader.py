@@ -80,6 +80,8 @@ def test_a_face_read_in_four_turns_gives_its_marks_place_and_direction_back_in_t
     assert score > 0.99 and got == cls
     cell = STRIDE_PX * side / MARK_PX  # a window step, in face pixels, at the level it was read at
     assert abs(u - centre[0]) <= cell and abs(v - centre[1]) <= cell
+    # read only where it can still reach a threshold, it reports the same mark
+    assert read(face, np.ones(face.shape[:2], bool), _stand_in(), floor=0.95) == (score, got, u, v, side)
 
 
 def test_what_the_turns_do_not_all_read_the_same_way_is_no_mark():
@@ -87,6 +89,7 @@ def test_what_the_turns_do_not_all_read_the_same_way_is_no_mark():
     inside = np.ones(face.shape[:2], bool)
     assert read(face, inside, _stand_in(equivariant=False), turns=1)[:2] == (pytest.approx(1.0, abs=1e-3), 2)
     assert read(face, inside, _stand_in(equivariant=False))[0] == 0.0
+    assert read(face, inside, _stand_in(equivariant=False), floor=0.95)[0] < 0.95
     assert read(face, np.zeros_like(inside), _stand_in())[0] == 0.0  # nor a mark outside the face
 
 
