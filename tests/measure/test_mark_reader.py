@@ -11,6 +11,7 @@ import pytest
 from parcelorient.marks import LEVEL_STEP, MARK_PX, SIZE_SPREAD, SMALLEST_PX, STRIDE_PX, WINDOW_PX
 from parcelorient.marks.reader import (LOCAL_SIGMA_PX, SPREAD_FLOOR, Level, candidates, face_of, normalised, read,
                                        scales)
+from parcelorient.camera import CameraModel, Intrinsics
 from parcelorient.types import Detection, Frame, View
 
 
@@ -119,7 +120,7 @@ def test_a_turned_face_is_squared_to_the_picture_and_maps_back_to_the_frame():
     assert xs.max() - xs.min() == pytest.approx(120, abs=3) and ys.max() - ys.min() == pytest.approx(80, abs=3)
     # and its centre maps back onto the face's centre in the frame
     centre = to_frame @ np.array([(xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2, 1.0])
-    assert np.allclose(centre, (160, 120), atol=2.0)
+    assert np.allclose(centre[:2] / centre[2], (160, 120), atol=2.0)
 
 
 def test_the_shipped_model_reads_printed_faces_it_was_not_trained_on():
@@ -131,3 +132,49 @@ def test_the_shipped_model_reads_printed_faces_it_was_not_trained_on():
     figures = read_faces(MarkNet().run, np.random.default_rng([2026, 12, 18]), 60)
     assert figures["faces_marked"] >= 15 and figures["faces_unmarked"] >= 15
     assert figures["faces_read_right"] >= 0.7 and figures["faces_false"] <= 0.1
+
+
+def _turned_face(turn_deg: float):
+    """A camera (640 x 480, f 600 px) looking at a 300 x 200 mm face 1 m away, turned by
+    `turn_deg` about the vertical, with an 80 mm black square at its centre: colour and depth
+    rendered ray by ray, the face's outline its projected corners."""
+    k = Intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    a = math.radians(turn_deg)
+    p0, e1, e2 = np.array([0.0, 0.0, 1000.0]), np.array([math.cos(a), 0.0, math.sin(a)]), np.array([0.0, 1.0, 0.0])
+    n = np.cross(e1, e2)
+    vv, uu = np.mgrid[0:480, 0:640].astype(np.float64)
+    rays = np.stack([(uu - k.cx) / k.fx, (vv - k.cy) / k.fy, np.ones_like(uu)], axis=-1)
+    x = rays * ((p0 @ n) / (rays @ n))[..., None]
+    s, q = (x - p0) @ e1, (x - p0) @ e2
+    on = (np.abs(s) < 150) & (np.abs(q) < 100)
+    color = np.full((480, 640, 3), 90, np.uint8)
+    color[on] = 200
+    color[on & (np.abs(s) < 40) & (np.abs(q) < 40)] = 20
+    depth = np.where(on, x[..., 2], 2500.0).astype(np.uint16)
+    corners = np.array([p0 + i * 150 * e1 + j * 100 * e2 for i, j in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    outline = np.stack([k.fx * corners[:, 0] / corners[:, 2] + k.cx, k.fy * corners[:, 1] / corners[:, 2] + k.cy], 1)
+    x0, y0 = np.floor(outline.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(outline.max(axis=0)).astype(int)
+    camera = CameraModel(k, np.eye(3), np.zeros(3))
+    return Frame(View.SIDE, 0, 0.0, color, depth, camera), Detection((x0, y0, x1, y1), outline, 1.0), k
+
+
+@pytest.mark.parametrize("turn_deg", [0.0, 35.0, 55.0])
+def test_a_face_turned_from_the_camera_is_read_as_seen_square_on(turn_deg):
+    frame, d, k = _turned_face(turn_deg)
+    face, inside, to_frame = face_of(frame, d)
+    ys, xs = np.nonzero(inside)
+    # the face seen square on: its sides in their true proportion, 300 to 200 mm
+    assert (xs.max() - xs.min()) / (ys.max() - ys.min()) == pytest.approx(1.5, rel=0.05)
+    sy, sx = np.nonzero(inside & (face[..., 0] < 60))  # and the square printed on it is square
+    assert (sx.max() - sx.min()) / (sy.max() - sy.min()) == pytest.approx(1.0, rel=0.06)
+    # the square's centre maps back onto the face's centre in the frame (1 m straight ahead)
+    c = to_frame @ np.array([(sx.max() + sx.min()) / 2, (sy.max() + sy.min()) / 2, 1.0])
+    assert np.allclose(c[:2] / c[2], (k.cx, k.cy), atol=2.0)
+
+
+def test_without_depth_a_turned_face_is_read_as_the_camera_saw_it():
+    frame, d, _ = _turned_face(55.0)
+    face, inside, _ = face_of(Frame(frame.view, 0, 0.0, frame.color), d)
+    ys, xs = np.nonzero(inside)
+    assert (xs.max() - xs.min()) / (ys.max() - ys.min()) < 1.1  # foreshortened, as in the frame

@@ -41,6 +41,9 @@ TURNED = np.array([[0, 1, 2, 3, 4], [0, 2, 3, 4, 1], [0, 3, 4, 1, 2], [0, 4, 1, 
 TURNS = 4  # the reader reads a face in this many quarter turns
 CANDIDATE_SCORE = 0.3  # windows scored this much or more are candidates ...
 CANDIDATES_PER_LEVEL = 12  # ... the strongest this many of each level
+FRONTAL_MIN_DEG = 10.0  # a face turned less than this from the camera is read as it is ...
+PLANE_MM = 15.0  # ... and one whose depth, four fifths of it, lies no nearer a plane than this
+MAX_GROWTH = 3.0  # a face seen square on may take up to this many times the pixels of its crop
 
 Run = Callable[[np.ndarray], np.ndarray]  # (1, 3, H, W) float32 -> (1, 5, h, w) logits
 
@@ -200,17 +203,22 @@ class MarkNet:
         score, cls, u, v, side = read(face, inside, self.run, floor=self.threshold)
         if score < self.threshold:
             return ArrowDirection.NONE, 1.0 - score, None, None
-        du, dv = to_frame[:, :2] @ np.array(VECTORS[cls - 1])
-        norm = math.hypot(du, dv)
+        vu, vv = VECTORS[cls - 1]
+        ends = np.array([[[u, v], [u + TIP_FRACTION * side * vu, v + TIP_FRACTION * side * vv]]], np.float64)
+        centre, tip = cv2.perspectiveTransform(ends, to_frame)[0]
+        du, dv = tip - centre
+        norm = max(math.hypot(du, dv), 1e-9)
         du, dv = du / norm, dv / norm
-        cu, cv_ = to_frame @ np.array([u, v, 1.0])
-        tip = (float(cu + TIP_FRACTION * side * du), float(cv_ + TIP_FRACTION * side * dv))
-        return ArrowDirection.from_image_vector(du, dv), score, image_direction_deg(du, dv), tip
+        return (ArrowDirection.from_image_vector(du, dv), score, image_direction_deg(du, dv),
+                (float(tip[0]), float(tip[1])))
 
 
 def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(the face turned square to the picture, uint8 BGR; the mask of its pixels; the 2 x 3 map
-    from its pixels to the frame's), or None for a face too small to hold a mark."""
+    """(the face seen square on and turned square to the picture, uint8 BGR; the mask of its
+    pixels; the 3 x 3 homography from its pixels to the frame's), or None for a face too small to
+    hold a mark. Square on: where depth gives the face's plane, the picture a camera turned to
+    face it from the same place would take (`_frontal`), so a side face turned from the camera is
+    not foreshortened."""
     (x0, y0, x1, y1), inside = face_region(d, *frame.color.shape[:2])
     if min(x1 - x0, y1 - y0) < SMALLEST_PX:
         return None
@@ -221,19 +229,69 @@ def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndar
         return None
     fill = np.median(crop[mask > 0], axis=0).astype(np.uint8)
     face = np.where(mask[..., None] > 0, crop, fill).astype(np.uint8)
-    turn = _square_turn_deg(outline) if len(outline) >= 3 else 0.0
-    to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0]])
-    if abs(turn) < 2.0:
-        return face, mask > 0, to_frame
+    crop_to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
+    square_on = _frontal(frame, inside, x0, y0)
+    frontal = np.eye(3) if square_on is None else square_on
+    turn = 0.0
+    if len(outline) >= 3:
+        seen = cv2.perspectiveTransform(outline[None].astype(np.float64), frontal)[0]
+        if square_on is not None:  # sized so that the outline's least foreshortened edge keeps its pixels
+            grow = np.linalg.norm(np.roll(outline, -1, 0) - outline, axis=1) / np.maximum(
+                np.linalg.norm(np.roll(seen, -1, 0) - seen, axis=1), 1e-9)
+            frontal = np.diag([grow.max(), grow.max(), 1.0]) @ frontal
+            seen = seen * grow.max()
+        turn = _square_turn_deg(seen)
+    if abs(turn) < 2.0 and square_on is None:
+        return face, mask > 0, crop_to_frame
+    rot = np.vstack([cv2.getRotationMatrix2D((0.0, 0.0), turn, 1.0), [0.0, 0.0, 1.0]])  # counter-clockwise
+    warp = rot @ frontal  # crop -> out, before the shift that brings the face's corners in view
     ch, cw = face.shape[:2]
-    rot = cv2.getRotationMatrix2D((cw / 2, ch / 2), turn, 1.0)  # crop -> turned, counter-clockwise by `turn`
-    c, s = abs(rot[0, 0]), abs(rot[0, 1])
-    tw, th = int(math.ceil(cw * c + ch * s)), int(math.ceil(cw * s + ch * c))
-    rot[:, 2] += (tw / 2 - cw / 2, th / 2 - ch / 2)
-    turned = cv2.warpAffine(face, rot, (tw, th), flags=cv2.INTER_LINEAR, borderValue=tuple(int(f) for f in fill))
-    inside = cv2.warpAffine(mask, rot, (tw, th), flags=cv2.INTER_NEAREST, borderValue=0) > 0
-    back = cv2.invertAffineTransform(rot)  # turned -> crop
-    return turned, inside, np.vstack([to_frame, [0.0, 0.0, 1.0]])[:2] @ np.vstack([back, [0.0, 0.0, 1.0]])
+    ends = outline if len(outline) >= 3 else np.array([[0, 0], [cw, 0], [cw, ch], [0, ch]], np.float64)
+    corners = cv2.perspectiveTransform(ends[None].astype(np.float64), warp)[0]  # the face's, in the out picture
+    low, high = corners.min(axis=0) - 1.0, corners.max(axis=0) + 1.0
+    tw, th = (int(math.ceil(v)) for v in high - low)
+    if tw * th > MAX_GROWTH * cw * ch:  # a plane seen nearly edge on: read it as it is
+        return face, mask > 0, crop_to_frame
+    warp = np.array([[1.0, 0.0, -low[0]], [0.0, 1.0, -low[1]], [0.0, 0.0, 1.0]]) @ warp
+    turned = cv2.warpPerspective(face, warp, (tw, th), flags=cv2.INTER_LINEAR,
+                                 borderValue=tuple(int(f) for f in fill))
+    inside = cv2.warpPerspective(mask, warp, (tw, th), flags=cv2.INTER_NEAREST, borderValue=0) > 0
+    return turned, inside, crop_to_frame @ np.linalg.inv(warp)
+
+
+def _frontal(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> np.ndarray | None:
+    """The homography (3 x 3) from crop pixels (the crop at x0, y0 of the frame) to those of the
+    camera turned about its centre to look straight at the face's plane (fitted to the depth of
+    the face's pixels, `inside`); None where there is no depth, no plane, or it faces the
+    camera already."""
+    if frame.depth_mm is None or frame.camera is None:
+        return None
+    h, w = inside.shape
+    z = frame.depth_mm[y0:y0 + h, x0:x0 + w].astype(np.float64)
+    core = cv2.erode(inside.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0  # not the edges' mixed depths
+    vv, uu = np.nonzero(core & (z > 0))
+    if len(uu) < 50:
+        return None
+    pick = np.linspace(0, len(uu) - 1, min(len(uu), 3000)).astype(int)
+    k = frame.camera.intrinsics
+    zz = z[vv[pick], uu[pick]]
+    pts = np.stack([(uu[pick] + x0 - k.cx) / k.fx * zz, (vv[pick] + y0 - k.cy) / k.fy * zz, zz], axis=1)
+    for _ in range(2):  # fitted, then fitted again to the points within PLANE_MM of the first fit
+        centre = pts.mean(axis=0)
+        _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)
+        near = np.abs((pts - centre) @ vt[2]) <= PLANE_MM
+        if near.sum() < 0.8 * len(pts):
+            return None
+        pts = pts[near]
+    n = vt[2] if vt[2] @ centre < 0 else -vt[2]  # towards the camera
+    facing = np.array([0.0, 0.0, -1.0])
+    angle = math.acos(float(np.clip(n @ facing, -1.0, 1.0)))
+    if math.degrees(angle) < FRONTAL_MIN_DEG:
+        return None
+    axis = np.cross(n, facing)
+    r, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * angle)
+    km = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]])
+    return km @ r @ np.linalg.inv(km) @ np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
 
 
 def _square_turn_deg(outline: np.ndarray) -> float:
