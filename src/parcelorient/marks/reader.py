@@ -273,9 +273,8 @@ def _frontal(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> np.ndarray |
     if len(uu) < 50:
         return None
     pick = np.linspace(0, len(uu) - 1, min(len(uu), 3000)).astype(int)
-    k = frame.camera.intrinsics
-    zz = z[vv[pick], uu[pick]]
-    pts = np.stack([(uu[pick] + x0 - k.cx) / k.fx * zz, (vv[pick] + y0 - k.cy) / k.fy * zz, zz], axis=1)
+    camera = frame.camera
+    pts = camera.from_depth(np.stack([uu[pick] + x0, vv[pick] + y0], axis=1), z[vv[pick], uu[pick]])
     for _ in range(2):  # fitted, then fitted again to the points within PLANE_MM of the first fit
         centre = pts.mean(axis=0)
         _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)
@@ -283,14 +282,14 @@ def _frontal(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> np.ndarray |
         if near.sum() < 0.8 * len(pts):
             return None
         pts = pts[near]
-    n = vt[2] if vt[2] @ centre < 0 else -vt[2]  # towards the camera
+    n = camera.rotation @ (vt[2] if vt[2] @ (camera.centre_mm - centre) > 0 else -vt[2])  # to the camera, its axes
     facing = np.array([0.0, 0.0, -1.0])
     angle = math.acos(float(np.clip(n @ facing, -1.0, 1.0)))
     if math.degrees(angle) < FRONTAL_MIN_DEG:
         return None
     axis = np.cross(n, facing)
     r, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * angle)
-    km = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]])
+    km = camera.intrinsics.matrix
     return km @ r @ np.linalg.inv(km) @ np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
 
 
