@@ -117,7 +117,7 @@ class Board:
                                        "it is in view")
             refined = cv2.cornerSubPix(grey, corners.reshape(-1, 1, 2).astype(np.float32), (5, 5), (-1, -1),
                                        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.01))
-            return refined.reshape(-1, 2).astype(np.float64), self.corners_mm()[ids.ravel()]
+            return refined.reshape(-1, 2).astype(np.float64), self.corners_mm()[ids.ravel().astype(np.intp)]
         found, corners = cv2.findChessboardCornersSB(grey, (self.cols - 1, self.rows - 1))
         if not found:
             raise CalibrationError(f"the {self.cols} x {self.rows} checkerboard was not found; check --board-size "

@@ -92,7 +92,7 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     _, pieces, stats, _ = cv2.connectedComponentsWithStats(deep.astype(np.uint8), connectivity=8)
     lines = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * cell_mm >= SEAM_MM
     lines[0] = False
-    strong = lines[pieces]
+    strong = lines[np.asarray(pieces, dtype=np.intp)]
     # noise breaks a seam's line, and it fades where a tilt lifts one side: the pixels beside it
     # that lie half as deep join it (hysteresis), and so do those ahead of it along its line
     weak = measured & (valley > groove / 2)
