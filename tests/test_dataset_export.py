@@ -10,6 +10,7 @@ from parcelorient.datasets import DatasetError
 from parcelorient.datasets.export import export, label_lines, labelled_polygon
 from parcelorient.evaluate.dataset import labelled_images
 from parcelorient.sim.scenario import load_scenario
+from parcelorient.sim.stacks import stack_scene
 from parcelorient.types import View
 
 
@@ -77,6 +78,20 @@ def test_export_writes_splits_and_data_yaml(tmp_path):
     assert len(labelled_images(out)) == 10  # the evaluation reads it back as a YOLO-OBB dataset
     with pytest.raises(DatasetError, match="not empty"):
         export([quiet_scenario()], 1, out, "yolo")
+
+
+def test_stack_scenes_are_written_with_their_labels_and_split(tmp_path):
+    out = tmp_path / "stacks"
+    summary = export([], 0, out, "yolo-obb", val_fraction=0.25, stacks=4, stack_seed=7)
+    assert summary.images == {"train": 3, "val": 1}
+    scene = stack_scene(np.random.default_rng([7, 11, 3]))  # the last scene is the validation one
+    h, w = scene.color.shape[:2]
+    rows = (out / "labels" / "val" / "stacks_7_000003.txt").read_text().splitlines()
+    assert len(rows) == len(scene.faces) > 0
+    first = np.array(rows[0].split()[1:], float).reshape(4, 2) * (w, h)
+    np.testing.assert_allclose(first, np.clip(scene.faces[0], 0, (w, h)), atol=0.01)
+    with pytest.raises(DatasetError, match="yolo-obb"):
+        export([], 0, tmp_path / "boxes", "yolo", stacks=2)
 
 
 def test_the_cli_refuses_bad_input_in_one_line(tmp_path, capsys):

@@ -23,7 +23,7 @@ def add_parser(subparsers) -> None:
     e.add_argument("--suite", choices=choices(Suite),
                    help="built-in suite (thesis: lab and field; default: all, unless --scenario)")
     e.add_argument("--frames", type=int, default=100,
-                   help="frames per scenario, one every 250 mm of belt (default 100)")
+                   help="frames per scenario, one every 250 mm of belt (default 100; 0: none, with --stacks)")
     e.add_argument("--out", required=True, help="a new or empty folder")
     e.add_argument("--format", choices=FORMATS, default="yolo-obb", help="label format (default yolo-obb)")
     e.add_argument("--val-fraction", type=float, default=0.2,
@@ -31,6 +31,11 @@ def add_parser(subparsers) -> None:
     e.add_argument("--seed", type=int, help="override every scenario's seed")
     e.add_argument("--all-colours", action="store_true",
                    help="parcels of every colour (kraft, white, black, blue, printed) in every scenario")
+    e.add_argument("--stacks", type=int, default=0, metavar="N",
+                   help="also N scenes of cartons stacked as in a container or on pallets, seen from the front, "
+                        "drawn from --seed (default 0): colour training data beyond the belt")
+    e.add_argument("--close-ups", type=int, default=0, metavar="N",
+                   help="also N such scenes photographed close to one carton, which fills half the picture or more")
     o = dsub.add_parser("from-openimages", help="Open Images v6 box annotations (CSV) of one class as a YOLO dataset")
     o.add_argument("csv", help="an Open Images box annotation CSV (e.g. oidv6-train-annotations-bbox.csv)")
     o.add_argument("--images", required=True, help="the folder of its images, IMAGEID.jpg")
@@ -76,7 +81,8 @@ def _export(args: argparse.Namespace) -> int:
                   console=console, transient=True) as bar:
         task = bar.add_task("frames", total=None)
         summary = export(scenarios, args.frames, Path(args.out), args.format, args.val_fraction,
-                         progress=lambda done, total: bar.update(task, completed=done, total=total))
+                         progress=lambda done, total: bar.update(task, completed=done, total=total),
+                         stacks=args.stacks, stack_seed=args.seed or 0, close_ups=args.close_ups)
     _print(summary)
     return 0
 

@@ -13,6 +13,12 @@ the labels, and so seen by the model as neither parcel nor background it must le
 Frames are taken every 250 mm of belt travel (as `evaluate` samples them); the last
 `val_fraction` of each scenario's frames (a stretch of belt no training frame shows) are the
 validation split. Images are JPEG, quality 95.
+
+`stacks` adds that many scenes of cartons stacked as in a container or on pallets, seen from the
+front (parcelorient.sim.stacks), each labelled by the face of each carton turned most to the
+camera: training data for a colour detector that must find cartons beyond the belt; `close_ups`
+adds scenes photographed close to one carton. Scene k is drawn from the seed (stack_seed, 11, k)
+alone (close-ups: (stack_seed, 12, k)); the last `val_fraction` of each are the validation split.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from parcelorient.datasets import FORMATS, DatasetError, DatasetSummary
 from parcelorient.evaluate.frames import MIN_VISIBLE, frame_indices
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import COLOURS, Scenario
+from parcelorient.sim.stacks import close_up, stack_scene
 from parcelorient.sim.truth import ParcelViewTruth
 from parcelorient.types import View
 
@@ -120,20 +127,35 @@ def data_yaml(out: Path) -> str:
     return f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n{names}\n"
 
 
+def _write(out: Path, split: str, name: str, color: np.ndarray, lines: list[str]) -> None:
+    if not cv2.imwrite(str(out / "images" / split / f"{name}.jpg"), color, [cv2.IMWRITE_JPEG_QUALITY, 95]):
+        raise DatasetError(f"cannot write images to {out}")
+    (out / "labels" / split / f"{name}.txt").write_text("".join(f"{line}\n" for line in lines))
+
+
+def stack_lines(faces: tuple[np.ndarray, ...], width: int, height: int) -> list[str]:
+    """YOLO-OBB lines of a stack scene's faces (4 x 2 pixel rectangles)."""
+    return ["0 " + " ".join(f"{v:.6f}" for v in np.clip(f / (width, height), 0.0, 1.0).ravel()) for f in faces]
+
+
 def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_fraction: float = 0.2,
-           progress: Callable[[int, int], None] | None = None) -> DatasetSummary:
+           progress: Callable[[int, int], None] | None = None, stacks: int = 0,
+           stack_seed: int = 0, close_ups: int = 0) -> DatasetSummary:
     """Write the dataset (see the module docstring); returns what was written."""
     if fmt not in FORMATS:
         raise DatasetError(f"--format {fmt} must be one of {', '.join(FORMATS)}")
-    if frames < 1:
-        raise DatasetError(f"--frames {frames} must be at least 1")
+    if min(frames, stacks, close_ups) < 0 or frames + stacks + close_ups < 1:
+        raise DatasetError(f"--frames {frames}, --stacks {stacks} and --close-ups {close_ups} must not be negative, "
+                           "and one must be at least 1")
+    if (stacks or close_ups) and fmt != "yolo-obb":
+        raise DatasetError("--stacks and --close-ups scenes are labelled by faces: use --format yolo-obb")
     if not 0.0 <= val_fraction < 1.0:
         raise DatasetError(f"--val-fraction {val_fraction} must be in [0, 1)")
     prepare(out)
     images, labels = {"train": 0, "val": 0}, {"train": 0, "val": 0}
-    total, done = len(scenarios) * frames, 0
+    total, done = len(scenarios) * frames + stacks + close_ups, 0
     first_val = frames - int(round(frames * val_fraction))
-    for scenario in scenarios:
+    for scenario in scenarios if frames else []:
         sim = ConveyorSim(scenario)
         stem = scenario.name.replace("/", "_")
         for k, i in enumerate(frame_indices(scenario, frames)):
@@ -142,13 +164,22 @@ def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_frac
                 frame, truth = sim.render(view, i)
                 h, w = frame.color.shape[:2]
                 lines = label_lines(truth.parcels, sim.cameras[view], view, fmt, w, h)
-                name = f"{stem}_{view.value}_{i:06d}"
-                if not cv2.imwrite(str(out / "images" / split / f"{name}.jpg"), frame.color,
-                                   [cv2.IMWRITE_JPEG_QUALITY, 95]):
-                    raise DatasetError(f"cannot write images to {out}")
-                (out / "labels" / split / f"{name}.txt").write_text("".join(f"{line}\n" for line in lines))
+                _write(out, split, f"{stem}_{view.value}_{i:06d}", frame.color, lines)
                 images[split] += 1
                 labels[split] += len(lines)
+            done += 1
+            if progress:
+                progress(done, total)
+    for count, tag, draw, kind in ((stacks, 11, stack_scene, "stacks"), (close_ups, 12, close_up, "close")):
+        first_val = count - int(round(count * val_fraction))
+        for k in range(count):
+            split = "val" if k >= first_val else "train"
+            scene = draw(np.random.default_rng([stack_seed, tag, k]))
+            h, w = scene.color.shape[:2]
+            lines = stack_lines(scene.faces, w, h)
+            _write(out, split, f"{kind}_{stack_seed}_{k:06d}", scene.color, lines)
+            images[split] += 1
+            labels[split] += len(lines)
             done += 1
             if progress:
                 progress(done, total)
