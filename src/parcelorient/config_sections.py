@@ -53,15 +53,25 @@ class CameraConfig:
         details="each frame is undistorted with it (and `intrinsics`) before it is measured, colour bilinear, "
         "depth nearest; a RealSense camera or .bag reports its own")
     detector: DetectorKind = key(
-        DetectorKind.BELT, "belt (model-free, depth) | model (the shipped ONNX model) | onnx | darknet",
+        DetectorKind.BELT, "belt (model-free, depth) | model (the shipped ONNX model) | cartons (the shipped "
+        "colour model for cartons) | onnx | darknet",
         details="`onnx`: any YOLO ONNX export (`model` = its file; YOLOv5, YOLOv8/11 detect and OBB heads, "
         "recognised from the output and metadata); `darknet`: a darknet YOLOv3 (`model` = `.cfg`, "
         "`weights` = `.weights`)")
     model: str = key("", "onnx: a YOLO .onnx file; darknet: a .cfg file")
     weights: str = key("", "darknet: its .weights file")
+    without_depth: DetectorKind = key(
+        DetectorKind.BELT, "detector for frames without depth or pose (a colour camera, a recording without "
+        "depth): belt (what differs from the belt's colour) | cartons (the shipped colour model) | model "
+        "(not onnx or darknet)",
+        details="only with `detector = \"belt\"` (a learned detector reads colour anyway); frames with depth "
+        "still go to the model-free detector; the figures of both on real colour pictures are in docs/MODEL.md")
 
     def __post_init__(self) -> None:
         key = f"cameras.{self.view.value}"
+        if self.without_depth not in (DetectorKind.BELT, DetectorKind.CARTONS, DetectorKind.MODEL):
+            raise ConfigError(f"{key}.without_depth must be \"belt\", \"cartons\" or \"model\", "
+                              f"not {self.without_depth.value!r}")
         if self.detector in (DetectorKind.ONNX, DetectorKind.DARKNET) and not self.model:
             what = "a YOLO .onnx file" if self.detector is DetectorKind.ONNX else "a darknet .cfg file"
             raise ConfigError(f"{key}.detector = {self.detector.value!r} needs {key}.model = {what}")

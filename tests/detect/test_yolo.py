@@ -1,6 +1,7 @@
 """The YOLO ONNX detector on tiny generated models whose output is fixed: layouts, letterbox, NMS."""
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -11,6 +12,7 @@ from onnx import TensorProto, helper, numpy_helper
 from conftest import sim_with
 from parcelorient.detect.yolo import (Candidates, Layout, Letterbox, ModelError, YoloDetector, YoloSettings,
                                       recognise_layout, suppress)
+from parcelorient.config import Config
 from parcelorient.types import Frame, View
 
 
@@ -227,3 +229,50 @@ def test_the_shipped_model_finds_a_parcel_where_the_simulator_put_it():
     assert len(found) == 1
     outline = np.asarray(found[0].outline_uv)
     assert iou((*outline.min(axis=0), *outline.max(axis=0)), face) > 0.7  # the top face, as it was trained
+
+
+def test_frames_without_depth_go_to_the_model_where_the_config_says_so():
+    from dataclasses import replace
+
+    from parcelorient.config import config_from_dict
+    from parcelorient.detect.belt import BeltDetector
+    from parcelorient.detect.kinds import ByDepth, build_detector
+    from parcelorient.detect.yolo import CARTONS_MODEL
+
+    config = config_from_dict({"cameras": {"top": {"without_depth": "cartons"}}})
+    detector = build_detector(config, config.cameras[View.TOP])
+    assert isinstance(detector, ByDepth) and isinstance(detector.with_depth, BeltDetector)
+    assert isinstance(build_detector(Config(), Config().cameras[View.TOP]), BeltDetector)  # the default
+    sim = sim_with({"family": "vertical", "yaw_deg": 30.0})
+    f, _ = sim.render(View.TOP, 0)
+    colour_only = replace(f, depth_mm=None)
+    model = YoloDetector(CARTONS_MODEL, refine=BeltDetector())
+    assert [d.box_xyxy for d in detector.detect(colour_only)] == [d.box_xyxy for d in model.detect(colour_only)]
+    assert [d.box_xyxy for d in detector.detect(f)] == [d.box_xyxy for d in BeltDetector().detect(f)]
+
+
+@pytest.mark.parametrize("value", ["onnx", "darknet", "yolo9"])
+def test_only_a_shipped_detector_reads_frames_without_depth(value):
+    from parcelorient.config import ConfigError, config_from_dict
+
+    with pytest.raises(ConfigError, match="without_depth"):
+        config_from_dict({"cameras": {"side": {"without_depth": value}}})
+
+
+REAL_CARTONS = Path(__file__).resolve().parents[3] / "shared" / "realdata-dev" / "cartons-side"
+
+
+@pytest.mark.skipif(not REAL_CARTONS.is_dir(), reason="needs ../shared/realdata-dev beside the clone")
+def test_the_shipped_colour_model_finds_real_cartons(tmp_path):
+    import json
+
+    from parcelorient.cli import main
+
+    out = tmp_path / "real.json"
+    assert main(["evaluate", "--dataset", str(REAL_CARTONS), "--method", "default", "--detector", "cartons",
+                 "--json", str(out)]) == 0
+    found = json.loads(out.read_text())["dataset"]["per_method"]["default"]["detection"]
+    # a floor under today's figures (docs/MODEL.md: recall 57.1% at precision 17.7%); the belt
+    # model (parcels-obb.onnx), trained on belt frames alone, finds 5.3% at 10.9%
+    assert found["tp"] + found["fn"] == 133
+    assert found["recall"] >= 0.5 and found["precision"] >= 0.15

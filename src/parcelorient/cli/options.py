@@ -20,7 +20,7 @@ def choices(kind: type[enum.Enum]) -> list[str]:
 def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector", choices=choices(DetectorKind),
                         help="both cameras' detector: belt (model-free, default), model (the shipped one), "
-                             "onnx, darknet")
+                             "cartons (the shipped colour model for cartons), onnx, darknet")
     parser.add_argument("--model", metavar="FILE", help="--detector onnx: a YOLO .onnx file; darknet: its .cfg")
     parser.add_argument("--weights", metavar="FILE", help="--detector darknet: its .weights file")
 

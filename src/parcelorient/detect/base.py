@@ -14,7 +14,8 @@ class DetectorKind(enum.Enum):
     """How a camera finds its parcels (how each is built: parcelorient.detect.kinds)."""
 
     BELT = "belt"  # model-free, from depth (colour without it)
-    MODEL = "model"  # the shipped ONNX model
+    MODEL = "model"  # the shipped ONNX model (belt frames)
+    CARTONS = "cartons"  # the shipped colour model for cartons (belt frames and stacked cartons)
     ONNX = "onnx"  # a YOLO .onnx file of one's own
     DARKNET = "darknet"  # the thesis's darknet YOLOv3 .cfg + .weights, converted here
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from parcelorient.detect.base import Detector, DetectorKind
 from parcelorient.detect.belt import BeltDetector
-from parcelorient.types import Face
+from parcelorient.types import Detection, Face, Frame
 
 if TYPE_CHECKING:
     from parcelorient.config import CameraConfig, Config
@@ -35,13 +35,14 @@ def _belt(config: Config, camera: CameraConfig) -> Detector:
     return BeltDetector(replace(config.detect, face=camera.face), roi_uv=_roi(camera))
 
 
-def _shipped() -> Path:
-    from parcelorient.detect.yolo import SHIPPED_MODEL, ModelError
+def _shipped(cartons: bool = False) -> Path:
+    from parcelorient.detect.yolo import CARTONS_MODEL, SHIPPED_MODEL, ModelError
 
-    if not SHIPPED_MODEL.is_file():
-        raise ModelError(f"the shipped model {SHIPPED_MODEL} is missing from this install; reinstall parcelorient, "
+    path = CARTONS_MODEL if cartons else SHIPPED_MODEL
+    if not path.is_file():
+        raise ModelError(f"the shipped model {path} is missing from this install; reinstall parcelorient, "
                          "or train one (docs/MODEL.md) and use detector = \"onnx\" with its file")
-    return SHIPPED_MODEL
+    return path
 
 
 def _yolo(config: Config, camera: CameraConfig, path: Path, **darknet) -> Detector:
@@ -76,17 +77,37 @@ KINDS: dict[DetectorKind, Kind] = {
     DetectorKind.BELT: Kind(_belt, lambda config, camera: None),
     DetectorKind.MODEL: Kind(lambda config, camera: _yolo(config, camera, _shipped()),
                              _session_check(lambda camera: _shipped())),
+    DetectorKind.CARTONS: Kind(lambda config, camera: _yolo(config, camera, _shipped(cartons=True)),
+                               _session_check(lambda camera: _shipped(cartons=True))),
     DetectorKind.ONNX: Kind(lambda config, camera: _yolo(config, camera, Path(camera.model)),
                             _session_check(lambda camera: Path(camera.model))),
     DetectorKind.DARKNET: Kind(_darknet, _darknet_check),
 }
 
 
+@dataclass(frozen=True, slots=True)
+class ByDepth:
+    """A frame with depth and a calibrated camera goes to `with_depth`; any other (a colour camera,
+    a recording without depth or without a pose) to `without`."""
+
+    with_depth: Detector
+    without: Detector
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        has_depth = frame.depth_mm is not None and frame.camera is not None
+        return (self.with_depth if has_depth else self.without).detect(frame)
+
+
 def build_detector(config: Config, camera: CameraConfig) -> Detector:
     """The camera's detector as its config names it (ModelError for a bad model file)."""
-    return KINDS[camera.detector].build(config, camera)
+    detector = KINDS[camera.detector].build(config, camera)
+    if camera.detector is not DetectorKind.BELT or camera.without_depth is DetectorKind.BELT:
+        return detector  # a learned detector reads colour, with depth or without
+    return ByDepth(detector, KINDS[camera.without_depth].build(config, camera))
 
 
 def check_detector(config: Config, camera: CameraConfig) -> None:
     """Raise ModelError now if the camera's detector could not be built."""
     KINDS[camera.detector].check(config, camera)
+    if camera.detector is DetectorKind.BELT:
+        KINDS[camera.without_depth].check(config, camera)

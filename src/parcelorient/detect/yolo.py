@@ -39,6 +39,7 @@ _PROVIDER_PACKAGES = {"cuda": "onnxruntime-gpu", "tensorrt": "onnxruntime-gpu (a
                       "openvino": "onnxruntime-openvino"}
 PAD_GREY = 114
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "parcels-obb.onnx"  # docs/MODEL.md
+CARTONS_MODEL = SHIPPED_MODEL.with_name("cartons-obb.onnx")  # the colour model for cartons, docs/MODEL.md
 
 
 class ModelError(ValueError):
