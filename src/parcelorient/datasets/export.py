@@ -127,10 +127,14 @@ def data_yaml(out: Path) -> str:
     return f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n{names}\n"
 
 
-def _write(out: Path, split: str, name: str, color: np.ndarray, lines: list[str]) -> None:
+def _write(out: Path, split: str, name: str, color: np.ndarray, lines: list[str],
+           counts: tuple[dict[str, int], dict[str, int]]) -> None:
+    """Write one picture and its label file, and count them in (images, labels) per split."""
     if not cv2.imwrite(str(out / "images" / split / f"{name}.jpg"), color, [cv2.IMWRITE_JPEG_QUALITY, 95]):
         raise DatasetError(f"cannot write images to {out}")
     (out / "labels" / split / f"{name}.txt").write_text("".join(f"{line}\n" for line in lines))
+    counts[0][split] += 1
+    counts[1][split] += len(lines)
 
 
 def stack_lines(faces: tuple[np.ndarray, ...], width: int, height: int) -> list[str]:
@@ -164,9 +168,7 @@ def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_frac
                 frame, truth = sim.render(view, i)
                 h, w = frame.color.shape[:2]
                 lines = label_lines(truth.parcels, sim.cameras[view], view, fmt, w, h)
-                _write(out, split, f"{stem}_{view.value}_{i:06d}", frame.color, lines)
-                images[split] += 1
-                labels[split] += len(lines)
+                _write(out, split, f"{stem}_{view.value}_{i:06d}", frame.color, lines, (images, labels))
             done += 1
             if progress:
                 progress(done, total)
@@ -176,10 +178,8 @@ def export(scenarios: list[Scenario], frames: int, out: Path, fmt: str, val_frac
             split = "val" if k >= first_val else "train"
             scene = draw(np.random.default_rng([stack_seed, tag, k]))
             h, w = scene.color.shape[:2]
-            lines = stack_lines(scene.faces, w, h)
-            _write(out, split, f"{kind}_{stack_seed}_{k:06d}", scene.color, lines)
-            images[split] += 1
-            labels[split] += len(lines)
+            _write(out, split, f"{kind}_{stack_seed}_{k:06d}", scene.color, stack_lines(scene.faces, w, h),
+                   (images, labels))
             done += 1
             if progress:
                 progress(done, total)
