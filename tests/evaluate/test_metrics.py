@@ -148,3 +148,33 @@ def test_summary_splits_by_method_and_bucket():
     assert s["a"]["good"] == 0.5
     assert s["a"]["per_bucket"]["x=1"]["good"] == 1.0 and s["a"]["per_bucket"]["x=2"]["medium"] == 1.0
     assert s["b"]["bad"] == 1.0 and s["b"]["detection"]["precision"] is None  # no detection samples at all
+
+
+def test_a_mark_the_truth_excuses_may_be_read_rightly_or_not_but_not_the_wrong_way():
+    """A marked face turned 70 degrees from the side camera: no mark is asked for, but its
+    arrows show pointing left (tests/sim/test_render.py). Read left, the view is right; not
+    read, right; read right (the wrong way), a false mark."""
+    from conftest import sim_with
+    from parcelorient.evaluate.frames import judge_frame
+    from parcelorient.types import NO_ARROW, ArrowReading, FrameObservations, ParcelObservation
+
+    sim = sim_with({"family": "horizontal", "yaw_deg": 70.0})
+    truths = {v: sim.render(v, 0)[1] for v in View}
+    (side,) = truths[View.SIDE].parcels
+    assert (side.arrow_direction, side.excused_direction) == (D.NONE, D.LEFT)
+
+    def judged(direction: D) -> ArrowSample:
+        arrow = NO_ARROW if direction is D.NONE else ArrowReading(P.SIDE, direction, 0.9)
+        seen = (ParcelObservation(1, side.box_xyxy, 0.9, None, arrow),)
+        obs = {View.TOP: FrameObservations(View.TOP, 0, 0.0, ()), View.SIDE: FrameObservations(View.SIDE, 0, 0.0, seen)}
+        samples = judge_frame("default", "b", "s", obs, (), truths, sim.cameras[View.TOP].intrinsics)
+        (a,) = [s for s in samples if isinstance(s, ArrowSample)]
+        return a
+
+    left, right, none = judged(D.LEFT), judged(D.RIGHT), judged(D.NONE)
+    assert left.truth == left.predicted == (P.SIDE, D.LEFT)
+    assert none.truth == none.predicted == (P.NONE, D.NONE)
+    assert right.truth == (P.NONE, D.NONE) and right.predicted == (P.SIDE, D.RIGHT)
+    side_figures = figures([left, right, none])["arrow_per_camera"]["side"]
+    assert side_figures["accuracy"] == pytest.approx(2 / 3, abs=1e-4)  # rounded to 4 places
+    assert (side_figures["unmarked"], side_figures["false_marks"]) == (2, 0.5)

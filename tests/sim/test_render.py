@@ -98,3 +98,38 @@ def test_snapshot_writes_pictures_and_truth(tmp_path):
     written = write_snapshot(quiet_scenario(), tmp_path, 30)
     names = {p.name for p in written}
     assert {"top.png", "side.png", "top_depth.png", "side_depth.png", "truth.json"} <= names
+
+
+def test_a_mark_seen_too_far_off_square_on_is_excused_not_asked_for():
+    """A marked face turned from the side camera: read by the truth's rule up to about 70 degrees
+    off square on (MIN_MARK_COS: at 62 degrees the mark is asked for, at 66 not, the camera being
+    above the belt), then no mark is asked for but the mark is still there: its arrows, along the
+    belt, point left in the image; turned further, they point mostly towards the camera, which
+    looks down on them from 450 mm: down in the image (the excused direction, which a reader may
+    read or not)."""
+    from parcelorient.sim.truth import MIN_MARK_COS
+
+    assert 0.3 < MIN_MARK_COS < 0.4
+    seen = {}
+    for yaw in (0.0, 55.0, 62.0, 66.0, 70.0, 76.0):
+        _, t = sim_with({"family": "horizontal", "yaw_deg": yaw}).render(View.SIDE, 0)
+        seen[yaw] = (t.parcels[0].arrow_position, t.parcels[0].arrow_direction, t.parcels[0].excused_direction)
+    for yaw in (0.0, 55.0, 62.0):
+        assert seen[yaw] == (ArrowPosition.SIDE, ArrowDirection.LEFT, ArrowDirection.NONE)
+    for yaw, excused in ((66.0, ArrowDirection.LEFT), (70.0, ArrowDirection.LEFT), (76.0, ArrowDirection.DOWN)):
+        assert seen[yaw] == (*NO_MARK, excused)
+
+
+def test_a_mark_too_worn_to_be_asked_for_is_excused_where_it_shows():
+    """The same mark, square on to the side camera, declared worn (less than printing.LEGIBLE of
+    its ink left): no mark is asked for, and its arrows' way is the excused direction."""
+    from parcelorient.sim.truth import arrow_truth
+
+    sim = sim_with({"family": "horizontal", "yaw_deg": 0.0})
+    ((parcel, centre, look),) = sim.parcels_at(0.0)
+    codes = sim.renderer(View.SIDE).render(0, 0.0, [(parcel, centre, look)])[2]
+    camera = sim.cameras[View.SIDE]
+    asked = arrow_truth(parcel, centre, View.SIDE, camera, codes, 0, look.mark_places)
+    worn = arrow_truth(parcel, centre, View.SIDE, camera, codes, 0, {}, look.mark_places)
+    assert asked == (ArrowPosition.SIDE, ArrowDirection.LEFT, ArrowDirection.NONE)
+    assert worn == (*NO_MARK, ArrowDirection.LEFT)

@@ -15,6 +15,9 @@ Who is judged on what:
               line numbers both cameras' observations by the parcel it tracks them to), against
               the truth of both cameras for that parcel (parcelorient.sim.truth.true_type).
   association every parcel both cameras detected: were its two detections given one number?
+A mark the camera sees but is not asked to read (parcelorient.sim.truth: its excused direction)
+may be read rightly or not: where the reading, or the decision, names it, that is the truth it is
+judged against; read the wrong way, it is wrong; not read, no mark is right.
 """
 
 from __future__ import annotations
@@ -43,8 +46,15 @@ def frame_indices(scenario: Scenario, frames: int, step_mm: float = STEP_MM) -> 
     return [i * stride for i in range(frames)]
 
 
-def _arrow(t: ParcelViewTruth | None) -> tuple[ArrowPosition, ArrowDirection]:
-    return (t.arrow_position, t.arrow_direction) if t is not None else (ArrowPosition.NONE, ArrowDirection.NONE)
+def _arrow(t: ParcelViewTruth | None, view: View,
+           read: tuple[ArrowPosition, ArrowDirection] | None = None) -> tuple[ArrowPosition, ArrowDirection]:
+    """The truth of one camera's mark, judged against what was `read` (module docstring)."""
+    if t is None:
+        return ArrowPosition.NONE, ArrowDirection.NONE
+    excused = (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE, t.excused_direction)
+    if read is not None and read == excused and t.excused_direction is not ArrowDirection.NONE:
+        return excused
+    return t.arrow_position, t.arrow_direction
 
 
 def _top_face_in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
@@ -68,7 +78,8 @@ def _camera_samples(method: str, bucket: str, suite: str, view: View, obs: Frame
                                          confidences=tuple(parcels[di].confidence for _, di in tp), suite=suite)]
     for ti, di in tp:
         a = parcels[di].arrow
-        out.append(ArrowSample(method, bucket, view, _arrow(judged[ti]), (a.position, a.direction), suite))
+        read = (a.position, a.direction)
+        out.append(ArrowSample(method, bucket, view, _arrow(judged[ti], view, read), read, suite))
     return out, {judged[ti].parcel_id: di for ti, di in m.pairs}
 
 
@@ -91,11 +102,12 @@ def judge_frame(method: str, bucket: str, suite: str, obs: dict[View, FrameObser
     for t in truths[View.TOP].parcels:
         if not _top_face_in_view(t, top_intrinsics.width, top_intrinsics.height):
             continue
-        _, position, direction = true_type(_arrow(t), _arrow(side_truth.get(t.parcel_id)))
         top_di = matched[View.TOP].get(t.parcel_id)
         decision = by_number.get(top[top_di].box_number) if top_di is not None else None
         predicted = ((decision.arrow_position, decision.arrow_direction) if decision is not None
                      else (ArrowPosition.NONE, ArrowDirection.NONE))
+        _, position, direction = true_type(_arrow(t, View.TOP, predicted),
+                                           _arrow(side_truth.get(t.parcel_id), View.SIDE, predicted))
         out.append(ParcelSample(method, bucket, detected=decision is not None, actual_angle_deg=t.rotate_angle_deg,
                                 symmetry_deg=t.angle_symmetry_deg,
                                 angle_deg=None if decision is None else decision.rotate_angle_deg,

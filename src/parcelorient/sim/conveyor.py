@@ -289,7 +289,7 @@ class ConveyorSim:
         camera = self.cameras[view]
         truths = []
         for slot, (parcel, centre, look) in enumerate(parcels):
-            pt = parcel_view_truth(parcel, centre, view, camera, codes, slot, look.mark_places)
+            pt = parcel_view_truth(parcel, centre, view, camera, codes, slot, look.mark_places, look.worn_places)
             if pt is not None:
                 truths.append(pt)
         frame = Frame(view=view, index=index, timestamp_s=t, color=color, depth_mm=depth, camera=camera)

@@ -29,6 +29,7 @@ class ParcelLook:
         gain, _, ambient = LIGHT[scenario.scene.light]
         self.textures: dict[str, np.ndarray] = {}
         self.mark_places: dict[str, list[tuple[float, float, float]]] = {}
+        self.worn_places: dict[str, list[tuple[float, float, float]]] = {}  # marks less than LEGIBLE seen
         label_face = str(rng.choice(["+z", "+y", "-y", "+x"]))
         spec = scenario.print
         real = spec.style == "real"
@@ -50,8 +51,11 @@ class ParcelLook:
                 printed, marks = printing.printed_face(rng, h, w, style, board=tex)
                 tex = np.clip(printed, 0, 255).astype(np.uint8)
                 legible = [m for m in marks if m.visible >= printing.LEGIBLE]
+                worn = [m for m in marks if 0.0 < m.visible < printing.LEGIBLE]
                 if marked and legible:
                     self.mark_places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in legible]
+                if marked and worn:
+                    self.worn_places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in worn]
             elif face in parcel.marked_faces:
                 cu, cv, side = textures.add_mark(tex, PARCEL_PX_PER_MM, parcel.colour, rng)
                 self.mark_places[face] = [(cu / w, cv / h, side / min(w, h))]

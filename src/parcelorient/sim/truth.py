@@ -5,6 +5,12 @@ Truth per camera follows the same rules the pipeline is judged by:
     arrow on SIDE  (side camera): a marked side face is turned to the camera (at most ~70 degrees
                    off) and the mark's centre is in view, not hidden by another parcel.
     arrow direction: where the mark's arrows point in that camera's image, nearest of the four.
+    excused direction: where no mark is readable by these rules, that of a mark the camera still
+                   sees (its face turned to it, its centre in view, not hidden) beyond their
+                   limits: seen further off square on, smaller, or with less than
+                   printing.LEGIBLE of its ink left by wear and cover; a reader may read it, rightly,
+                   or not (parcelorient.evaluate.frames), as the per-parcel judge allows
+                   (parcelorient.evaluate.parcels.ParcelOutcome.type_right).
     orientation type: how the parcel lies by the thesis's types (4.3.12.2, Fig. 4.3), from the
                    marks the cameras can really read: a mark on its top face (it lies on a marked
                    side) is Vertical, named by where the arrows point in the top camera's image;
@@ -56,6 +62,7 @@ class ParcelViewTruth:
     arrow_position: ArrowPosition
     arrow_direction: ArrowDirection
     marked_faces: tuple[str, ...]
+    excused_direction: ArrowDirection = ArrowDirection.NONE  # module docstring
 
     def to_dict(self) -> dict:
         return {
@@ -67,7 +74,7 @@ class ParcelViewTruth:
             "visible_fraction": self.visible_fraction,
             "top_face_uv": [list(p) for p in self.top_face_uv], "visible_faces": list(self.visible_faces),
             "arrow_position": self.arrow_position.value, "arrow_direction": self.arrow_direction.value,
-            "marked_faces": list(self.marked_faces),
+            "marked_faces": list(self.marked_faces), "excused_direction": self.excused_direction.value,
         }
 
 
@@ -106,10 +113,10 @@ def mark_centre(parcel: Parcel, face: str, centre: np.ndarray, mark_uv_frac: tup
 
 
 def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraModel, codes: np.ndarray, slot: int,
-               place: tuple[float, float, float]) -> tuple[float, ArrowDirection] | None:
-    """(how squarely the camera sees it, where its arrows point in the image) of one mark printed
-    on `face` at `place` (fractions of the texture and of its shorter side), or None where the
-    camera cannot read it (module docstring)."""
+               place: tuple[float, float, float]) -> tuple[float, ArrowDirection, bool] | None:
+    """(how squarely the camera sees it, where its arrows point in the image, whether it is
+    readable) of one mark printed on `face` at `place` (fractions of the texture and of its
+    shorter side), or None where the camera does not see it at all (module docstring)."""
     k = camera.intrinsics
     n, _, _, hw, hh = parcel.face_in_belt(face)
     fu, fv, side_frac = place
@@ -117,11 +124,10 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
     to_cam = camera.centre_mm - m
     dist = float(np.linalg.norm(to_cam))
     cos = float(n @ to_cam) / dist
-    if cos < MIN_MARK_COS:
+    if cos <= 0.0:
         return None
     size_mm = side_frac * 2 * min(hw, hh)
-    if size_mm * k.fx / dist * math.sqrt(cos) < MIN_MARK_PX:
-        return None
+    readable = cos >= MIN_MARK_COS and size_mm * k.fx / dist * math.sqrt(cos) >= MIN_MARK_PX
     uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
     u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
     if not (0 <= u < k.width and 0 <= v < k.height):
@@ -129,30 +135,39 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
     if codes[v, u] != CODE_PARCEL0 + 6 * slot + FACE_NAMES.index(face):
         return None
     d = uv[1] - uv[0]
-    return cos, ArrowDirection.from_image_vector(float(d[0]), float(d[1]))
+    return cos, ArrowDirection.from_image_vector(float(d[0]), float(d[1])), readable
 
 
 def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                slot: int,
-                mark_places: dict[str, list[tuple[float, float, float]]]) -> tuple[ArrowPosition, ArrowDirection]:
-    """The mark this camera can really read on the parcel, by the rules in the module docstring."""
+                slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
+                worn_places: dict[str, list[tuple[float, float, float]]] | None = None,
+                ) -> tuple[ArrowPosition, ArrowDirection, ArrowDirection]:
+    """(position, direction) of the mark this camera can really read on the parcel, and the
+    excused direction, by the rules in the module docstring (`worn_places`: the marks too worn
+    or covered to be asked for, placed as in `mark_places`)."""
     top = parcel.top_face
-    best: tuple[float, ArrowDirection] | None = None
+    best: dict[bool, tuple[float, ArrowDirection]] = {}  # readable or not: the squarest seen
     for face in parcel.marked_faces:
         is_top = face == top
         if (view is View.TOP) != is_top:
             continue
-        for place in mark_places.get(face, []):
-            seen = _mark_seen(parcel, face, centre, camera, codes, slot, place)
-            if seen is not None and (best is None or seen[0] > best[0]):
-                best = seen
-    if best is None:
-        return ArrowPosition.NONE, ArrowDirection.NONE
-    return (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE), best[1]
+        for worn, places in ((False, mark_places.get(face, [])), (True, (worn_places or {}).get(face, []))):
+            for place in places:
+                seen = _mark_seen(parcel, face, centre, camera, codes, slot, place)
+                if seen is None:
+                    continue
+                readable = seen[2] and not worn
+                if readable not in best or seen[0] > best[readable][0]:
+                    best[readable] = seen[:2]
+    if True not in best:
+        return ArrowPosition.NONE, ArrowDirection.NONE, best[False][1] if False in best else ArrowDirection.NONE
+    return (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE), best[True][1], ArrowDirection.NONE
 
 
 def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                      slot: int, mark_places: dict[str, list[tuple[float, float, float]]]) -> ParcelViewTruth | None:
+                      slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
+                      worn_places: dict[str, list[tuple[float, float, float]]] | None = None,
+                      ) -> ParcelViewTruth | None:
     """Truth of one parcel in one rendered frame, or None when none of it is in view."""
     corners = parcel.corners(centre)
     uv, z = camera.project(corners)
@@ -190,7 +205,7 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
     top_uv, _ = camera.project(np.array([fc - right * hw + up * hh, fc + right * hw + up * hh,
                                          fc + right * hw - up * hh, fc - right * hw - up * hh]))
     angle, symmetry = rotate_angle(parcel)
-    position, direction = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places)
+    position, direction, excused = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places, worn_places)
     cx, cy, cz = (float(c) for c in centre)
     return ParcelViewTruth(
         parcel_id=parcel.id, size_mm=parcel.size_mm, size_class=parcel.size_class, colour=parcel.colour,
@@ -199,7 +214,7 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
         box_xyxy=box, visible_fraction=round(min(1.0, count / max(projected, 1.0)), 4),
         top_face_uv=tuple((round(float(a), 2), round(float(b), 2)) for a, b in top_uv),
         visible_faces=visible, arrow_position=position, arrow_direction=direction,
-        marked_faces=parcel.marked_faces,
+        marked_faces=parcel.marked_faces, excused_direction=excused,
     )
 
 
