@@ -44,6 +44,7 @@ CANDIDATES_PER_LEVEL = 12  # ... the strongest this many of each level
 FRONTAL_MIN_DEG = 10.0  # a face turned less than this from the camera is read as it is ...
 PLANE_MM = 15.0  # ... and one whose depth, four fifths of it, lies no nearer a plane than this
 MAX_GROWTH = 3.0  # a face seen square on may take up to this many times the pixels of its crop
+FILL_STEP = 4  # the face's median colour, that fills the crop outside it, from every this many pixels each way
 
 Run = Callable[[np.ndarray], np.ndarray]  # (1, 3, H, W) float32 -> (1, 5, h, w) logits
 
@@ -227,8 +228,12 @@ def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndar
     outline = np.asarray(d.outline_uv, np.float64).reshape(-1, 2) - (x0, y0)
     if mask.sum() < SMALLEST_PX * SMALLEST_PX:
         return None
-    fill = np.median(crop[mask > 0], axis=0).astype(np.uint8)
-    face = np.where(mask[..., None] > 0, crop, fill).astype(np.uint8)
+    grid = (slice(None, None, FILL_STEP), slice(None, None, FILL_STEP))
+    some = crop[grid][mask[grid] > 0]
+    fill = np.median(some if len(some) else crop[mask > 0], axis=0).astype(np.uint8)
+    face = np.empty_like(crop)
+    face[:] = fill
+    cv2.copyTo(crop, mask, face)
     crop_to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
     square_on = _frontal(frame, inside, x0, y0)
     frontal = np.eye(3) if square_on is None else square_on
