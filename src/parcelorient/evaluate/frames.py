@@ -47,12 +47,12 @@ def frame_indices(scenario: Scenario, frames: int, step_mm: float = STEP_MM) -> 
 
 
 def _arrow(t: ParcelViewTruth | None, view: View,
-           read: tuple[ArrowPosition, ArrowDirection] | None = None) -> tuple[ArrowPosition, ArrowDirection]:
+           read: tuple[ArrowPosition, ArrowDirection]) -> tuple[ArrowPosition, ArrowDirection]:
     """The truth of one camera's mark, judged against what was `read` (module docstring)."""
     if t is None:
         return ArrowPosition.NONE, ArrowDirection.NONE
     excused = (ArrowPosition.TOP if view is View.TOP else ArrowPosition.SIDE, t.excused_direction)
-    if read is not None and read == excused and t.excused_direction is not ArrowDirection.NONE:
+    if read == excused and t.excused_direction is not ArrowDirection.NONE:
         return excused
     return t.arrow_position, t.arrow_direction
 
