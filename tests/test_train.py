@@ -65,3 +65,28 @@ def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
     answer = reader.find(Frame(View.SIDE, 0, 0.0, face),
                          Detection((0, 0, 230, 150), np.array([[0, 0], [230, 0], [230, 150], [0, 150]], float), 0.9))
     assert len(answer) == 4 and 0.0 <= answer[1] <= 1.0
+
+
+@pytest.mark.parametrize("kind", ["plain", "separable"])
+def test_both_mark_networks_read_one_window_per_stride_inside_the_picture(kind):
+    """Either network answers once for a 48 px window, and over a picture the reader keeps one
+    answer per 8 px for the windows wholly inside it: (H // 8 - 5) x (W // 8 - 5)."""
+    import numpy as np
+    import torch
+
+    from parcelorient.marks.reader import _classes
+    from parcelorient.marks.train import _runner, build_network
+
+    net = build_network(8, kind).eval()
+    run = _runner(torch, net)
+    assert run(np.zeros((1, 3, 48, 48), np.float32)).shape == (1, 5, 1, 1)
+    for h, w in [(55, 120), (97, 63), (48, 200)]:
+        assert _classes(run, np.zeros((h, w, 3), np.float32)).shape == (5, h // 8 - 5, w // 8 - 5)
+
+
+def test_an_unknown_mark_network_is_refused():
+    from parcelorient.marks.train import build_network
+    from parcelorient.train import TrainingError
+
+    with pytest.raises(TrainingError, match="separable"):
+        build_network(8, "wide")

@@ -18,6 +18,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--steps", type=int, default=3000, help="batches per round")
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--width", type=int, default=16, help="the network's channels at full resolution")
+    p.add_argument("--net", choices=("plain", "separable"), default="plain",
+                   help="the network: plain 3x3 convolutions, or a strided first one and depthwise-separable ones")
     p.add_argument("--seed", type=int, default=0)
 
 
@@ -25,7 +27,7 @@ def command(args: argparse.Namespace) -> int:
     from parcelorient.marks.train import train_marks
 
     result = train_marks(Path(args.out), args.faces, args.rounds, args.steps, args.batch, args.seed, args.width,
-                         args.val_faces)
+                         args.val_faces, net_kind=args.net)
     print(f"trained {result.rounds} rounds in {result.seconds:.0f} s: {result.figures}")
     print(f"onnx {result.onnx}")
     return 0

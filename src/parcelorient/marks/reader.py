@@ -102,8 +102,11 @@ def pyramid(face: np.ndarray, run: Run) -> Iterator[Level]:
 
 
 def _classes(run: Run, picture: np.ndarray) -> np.ndarray:
-    """The network's class probabilities (5, h, w) over a normalised picture (H, W, 3)."""
-    logits = run(np.ascontiguousarray(picture.transpose(2, 0, 1)[None]))[0].astype(np.float64)
+    """The network's class probabilities (5, h, w) over a normalised picture (H, W, 3): those of
+    the windows wholly inside it (a network whose first layer is strided may answer one more row
+    or column, of a window that hangs over the edge)."""
+    h, w = (n // STRIDE_PX - WINDOW_PX // STRIDE_PX + 1 for n in picture.shape[:2])
+    logits = run(np.ascontiguousarray(picture.transpose(2, 0, 1)[None]))[0, :, :h, :w].astype(np.float64)
     e = np.exp(logits - logits.max(axis=0))
     return e / e.sum(axis=0)
 

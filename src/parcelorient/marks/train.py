@@ -4,8 +4,10 @@ Needs PyTorch (the `train` extra); the runtime runs the exported file with ONNX 
 imports this module. Plain PyTorch is BSD-licensed, so the model it makes is the project's own
 (MIT), unlike the YOLO detector trained with Ultralytics (docs/MODEL.md).
 
-The network (parcelorient.marks): 3x3 convolutions at strides 1, 2 and 4 (width, 2x and 4x
-channels, each with batch norm and ReLU, a max-pool after each), then, on the window's 6 x 6 cells
+The network (parcelorient.marks): a body of 3x3 convolutions at strides 1, 2 and 4 (width, 2x
+and 4x channels, each with batch norm and ReLU, a max-pool after each: "plain"; or "separable",
+about twice as fast: the first at stride 2 instead of its max-pool, the other two depthwise,
+each followed by a pointwise 1x1 to its channels), then, on the window's 6 x 6 cells
 of STRIDE_PX, two unpadded 3x3 convolutions (6 -> 4 -> 2 cells) and an unpadded 2x2 one (-> 1,
 6x channels) that see the whole window and nothing beyond it, and a 1 x 1 one to the five
 classes. On a WINDOW_PX window it answers once; on a larger picture, once every STRIDE_PX pixels.
@@ -50,17 +52,27 @@ def _torch():
     return torch
 
 
-def build_network(width: int = 16):
-    """The window classifier (module docstring)."""
-    nn = _torch().nn
+NETS = ("plain", "separable")  # the networks build_network makes (module docstring)
 
-    def conv(cin: int, cout: int, k: int = 3, pad: int = 1):
-        return [nn.Conv2d(cin, cout, k, padding=pad, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
+
+def build_network(width: int = 16, kind: str = "plain"):
+    """The window classifier (module docstring): `kind` one of NETS."""
+    nn = _torch().nn
+    if kind not in NETS:
+        raise TrainingError(f"unknown network {kind!r}: one of {', '.join(NETS)}")
+
+    def conv(cin: int, cout: int, k: int = 3, pad: int = 1, stride: int = 1, groups: int = 1):
+        return [nn.Conv2d(cin, cout, k, padding=pad, stride=stride, groups=groups, bias=False), nn.BatchNorm2d(cout),
+                nn.ReLU(inplace=True)]
 
     w = width
-    # on a window: 6 x 6 cells after the pools, 4 x 4 and 2 x 2 after the unpadded 3x3s, one after the 2x2
-    return nn.Sequential(*conv(3, w), nn.MaxPool2d(2), *conv(w, 2 * w), nn.MaxPool2d(2), *conv(2 * w, 4 * w),
-                         nn.MaxPool2d(2), *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0),
+    if kind == "plain":
+        body = [*conv(3, w), nn.MaxPool2d(2), *conv(w, 2 * w), nn.MaxPool2d(2), *conv(2 * w, 4 * w), nn.MaxPool2d(2)]
+    else:  # a strided first 3x3, then depthwise 3x3s each followed by a pointwise 1x1
+        body = [*conv(3, w, stride=2), *conv(w, w, groups=w), *conv(w, 2 * w, 1, pad=0), nn.MaxPool2d(2),
+                *conv(2 * w, 2 * w, groups=2 * w), *conv(2 * w, 4 * w, 1, pad=0), nn.MaxPool2d(2)]
+    # on a window: 6 x 6 cells after the body, 4 x 4 and 2 x 2 after the unpadded 3x3s, one after the 2x2
+    return nn.Sequential(*body, *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0),
                          *conv(4 * w, 6 * w, 2, pad=0), nn.Conv2d(6 * w, 5, 1))
 
 
@@ -100,10 +112,12 @@ class MarkTraining:
 
 
 def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 3000, batch: int = 128,
-                seed: int = 0, width: int = 16, val_faces: int = 200, progress=print) -> MarkTraining:
+                seed: int = 0, width: int = 16, val_faces: int = 200, progress=print,
+                net_kind: str = "plain") -> MarkTraining:
     """Draw the training windows, train the network in `rounds` (hard negatives between them),
     export ONNX to out/marks.onnx; the figures of each round in out/history.json."""
     torch = _torch()
+    build_network(width, net_kind)  # an unknown kind fails before anything is drawn
     if faces < 1 or rounds < 1 or steps < 4 or batch < 2:
         raise TrainingError("need at least one face, one round, four steps a round and a batch of two")
     torch.manual_seed(seed)
@@ -113,7 +127,7 @@ def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 300
     vx, vy = draw(out / "val", val_faces, seed + 1_000_003)
     progress(f"drew {len(y)} training windows ({int((y > 0).sum())} marks) and {len(vy)} validation ones "
              f"in {time.perf_counter() - started:.0f} s")
-    net = build_network(width)
+    net = build_network(width, net_kind)
     hard = np.zeros((0, 3, WINDOW_PX, WINDOW_PX), np.float16)
     history: list[dict] = []
     rng = np.random.default_rng(seed)
