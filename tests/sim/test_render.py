@@ -133,3 +133,42 @@ def test_a_mark_too_worn_to_be_asked_for_is_excused_where_it_shows():
     worn = arrow_truth(parcel, centre, View.SIDE, camera, codes, 0, {}, look.mark_places)
     assert asked == (ArrowPosition.SIDE, ArrowDirection.LEFT, ArrowDirection.NONE)
     assert worn == (*NO_MARK, ArrowDirection.LEFT)
+
+
+def test_a_mark_smeared_by_more_than_half_its_side_is_excused_not_asked_for():
+    """The mark square on to the side camera, its side in the image worked out by hand (its
+    printed side in mm, at its distance from the camera, squared on): asked for while the
+    exposure's motion blur is under half of it, excused (its arrows still pointing left) over."""
+    from parcelorient.sim.truth import MAX_BLUR_SHARE, arrow_truth, mark_centre
+
+    assert MAX_BLUR_SHARE == 0.5
+    sim = sim_with({"family": "horizontal", "yaw_deg": 0.0})
+    ((parcel, centre, look),) = sim.parcels_at(0.0)
+    codes = sim.renderer(View.SIDE).render(0, 0.0, [(parcel, centre, look)])[2]
+    camera = sim.cameras[View.SIDE]
+    face = max(look.mark_places, key=lambda f: parcel.face_in_belt(f)[0] @ (camera.centre_mm - centre))
+    ((fu, fv, side_frac),) = look.mark_places[face]
+    n, _, _, hw, hh = parcel.face_in_belt(face)
+    to_camera = camera.centre_mm - mark_centre(parcel, face, centre, (fu, fv))
+    distance = float(np.linalg.norm(to_camera))
+    side_px = side_frac * 2 * min(hw, hh) * camera.intrinsics.fx / distance * np.sqrt(n @ to_camera / distance)
+    assert side_px > 30  # a mark well over the 14 px the truth asks for
+    for blur, asked in ((0.0, True), (0.45 * side_px, True), (0.55 * side_px, False), (2 * side_px, False)):
+        got = arrow_truth(parcel, centre, View.SIDE, camera, codes, 0, look.mark_places, blur_px=blur)
+        assert got == ((ArrowPosition.SIDE, ArrowDirection.LEFT, ArrowDirection.NONE) if asked
+                       else (*NO_MARK, ArrowDirection.LEFT)), blur
+
+
+def test_the_simulators_truth_knows_its_own_motion_blur():
+    """A belt at 2.5 m/s filmed at 60 ms smears everything by 150 mm: the truth of the rendered
+    frame asks for no mark, and excuses the one it shows."""
+    from dataclasses import replace
+
+    quiet = quiet_scenario()
+    fast = replace(quiet, belt=replace(quiet.belt, speed_mm_s=2500.0), cameras=replace(quiet.cameras, exposure_ms=60.0))
+    for scenario, asked in ((quiet, True), (fast, False)):
+        sim = sim_with({"family": "horizontal", "yaw_deg": 0.0}, scenario=scenario)
+        (t,) = sim.render(View.SIDE, 0)[1].parcels
+        seen = (t.arrow_position, t.arrow_direction, t.excused_direction)
+        assert seen == ((ArrowPosition.SIDE, ArrowDirection.LEFT, ArrowDirection.NONE) if asked
+                        else (*NO_MARK, ArrowDirection.LEFT))

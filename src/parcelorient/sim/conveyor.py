@@ -29,7 +29,9 @@ BELT_PERIOD_MM = 7200.0
 
 
 class ViewRenderer:
-    """Everything one camera needs to render frames: its still background, belt texture and noise."""
+    """Everything one camera needs to render frames: its still background, belt texture and noise,
+    and `blur_px`, how far the belt moves in the image during the exposure (its motion blur, which
+    the truth knows too)."""
 
     def __init__(self, scenario: Scenario, view: View, camera: CameraModel, light_dir: np.ndarray) -> None:
         self.scenario, self.view, self.camera = scenario, view, camera
@@ -75,7 +77,7 @@ class ViewRenderer:
         self._drift = tuple((float(real_rng.uniform(3.0, 9.0)), float(real_rng.uniform(0, 2 * math.pi)))
                             for _ in range(2))
         dist = float(np.linalg.norm(camera.centre_mm - np.array([camera.centre_mm[0], 0.0, 0.0])))
-        self._blur_px = int(round(scenario.belt.speed_mm_s * scenario.cameras.exposure_ms / 1000.0 * k.fx / dist))
+        self.blur_px = int(round(scenario.belt.speed_mm_s * scenario.cameras.exposure_ms / 1000.0 * k.fx / dist))
         near = max(dist - 450.0, 300.0)
         dm = self.depth_model
         self._band_px = int(round(k.fx * dm.baseline_mm * (1.0 / near - 1.0 / dist) * 0.5))
@@ -124,7 +126,7 @@ class ViewRenderer:
             for f, quad in look.quads(parcel, centre, self.camera):
                 canvas.draw(quad, CODE_PARCEL0 + 6 * slot + f)
         rng = np.random.default_rng([self.scenario.seed, 11, 0 if self.view is View.TOP else 1, index])
-        motion_blur(color, self._blur_px, self.static_color, codes)
+        motion_blur(color, self.blur_px, self.static_color, codes)
         if self._lean is not None:
             rolling_shutter(color, depth, codes, self.static_color, self._lean)
         self.noise.add_colour(color, rng)
@@ -289,7 +291,8 @@ class ConveyorSim:
         camera = self.cameras[view]
         truths = []
         for slot, (parcel, centre, look) in enumerate(parcels):
-            pt = parcel_view_truth(parcel, centre, view, camera, codes, slot, look.mark_places, look.worn_places)
+            pt = parcel_view_truth(parcel, centre, view, camera, codes, slot, look.mark_places, look.worn_places,
+                                   renderer.blur_px)
             if pt is not None:
                 truths.append(pt)
         frame = Frame(view=view, index=index, timestamp_s=t, color=color, depth_mm=depth, camera=camera)

@@ -4,10 +4,14 @@ Truth per camera follows the same rules the pipeline is judged by:
     arrow on TOP   (top camera): a marked face is the parcel's top face and the mark is in view.
     arrow on SIDE  (side camera): a marked side face is turned to the camera (at most ~70 degrees
                    off) and the mark's centre is in view, not hidden by another parcel.
+    either camera: the mark is MIN_MARK_PX or more across in the image, and the exposure's motion
+                   blur smears it along the belt by no more than MAX_BLUR_SHARE of that (at 2.5
+                   m/s and 12 ms the belt moves 30 mm: a 40 mm mark is a smudge, an 80 mm one
+                   still shows its arrows and bar).
     arrow direction: where the mark's arrows point in that camera's image, nearest of the four.
     excused direction: where no mark is readable by these rules, that of a mark the camera still
                    sees (its face turned to it, its centre in view, not hidden) beyond their
-                   limits: seen further off square on, smaller, or with less than
+                   limits: seen further off square on, smaller, smeared more, or with less than
                    printing.LEGIBLE of its ink left by wear and cover; a reader may read it, rightly,
                    or not (parcelorient.evaluate.frames), as the per-parcel judge allows
                    (parcelorient.evaluate.parcels.ParcelOutcome.type_right).
@@ -36,6 +40,7 @@ from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, V
 
 MIN_MARK_COS = 0.34  # a mark seen more than ~70 degrees off its face normal is not legible
 MIN_MARK_PX = 14.0
+MAX_BLUR_SHARE = 0.5  # a mark smeared by more than this share of its side is not legible
 
 
 # a top's sides this close are alike to a depth camera over a belt (two grid cells at 1.5 m, or
@@ -113,10 +118,11 @@ def mark_centre(parcel: Parcel, face: str, centre: np.ndarray, mark_uv_frac: tup
 
 
 def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraModel, codes: np.ndarray, slot: int,
-               place: tuple[float, float, float]) -> tuple[float, ArrowDirection, bool] | None:
+               place: tuple[float, float, float], blur_px: float = 0.0) -> tuple[float, ArrowDirection, bool] | None:
     """(how squarely the camera sees it, where its arrows point in the image, whether it is
     readable) of one mark printed on `face` at `place` (fractions of the texture and of its
-    shorter side), or None where the camera does not see it at all (module docstring)."""
+    shorter side), the image being smeared by `blur_px` along the belt, or None where the camera
+    does not see it at all (module docstring)."""
     k = camera.intrinsics
     n, _, _, hw, hh = parcel.face_in_belt(face)
     fu, fv, side_frac = place
@@ -127,7 +133,8 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
     if cos <= 0.0:
         return None
     size_mm = side_frac * 2 * min(hw, hh)
-    readable = cos >= MIN_MARK_COS and size_mm * k.fx / dist * math.sqrt(cos) >= MIN_MARK_PX
+    side_px = size_mm * k.fx / dist * math.sqrt(cos)
+    readable = cos >= MIN_MARK_COS and side_px >= MIN_MARK_PX and blur_px <= MAX_BLUR_SHARE * side_px
     uv, _ = camera.project(np.array([m, m + parcel.up_axis_belt * 40.0]))
     u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
     if not (0 <= u < k.width and 0 <= v < k.height):
@@ -140,11 +147,12 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
 
 def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
                 slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
-                worn_places: dict[str, list[tuple[float, float, float]]] | None = None,
+                worn_places: dict[str, list[tuple[float, float, float]]] | None = None, blur_px: float = 0.0,
                 ) -> tuple[ArrowPosition, ArrowDirection, ArrowDirection]:
     """(position, direction) of the mark this camera can really read on the parcel, and the
     excused direction, by the rules in the module docstring (`worn_places`: the marks too worn
-    or covered to be asked for, placed as in `mark_places`)."""
+    or covered to be asked for, placed as in `mark_places`; `blur_px`: the motion blur's length
+    in the image)."""
     top = parcel.top_face
     best: dict[bool, tuple[float, ArrowDirection]] = {}  # readable or not: the squarest seen
     for face in parcel.marked_faces:
@@ -153,7 +161,7 @@ def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraMo
             continue
         for worn, places in ((False, mark_places.get(face, [])), (True, (worn_places or {}).get(face, []))):
             for place in places:
-                seen = _mark_seen(parcel, face, centre, camera, codes, slot, place)
+                seen = _mark_seen(parcel, face, centre, camera, codes, slot, place, blur_px)
                 if seen is None:
                     continue
                 readable = seen[2] and not worn
@@ -167,8 +175,9 @@ def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraMo
 def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
                       slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
                       worn_places: dict[str, list[tuple[float, float, float]]] | None = None,
-                      ) -> ParcelViewTruth | None:
-    """Truth of one parcel in one rendered frame, or None when none of it is in view."""
+                      blur_px: float = 0.0) -> ParcelViewTruth | None:
+    """Truth of one parcel in one rendered frame (smeared by `blur_px` along the belt), or None
+    when none of it is in view."""
     corners = parcel.corners(centre)
     uv, z = camera.project(corners)
     if np.any(z <= 0):
@@ -205,7 +214,8 @@ def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: Ca
     top_uv, _ = camera.project(np.array([fc - right * hw + up * hh, fc + right * hw + up * hh,
                                          fc + right * hw - up * hh, fc - right * hw - up * hh]))
     angle, symmetry = rotate_angle(parcel)
-    position, direction, excused = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places, worn_places)
+    position, direction, excused = arrow_truth(parcel, centre, view, camera, codes, slot, mark_places, worn_places,
+                                                   blur_px)
     cx, cy, cz = (float(c) for c in centre)
     return ParcelViewTruth(
         parcel_id=parcel.id, size_mm=parcel.size_mm, size_class=parcel.size_class, colour=parcel.colour,
