@@ -48,6 +48,7 @@ def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
     import numpy as np
 
     from parcelorient.marks.reader import MarkNet
+    from parcelorient.marks.train import THRESHOLDS
     from parcelorient.types import Detection, Frame, View
 
     out = tmp_path / "marks"
@@ -61,6 +62,7 @@ def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
     assert last["round"] == 2 and last["hard_negatives"] == first["hard_negatives_found"]
     assert last["faces_marked"] + last["faces_unmarked"] <= 6
     reader = MarkNet(out / "marks.onnx")
+    assert last["threshold"] in THRESHOLDS and reader.threshold == last["threshold"]  # chosen, and in the file
     face = np.full((150, 230, 3), (120, 165, 200), np.uint8)
     answer = reader.find(Frame(View.SIDE, 0, 0.0, face),
                          Detection((0, 0, 230, 150), np.array([[0, 0], [230, 0], [230, 150], [0, 150]], float), 0.9))

@@ -12,7 +12,7 @@ from parcelorient.marks import LEVEL_STEP, MARK_PX, SIZE_SPREAD, SMALLEST_PX, ST
 from parcelorient.marks.reader import (LOCAL_SIGMA_PX, SPREAD_FLOOR, Level, candidates, face_of, normalised, read,
                                        scales)
 from parcelorient.camera import CameraModel, Intrinsics
-from parcelorient.types import Detection, Frame, View
+from parcelorient.types import ArrowDirection, Detection, Frame, View
 
 
 def test_the_pyramid_meets_marks_from_the_smallest_to_the_whole_face_at_the_windows_size():
@@ -178,3 +178,69 @@ def test_without_depth_a_turned_face_is_read_as_the_camera_saw_it():
     face, inside, _ = face_of(Frame(frame.view, 0, 0.0, frame.color), d)
     ys, xs = np.nonzero(inside)
     assert (xs.max() - xs.min()) / (ys.max() - ys.min()) < 1.1  # foreshortened, as in the frame
+
+
+def test_a_mark_model_carries_its_own_threshold_and_a_bad_one_is_refused(tmp_path):
+    """train-marks writes the score from which its model reports a mark into the ONNX file
+    (marks.train.stamp); MarkNet takes it from there unless told another, falls back to
+    THRESHOLD for a file without one, and refuses one that is no score."""
+    import shutil
+
+    import onnx
+
+    from parcelorient.detect.yolo import ModelError
+    from parcelorient.marks.reader import SHIPPED, THRESHOLD, THRESHOLD_KEY, MarkNet
+    from parcelorient.marks.train import stamp
+
+    path = tmp_path / "marks.onnx"
+    shutil.copy(SHIPPED, path)
+    stamp(path, 0.6)
+    stamp(path, 0.65)  # stamped again: the key is replaced, not doubled
+    assert [p.value for p in onnx.load(str(path)).metadata_props if p.key == THRESHOLD_KEY] == ["0.65"]
+    assert MarkNet(path).threshold == 0.65
+    assert MarkNet(path, threshold=0.9).threshold == 0.9
+    model = onnx.load(str(path))
+    del model.metadata_props[:]
+    onnx.save(model, str(path))
+    assert MarkNet(path).threshold == THRESHOLD
+    for bad, says in (("high", "not a number"), ("1.5", "must be in")):
+        model.metadata_props.add(key=THRESHOLD_KEY, value=bad)
+        onnx.save(model, str(path))
+        with pytest.raises(ModelError, match=says):
+            MarkNet(path)
+        del model.metadata_props[:]
+
+
+def test_a_mark_is_reported_from_the_threshold_and_not_below_it():
+    """The same drawn face read by the same network at two thresholds: the score the reader
+    finds decides, and under the threshold no mark is reported."""
+    from parcelorient.marks.data import face, legible
+    from parcelorient.marks.reader import MarkNet
+
+    rng = np.random.default_rng([2026, 12, 22])
+    while True:
+        picture, marks = face(rng, 224)
+        if marks and legible(marks):
+            break
+    h, w = picture.shape[:2]
+    detection = Detection((0, 0, w, h), np.array([[0, 0], [w, 0], [w, h], [0, h]], float), 0.9)
+    frame = Frame(View.SIDE, 0, 0.0, picture)
+    score = read(picture, np.ones((h, w), bool), MarkNet().run, floor=0.05)[0]
+    assert 0.1 < score < 0.999
+    below, above = (MarkNet(threshold=t).find(frame, detection) for t in (score - 0.05, min(score + 0.05, 0.999)))
+    assert below[0] is not ArrowDirection.NONE and above[0] is ArrowDirection.NONE
+
+
+def test_the_threshold_is_the_lowest_that_keeps_false_marks_on_unmarked_faces_rare():
+    """marks.train.choose_threshold on hand-made scores: 40 faces without a mark, 20 with one.
+    Two of the unmarked score 0.65 and one 0.85 (false marks from those scores on: 3, then 1 of
+    40, 7.5% and 2.5%), so 0.7 is the lowest of THRESHOLDS that keeps them within 5%; where
+    every threshold lets too many through, the highest."""
+    from parcelorient.marks.train import MAX_FALSE_FACES, THRESHOLDS, choose_threshold, judged_at
+
+    assert MAX_FALSE_FACES == 0.05 and THRESHOLDS == (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+    scores = [(0.65, None)] * 2 + [(0.85, None)] + [(0.1, None)] * 37 + [(0.92, True)] * 15 + [(0.75, False)] * 5
+    assert choose_threshold(scores) == 0.7
+    assert judged_at(scores, 0.7) == {"faces_marked": 20, "faces_read_right": 0.75, "faces_unmarked": 40,
+                                      "faces_false": 0.025}
+    assert choose_threshold([(0.99, None)] * 5 + [(0.99, True)]) == 0.95

@@ -30,7 +30,8 @@ from parcelorient.types import ArrowDirection, Detection, Frame
 
 SHIPPED = Path(__file__).resolve().parent.parent / "models" / "marks.onnx"  # docs/MODEL.md
 TIP_FRACTION = 0.4
-THRESHOLD = 0.95  # the score from which a mark is reported (see MarkNet)
+THRESHOLD = 0.95  # the score from which a mark is reported, where the model's metadata does not say (MarkNet)
+THRESHOLD_KEY = "threshold"  # ... the metadata's key (parcelorient.marks.train chooses and writes it)
 LOCAL_SIGMA_PX = 12.0  # the reach of the normalisation's local mean and spread
 LOCAL_COARSE = 4  # ... worked out on a picture this many times smaller (a 12 px Gaussian is that smooth)
 SPREAD_FLOOR = 6.0  # added to the local spread, so flat board stays flat rather than blown-up noise
@@ -173,14 +174,13 @@ def candidates(levels: list[Level], inside: np.ndarray, floor: float = CANDIDATE
 
 class MarkNet:
     """The learned ArrowFinder (module docstring): the model in `path`, or "" for the shipped one.
-    `threshold`: the score from which a mark is reported."""
+    `threshold`: the score from which a mark is reported; by default the model's own (its
+    metadata's THRESHOLD_KEY, which train-marks writes), else THRESHOLD."""
 
-    def __init__(self, path: str | Path = "", *, threshold: float = THRESHOLD, threads: int = 1) -> None:
+    def __init__(self, path: str | Path = "", *, threshold: float | None = None, threads: int = 1) -> None:
         import onnxruntime as ort
 
-        if not 0.0 < threshold < 1.0:
-            raise ValueError(f"threshold {threshold} must be in (0, 1)")
-        self.path, self.threshold = (Path(path) if str(path) else SHIPPED), float(threshold)
+        self.path = Path(path) if str(path) else SHIPPED
         if not self.path.is_file():
             made = ("is missing from this install; reinstall parcelorient" if self.path == SHIPPED
                     else "does not exist (parcelorient train-marks makes one)")
@@ -193,6 +193,15 @@ class MarkNet:
             self._session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types for a broken or foreign file
             raise ModelError(f"cannot load mark model {self.path}: {str(e).splitlines()[0]}") from None
+        if threshold is None:
+            own = self._session.get_modelmeta().custom_metadata_map.get(THRESHOLD_KEY)
+            try:
+                threshold = THRESHOLD if own is None else float(own)
+            except ValueError:
+                raise ModelError(f"mark model {self.path}: its {THRESHOLD_KEY} {own!r} is not a number") from None
+        if not 0.0 < threshold < 1.0:
+            raise ModelError(f"mark model {self.path}: threshold {threshold} must be in (0, 1)")
+        self.threshold = float(threshold)
         self._input = self._session.get_inputs()[0].name
 
     def run(self, x: np.ndarray) -> np.ndarray:

@@ -18,7 +18,10 @@ the mark classes weighed MARK_WEIGHT. Read over whole faces, the network sees th
 windows per face, so a window wrongly read as a mark one time in a hundred is a false mark on
 every face: after each round it reads whole drawn faces (parcelorient.marks.reader's pyramid)
 and every window it took for a mark where there is none (`data.near`) joins the training set,
-HARD_REPEAT times, for the next round. AdamW with a one-cycle rate per round.
+HARD_REPEAT times, for the next round. AdamW with a one-cycle rate per round. After the last,
+the threshold from which the reader reports a mark is chosen on whole validation faces (the
+lowest of THRESHOLDS at which at most MAX_FALSE_FACES of those without a mark show one) and
+written into the ONNX file's metadata, where MarkNet reads it.
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ HARD_SCORE = 0.3  # a window read as a mark at this score where there is none is
 HARD_PER_LEVEL = 6  # at most this many of them per level of a face
 MINED_SHARE = 40  # whole faces read for them after a round: the training faces over this
 MIRRORED = np.array([0, 3, 2, 1, 4])  # the class after mirroring left to right
+THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)  # the scores a trained model's threshold is chosen from ...
+MAX_FALSE_FACES = 0.05  # ... the lowest at which at most this share of drawn faces without a mark show one
 
 
 def _torch():
@@ -140,14 +145,16 @@ def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 300
             figures["hard_negatives_found"] = len(found)
         else:
             net.eval()
-            figures |= read_faces(_runner(torch, net), np.random.default_rng([seed, 7]), val_faces)
+            scores = face_scores(_runner(torch, net), np.random.default_rng([seed, 7]), val_faces)
+            threshold = choose_threshold(scores)
+            figures |= {"threshold": threshold} | judged_at(scores, threshold)
         figures["elapsed_s"] = round(time.perf_counter() - started)
         history.append(figures)
         progress(json.dumps(figures))
         (out / "history.json").write_text(json.dumps(history, indent=1) + "\n")
     weights = out / "marks.pt"
     torch.save(net.state_dict(), weights)
-    onnx = export(torch, net, out / "marks.onnx")
+    onnx = export(torch, net, out / "marks.onnx", threshold)
     return MarkTraining(onnx, weights, rounds, time.perf_counter() - started, history[-1])
 
 
@@ -221,33 +228,70 @@ def validate(torch, net, x: np.ndarray, y: np.ndarray, threshold: float = 0.5) -
             "windows_false": round(float(found[~marked].mean()), 4)}
 
 
-def read_faces(run, rng: np.random.Generator, faces: int, threshold: float | None = None) -> dict:
+def face_scores(run, rng: np.random.Generator, faces: int) -> list[tuple[float, bool | None]]:
     """Whole drawn faces read as the reader reads them (parcelorient.marks.reader.read, the
-    network being `run`): of those with a legible mark, the share read right (a mark's place,
-    the way it points: data.read_right); of those with none, the share with a false mark."""
+    network being `run`), from the lowest of THRESHOLDS: per face, the score of the mark read and
+    whether it is right (a legible mark's place and way: data.read_right), None for a face without
+    a mark; faces whose marks are all illegible are left out."""
     from parcelorient.marks.data import face, legible, read_right
-    from parcelorient.marks.reader import THRESHOLD, read
+    from parcelorient.marks.reader import read
 
-    threshold = THRESHOLD if threshold is None else threshold
-    marked = right = unmarked = false = 0
+    out: list[tuple[float, bool | None]] = []
     for _ in range(faces):
         picture, marks = face(rng, int(rng.choice([160, 224, 288])))
-        score, cls, u, v, _ = read(picture, np.ones(picture.shape[:2], bool), run, floor=threshold)
+        score, cls, u, v, _ = read(picture, np.ones(picture.shape[:2], bool), run, floor=min(THRESHOLDS))
         if not marks:
-            unmarked += 1
-            false += score >= threshold
+            out.append((score, None))
         elif legible(marks):
-            marked += 1
-            right += score >= threshold and read_right(marks, cls, u, v)
-    return {"faces_marked": marked, "faces_read_right": round(right / max(marked, 1), 4),
+            out.append((score, read_right(marks, cls, u, v)))
+    return out
+
+
+def judged_at(scores: list[tuple[float, bool | None]], threshold: float) -> dict:
+    """Of the faces (`face_scores`) with a legible mark, the share read right from `threshold`;
+    of those with none, the share with a false mark."""
+    marked = [right for _, right in scores if right is not None]
+    right = sum(s >= threshold and bool(ok) for s, ok in scores if ok is not None)
+    unmarked = sum(ok is None for _, ok in scores)
+    false = sum(s >= threshold for s, ok in scores if ok is None)
+    return {"faces_marked": len(marked), "faces_read_right": round(right / max(len(marked), 1), 4),
             "faces_unmarked": unmarked, "faces_false": round(false / max(unmarked, 1), 4)}
 
 
-def export(torch, net, path: Path) -> Path:
+def choose_threshold(scores: list[tuple[float, bool | None]]) -> float:
+    """The lowest of THRESHOLDS at which at most MAX_FALSE_FACES of the faces without a mark show
+    one (`face_scores`); the highest where none does."""
+    return next((t for t in THRESHOLDS if judged_at(scores, t)["faces_false"] <= MAX_FALSE_FACES), THRESHOLDS[-1])
+
+
+def read_faces(run, rng: np.random.Generator, faces: int, threshold: float | None = None) -> dict:
+    """`judged_at` the reader's THRESHOLD, or `threshold`, of `faces` drawn faces."""
+    from parcelorient.marks.reader import THRESHOLD
+
+    return judged_at(face_scores(run, rng, faces), THRESHOLD if threshold is None else threshold)
+
+
+def export(torch, net, path: Path, threshold: float) -> Path:
     """The network as ONNX (opset 17), any input size: input "window" (1, 3, H, W) normalised
-    (parcelorient.marks.reader.normalised), output "classes" (1, 5, h, w) logits."""
+    (parcelorient.marks.reader.normalised), output "classes" (1, 5, h, w) logits; the score from
+    which the reader reports a mark in its metadata (`stamp`)."""
     net.eval()
     dummy = torch.zeros(1, 3, 2 * WINDOW_PX, 2 * WINDOW_PX)
     torch.onnx.export(net, dummy, str(path), input_names=["window"], output_names=["classes"], opset_version=17,
                       dynamic_axes={"window": {2: "h", 3: "w"}, "classes": {2: "gh", 3: "gw"}}, dynamo=False)
+    return stamp(path, threshold)
+
+
+def stamp(path: Path, threshold: float) -> Path:
+    """Write `threshold` into the ONNX file's metadata (key THRESHOLD_KEY), where MarkNet reads it."""
+    import onnx
+
+    from parcelorient.marks.reader import THRESHOLD_KEY
+
+    model = onnx.load(str(path))
+    kept = [p for p in model.metadata_props if p.key != THRESHOLD_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    model.metadata_props.add(key=THRESHOLD_KEY, value=f"{threshold:g}")
+    onnx.save(model, str(path))
     return path
