@@ -125,9 +125,9 @@ class QueueConfig:
 @dataclass(frozen=True, slots=True)
 class MeasureConfig:
     reader: MarkReader = key(
-        MarkReader.STRUCTURAL, "how the default method reads the \"this way up\" mark: structural (the mark's shape "
-        "fitted to the face's ink) or learned (a network trained by parcelorient train-marks: the shipped one, "
-        "or mark_model)",
+        MarkReader.LEARNED, "how the default method reads the \"this way up\" mark: learned (a network trained by "
+        "parcelorient train-marks: the shipped one, or mark_model) or structural (the mark's shape fitted to the "
+        "face's ink: the simulator's crisp mark only, about twice as fast)",
         details="figures in [MODEL.md](MODEL.md)")
     mark_model: str = key("", "the learned reader's ONNX file (parcelorient train-marks writes marks.onnx); "
                           "empty: the shipped one")

@@ -86,13 +86,12 @@ def test_the_real_crops_are_read_by_both_methods(tmp_path):
 
 
 @pytest.mark.skipif(not REALDATA.is_dir(), reason="needs ../shared/realdata-dev beside the clone")
-def test_the_shipped_learned_reader_reads_the_real_marks_and_few_false_ones(tmp_path):
-    """Our hand labels are the truth; the floors sit a few crops under what the shipped model
-    reads (docs/MODEL.md), so that a model that reads real print worse fails here."""
-    cfg = tmp_path / "c.toml"
-    cfg.write_text('[measure]\nreader = "learned"\n')
+def test_the_default_reader_reads_the_real_marks_and_few_false_ones(tmp_path):
+    """Our hand labels are the truth; the floors sit a few crops under what the shipped model,
+    the default reader, reads (59 of 64, none of 76 false: docs/MODEL.md), so that a model that
+    reads real print worse fails here."""
     out = tmp_path / "e.json"
     assert main(["evaluate", "--marks", str(REAL_CROPS), "--dataset", str(REALDATA), "--method", "default",
-                 "--config", str(cfg), "--json", str(out)]) == 0
+                 "--json", str(out)]) == 0
     figures = json.loads(out.read_text())["marks"]["per_method"]["default"]
-    assert figures["direction_right"] >= 0.83 and figures["false_marks"] <= 0.04
+    assert figures["direction_right"] >= 0.875 and figures["false_marks"] <= 0.04

@@ -129,7 +129,8 @@ def test_the_shipped_model_reads_printed_faces_it_was_not_trained_on():
     from parcelorient.marks.reader import MarkNet
     from parcelorient.marks.train import read_faces  # needs no PyTorch to judge an ONNX model
 
-    figures = read_faces(MarkNet().run, np.random.default_rng([2026, 12, 18]), 60)
+    reader = MarkNet()
+    figures = read_faces(reader.run, np.random.default_rng([2026, 12, 18]), 60, reader.threshold)
     assert figures["faces_marked"] >= 15 and figures["faces_unmarked"] >= 15
     assert figures["faces_read_right"] >= 0.7 and figures["faces_false"] <= 0.1
 

@@ -118,7 +118,7 @@ class MarkTraining:
 
 def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 3000, batch: int = 128,
                 seed: int = 0, width: int = 16, val_faces: int = 200, progress=print,
-                net_kind: str = "plain") -> MarkTraining:
+                net_kind: str = "separable") -> MarkTraining:
     """Draw the training windows, train the network in `rounds` (hard negatives between them),
     export ONNX to out/marks.onnx; the figures of each round in out/history.json."""
     torch = _torch()
