@@ -60,7 +60,7 @@ def _torch():
 NETS = ("plain", "separable")  # the networks build_network makes (module docstring)
 
 
-def build_network(width: int = 16, kind: str = "plain"):
+def build_network(width: int = 16, kind: str = "separable"):
     """The window classifier (module docstring): `kind` one of NETS."""
     nn = _torch().nn
     if kind not in NETS:
@@ -265,7 +265,8 @@ def choose_threshold(scores: list[tuple[float, bool | None]]) -> float:
 
 
 def read_faces(run, rng: np.random.Generator, faces: int, threshold: float | None = None) -> dict:
-    """`judged_at` the reader's THRESHOLD, or `threshold`, of `faces` drawn faces."""
+    """`judged_at` the reader's THRESHOLD, or `threshold` (no lower than the lowest of THRESHOLDS,
+    from which `face_scores` reads), of `faces` drawn faces."""
     from parcelorient.marks.reader import THRESHOLD
 
     return judged_at(face_scores(run, rng, faces), THRESHOLD if threshold is None else threshold)
