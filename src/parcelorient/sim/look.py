@@ -11,7 +11,7 @@ from parcelorient.camera import CameraModel
 from parcelorient.sim import printing, textures
 from parcelorient.sim.render import Quad, box_quads
 from parcelorient.sim.scenario import Scenario
-from parcelorient.sim.scene import FACE_NAMES, Parcel
+from parcelorient.sim.scene import FACE_NAMES, MarkPlaces, Parcel
 
 LIGHT = {  # global gain, sensor noise sigma (8-bit levels), ambient share
     "dim": (0.55, 6.0, 0.50),
@@ -28,8 +28,8 @@ class ParcelLook:
         rng = np.random.default_rng([scenario.seed, 7, parcel.id])
         gain, _, ambient = LIGHT[scenario.scene.light]
         self.textures: dict[str, np.ndarray] = {}
-        self.mark_places: dict[str, list[tuple[float, float, float]]] = {}
-        self.worn_places: dict[str, list[tuple[float, float, float]]] = {}  # marks less than LEGIBLE seen
+        self.mark_places: MarkPlaces = {}
+        self.worn_places: MarkPlaces = {}  # marks less than LEGIBLE seen
         label_face = str(rng.choice(["+z", "+y", "-y", "+x"]))
         spec = scenario.print
         real = spec.style == "real"
@@ -52,10 +52,9 @@ class ParcelLook:
                 tex = np.clip(printed, 0, 255).astype(np.uint8)
                 legible = [m for m in marks if m.visible >= printing.LEGIBLE]
                 worn = [m for m in marks if 0.0 < m.visible < printing.LEGIBLE]
-                if marked and legible:
-                    self.mark_places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in legible]
-                if marked and worn:
-                    self.worn_places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in worn]
+                for places, these in ((self.mark_places, legible), (self.worn_places, worn)):
+                    if marked and these:
+                        places[face] = [(m.centre[0] / w, m.centre[1] / h, m.side / min(w, h)) for m in these]
             elif face in parcel.marked_faces:
                 cu, cv, side = textures.add_mark(tex, PARCEL_PX_PER_MM, parcel.colour, rng)
                 self.mark_places[face] = [(cu / w, cv / h, side / min(w, h))]

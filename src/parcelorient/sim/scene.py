@@ -30,6 +30,9 @@ FACES: dict[str, tuple[np.ndarray, np.ndarray]] = {
     "-z": (np.array([0, 0, -1.0]), np.array([0, 1.0, 0])),
 }
 FACE_NAMES = tuple(FACES)
+# where a face's marks are printed, per face name: (u, v) of each mark's centre as fractions of
+# the face texture's width and height, and its side as a fraction of the texture's shorter side
+MarkPlaces = dict[str, list[tuple[float, float, float]]]
 MARKED_FACES = {"none": (), "two": ("+y", "-y"), "four": ("+x", "-x", "+y", "-y")}
 FLOOR_Z_MM = -750.0
 RAIL_HEIGHT_MM = 35.0

@@ -35,7 +35,7 @@ import numpy as np
 
 from parcelorient.camera import CameraModel
 from parcelorient.sim.render import CODE_PARCEL0
-from parcelorient.sim.scene import FACE_NAMES, Parcel
+from parcelorient.sim.scene import FACE_NAMES, MarkPlaces, Parcel
 from parcelorient.types import ArrowDirection, ArrowPosition, OrientationType, View
 
 MIN_MARK_COS = 0.34  # a mark seen more than ~70 degrees off its face normal is not legible
@@ -146,8 +146,8 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
 
 
 def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
-                worn_places: dict[str, list[tuple[float, float, float]]] | None = None, blur_px: float = 0.0,
+                slot: int, mark_places: MarkPlaces,
+                worn_places: MarkPlaces | None = None, blur_px: float = 0.0,
                 ) -> tuple[ArrowPosition, ArrowDirection, ArrowDirection]:
     """(position, direction) of the mark this camera can really read on the parcel, and the
     excused direction, by the rules in the module docstring (`worn_places`: the marks too worn
@@ -173,8 +173,8 @@ def arrow_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraMo
 
 
 def parcel_view_truth(parcel: Parcel, centre: np.ndarray, view: View, camera: CameraModel, codes: np.ndarray,
-                      slot: int, mark_places: dict[str, list[tuple[float, float, float]]],
-                      worn_places: dict[str, list[tuple[float, float, float]]] | None = None,
+                      slot: int, mark_places: MarkPlaces,
+                      worn_places: MarkPlaces | None = None,
                       blur_px: float = 0.0) -> ParcelViewTruth | None:
     """Truth of one parcel in one rendered frame (smeared by `blur_px` along the belt), or None
     when none of it is in view."""
