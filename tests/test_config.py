@@ -55,6 +55,8 @@ def test_values_are_read():
     ({"queue": {"size": 0}}, "queue.size"),
     ({"measure": {"reread_every": 0}}, "measure.reread_every"),
     ({"measure": {"max_belt_speed_m_s": 0}}, "measure.max_belt_speed_m_s"),
+    ({"measure": {"smallest_mark_mm": 0}}, "measure.smallest_mark_mm"),
+    ({"measure": {"smallest_mark_mm": float("nan")}}, "measure.smallest_mark_mm"),
     ({"queue": {"policy": "drop-newest"}}, "queue.policy"),
     ({"track": {"belt_speed_m_s": -1.0}}, "track.belt_speed_m_s"),
     ({"track": {"gate_mm": 0.0}}, "gate_mm"),

@@ -131,6 +131,10 @@ class MeasureConfig:
         details="figures in [MODEL.md](MODEL.md)")
     mark_model: str = key("", "the learned reader's ONNX file (parcelorient train-marks writes marks.onnx); "
                           "empty: the shipped one")
+    smallest_mark_mm: float = key(
+        20.0, "the smallest \"this way up\" mark the learned reader looks for, mm, on a face whose scale depth "
+        "gives (a face seen from near is then read at fewer, smaller scales)",
+        details="marks under 24 px are never looked for; without depth every mark of 24 px or more is")
     reread_every: int = key(
         4, "read a parcel's mark afresh every this many frames, carry it over between (1: every frame)",
         details="carried over only where the parcel is unmistakably the same one in belt coordinates; the thesis "
@@ -141,6 +145,9 @@ class MeasureConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.reread_every, int) or self.reread_every < 1:
             raise ConfigError(f"measure.reread_every = {self.reread_every!r} must be an integer >= 1")
+        if not (isinstance(self.smallest_mark_mm, (int, float)) and np.isfinite(self.smallest_mark_mm)
+                and self.smallest_mark_mm > 0):
+            raise ConfigError(f"measure.smallest_mark_mm = {self.smallest_mark_mm!r} must be a number of mm > 0")
         if self.max_belt_speed_m_s <= 0:
             raise ConfigError(f"measure.max_belt_speed_m_s = {self.max_belt_speed_m_s} must be > 0")
 

@@ -45,8 +45,8 @@ class CameraStage:
             arrows = ArrowMemory(ThesisArrows())  # the thesis reads every frame
         else:
             angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
-            finder: ArrowFinder = (MarkNet(config.measure.mark_model) if config.measure.reader is MarkReader.LEARNED
-                                   else Rescaled(MarkArrows()))
+            finder: ArrowFinder = (MarkNet(config.measure.mark_model, smallest_mm=config.measure.smallest_mark_mm)
+                                   if config.measure.reader is MarkReader.LEARNED else Rescaled(MarkArrows()))
             arrows = ArrowMemory(EveryFace(finder), config.measure.reread_every,
                                  max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0)
         return cls(detector, angle if camera.measure_angle else None, arrows, camera)

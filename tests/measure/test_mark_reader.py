@@ -24,6 +24,17 @@ def test_the_pyramid_meets_marks_from_the_smallest_to_the_whole_face_at_the_wind
     assert math.log(band) < SIZE_SPREAD  # every level's marks are inside the sizes training drew
 
 
+def test_a_face_that_holds_no_small_mark_starts_its_pyramid_smaller():
+    """Where depth gives the face's scale, the reader looks for no mark under smallest_mark_mm:
+    the first level is the one whose smallest mark is that size, the last the same as before."""
+    full = list(scales(400, 600))
+    ks = list(scales(400, 600, smallest_px=2.5 * SMALLEST_PX))
+    assert 2.5 * SMALLEST_PX * ks[0] == pytest.approx(MARK_PX / math.sqrt(LEVEL_STEP))
+    assert ks[0] == pytest.approx(full[0] / 2.5) and MARK_PX / ks[-1] <= 0.95 * 400
+    assert full[-1] / LEVEL_STEP < ks[-1] < full[-1] * LEVEL_STEP  # the largest mark read is about as large
+    assert list(scales(400, 600, smallest_px=SMALLEST_PX / 2)) == full  # never under SMALLEST_PX
+
+
 def test_the_local_mean_and_spread_are_the_gaussians_they_stand_for():
     rng = np.random.default_rng(2)
     x = cv2.GaussianBlur(rng.uniform(0, 255, (120, 200, 3)).astype(np.float32), (0, 0), 2.0) * 3 - 200
@@ -114,12 +125,13 @@ def test_a_turned_face_is_squared_to_the_picture_and_maps_back_to_the_frame():
     cv2.fillPoly(frame, [np.round(corners).astype(np.int32)], (200, 200, 200))
     x0, y0 = np.floor(corners.min(axis=0)).astype(int)
     x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
-    face, inside, to_frame = face_of(Frame(View.TOP, 0, 0.0, frame), Detection((x0, y0, x1, y1), corners, 1.0))
-    ys, xs = np.nonzero(inside)
+    squared = face_of(Frame(View.TOP, 0, 0.0, frame), Detection((x0, y0, x1, y1), corners, 1.0))
+    assert squared is not None and squared.px_per_mm is None  # no depth: no scale
+    ys, xs = np.nonzero(squared.inside)
     # squared: the face's pixels fill an upright rectangle of its sides (120 x 80)
     assert xs.max() - xs.min() == pytest.approx(120, abs=3) and ys.max() - ys.min() == pytest.approx(80, abs=3)
     # and its centre maps back onto the face's centre in the frame
-    centre = to_frame @ np.array([(xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2, 1.0])
+    centre = squared.to_frame @ np.array([(xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2, 1.0])
     assert np.allclose(centre[:2] / centre[2], (160, 120), atol=2.0)
 
 
@@ -163,21 +175,29 @@ def _turned_face(turn_deg: float):
 @pytest.mark.parametrize("turn_deg", [0.0, 35.0, 55.0])
 def test_a_face_turned_from_the_camera_is_read_as_seen_square_on(turn_deg):
     frame, d, k = _turned_face(turn_deg)
-    face, inside, to_frame = face_of(frame, d)
+    squared = face_of(frame, d)
+    assert squared is not None
+    face, inside = squared.picture, squared.inside
     ys, xs = np.nonzero(inside)
     # the face seen square on: its sides in their true proportion, 300 to 200 mm
     assert (xs.max() - xs.min()) / (ys.max() - ys.min()) == pytest.approx(1.5, rel=0.05)
     sy, sx = np.nonzero(inside & (face[..., 0] < 60))  # and the square printed on it is square
     assert (sx.max() - sx.min()) / (sy.max() - sy.min()) == pytest.approx(1.0, rel=0.06)
+    # its scale is known: the 80 mm square spans 80 mm times the picture's pixels per mm
+    assert squared.px_per_mm is not None
+    row = (sy.max() + sy.min()) // 2  # its width along its middle row, its edges half way from ink to board
+    width = np.count_nonzero(face[row, sx.min() - 3:sx.max() + 4, 0] < 110)
+    assert width / 80.0 == pytest.approx(squared.px_per_mm, rel=0.03)
     # the square's centre maps back onto the face's centre in the frame (1 m straight ahead)
-    c = to_frame @ np.array([(sx.max() + sx.min()) / 2, (sy.max() + sy.min()) / 2, 1.0])
+    c = squared.to_frame @ np.array([(sx.max() + sx.min()) / 2, (sy.max() + sy.min()) / 2, 1.0])
     assert np.allclose(c[:2] / c[2], (k.cx, k.cy), atol=2.0)
 
 
 def test_without_depth_a_turned_face_is_read_as_the_camera_saw_it():
     frame, d, _ = _turned_face(55.0)
-    face, inside, _ = face_of(Frame(frame.view, 0, 0.0, frame.color), d)
-    ys, xs = np.nonzero(inside)
+    squared = face_of(Frame(frame.view, 0, 0.0, frame.color), d)
+    assert squared is not None and squared.px_per_mm is None
+    ys, xs = np.nonzero(squared.inside)
     assert (xs.max() - xs.min()) / (ys.max() - ys.min()) < 1.1  # foreshortened, as in the frame
 
 

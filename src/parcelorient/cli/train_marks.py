@@ -1,4 +1,5 @@
-"""`parcelorient train-marks`: the mark reader's network trained from scratch on printed faces, exported to ONNX."""
+"""`parcelorient train-marks`: the mark reader's network trained on printed faces (from scratch, or on from an
+earlier run's weights), exported to ONNX."""
 
 from __future__ import annotations
 
@@ -21,13 +22,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("--net", choices=("plain", "separable"), default="separable",
                    help="the network: a strided first 3x3 and depthwise-separable ones (as shipped), or plain 3x3s")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from these weights (an earlier run's marks.pt, of the same --net and --width)")
 
 
 def command(args: argparse.Namespace) -> int:
     from parcelorient.marks.train import train_marks
 
     result = train_marks(Path(args.out), args.faces, args.rounds, args.steps, args.batch, args.seed, args.width,
-                         args.val_faces, net_kind=args.net)
+                         args.val_faces, net_kind=args.net, init=args.init)
     print(f"trained {result.rounds} rounds in {result.seconds:.0f} s: {result.figures}")
     print(f"onnx {result.onnx}")
     return 0

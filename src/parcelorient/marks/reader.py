@@ -4,8 +4,11 @@ The face is the detection's box in the frame with everything outside its outline
 filled with the face's median colour, turned so that the outline's edges run along the picture's
 (real marks are printed square to a carton's edges, so they then point one of four ways). The
 network reads it at every level of a pyramid (parcelorient.marks): from the scale that brings a
-SMALLEST_PX mark to MARK_PX / sqrt(LEVEL_STEP), the smallest a level reads, down to where a mark
-would fill the face's shorter side. A window's score is one
+mark of the smallest size it looks for to MARK_PX / sqrt(LEVEL_STEP), the smallest a level reads,
+down to where a mark would fill the face's shorter side. That smallest size is SMALLEST_PX, or,
+where depth gives the face's scale, the larger of that and the smallest mark looked for in
+millimetres (`smallest_mm`, `[measure] smallest_mark_mm`): a face seen from near holds no mark of
+SMALLEST_PX, and its pyramid starts that much smaller. A window's score is one
 less its "no mark" class; the strongest windows inside the face are read again in the three
 other quarter turns of their neighbourhood (`read`), and the best of them so scored is the mark
 when it reaches `threshold`: its class says where the arrows point, its level how large the
@@ -46,6 +49,7 @@ FRONTAL_MIN_DEG = 10.0  # a face turned less than this from the camera is read a
 PLANE_MM = 15.0  # ... and one whose depth, four fifths of it, lies no nearer a plane than this
 MAX_GROWTH = 3.0  # a face seen square on may take up to this many times the pixels of its crop
 FILL_STEP = 4  # the face's median colour, that fills the crop outside it, from every this many pixels each way
+SMALLEST_MM = 20.0  # the smallest mark looked for where depth gives a face's scale ([measure] smallest_mark_mm)
 
 Run = Callable[[np.ndarray], np.ndarray]  # (1, 3, H, W) float32 -> (1, 5, h, w) logits
 
@@ -82,19 +86,19 @@ class Level:
     cls: np.ndarray
 
 
-def scales(h: int, w: int) -> Iterator[float]:
-    """The pyramid's scales for an h x w face (module docstring)."""
-    k = MARK_PX / SMALLEST_PX / math.sqrt(LEVEL_STEP)
+def scales(h: int, w: int, smallest_px: float = SMALLEST_PX) -> Iterator[float]:
+    """The pyramid's scales for an h x w face whose marks are `smallest_px` or larger (module docstring)."""
+    k = MARK_PX / max(SMALLEST_PX, smallest_px) / math.sqrt(LEVEL_STEP)
     while MARK_PX / k <= LARGEST_SHARE * min(h, w):
         yield k
         k /= LEVEL_STEP
 
 
-def pyramid(face: np.ndarray, run: Run) -> Iterator[Level]:
-    """The network (`run`) over every level of the face (uint8 BGR)."""
+def pyramid(face: np.ndarray, run: Run, smallest_px: float = SMALLEST_PX) -> Iterator[Level]:
+    """The network (`run`) over every level of the face (uint8 BGR) for marks `smallest_px` or larger."""
     h, w = face.shape[:2]
     pad = WINDOW_PX // 2
-    for k in scales(h, w):
+    for k in scales(h, w, smallest_px):
         size = (max(pad, round(w * k)), max(pad, round(h * k)))
         level = cv2.resize(face, size, interpolation=cv2.INTER_AREA if k < 1 else cv2.INTER_LINEAR)
         x = cv2.copyMakeBorder(normalised(level), pad, pad, pad, pad, cv2.BORDER_REFLECT)
@@ -113,8 +117,9 @@ def _classes(run: Run, picture: np.ndarray) -> np.ndarray:
 
 
 def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS,
-         floor: float = CANDIDATE_SCORE) -> tuple[float, int, float, float, float]:
-    """(score, class 1..4, centre u, v and side in face pixels) of the face's mark.
+         floor: float = CANDIDATE_SCORE, smallest_px: float = SMALLEST_PX) -> tuple[float, int, float, float, float]:
+    """(score, class 1..4, centre u, v and side in face pixels) of the face's mark, of
+    `smallest_px` or larger.
 
     The network is not turn-invariant, and what it mistakes for a mark it seldom mistakes the
     same way in every quarter turn; so each candidate window of the face's pyramid (`candidates`
@@ -124,7 +129,7 @@ def read(face: np.ndarray, inside: np.ndarray, run: Run, turns: int = TURNS,
     score 0 where there is none. A candidate is read no further once it scores under `floor`: a
     reader that reports marks from a threshold passes it as `floor`, and only the candidates that
     can still reach it cost turned reads (the mark it reports is the same)."""
-    levels = list(pyramid(face, run))
+    levels = list(pyramid(face, run, smallest_px))
     best = (0.0, 1, 0.0, 0.0, 0.0)
     for score, cls, i, j, lv in sorted(candidates(levels, inside, floor), key=lambda c: -c[0]):
         if score <= best[0]:
@@ -175,10 +180,16 @@ def candidates(levels: list[Level], inside: np.ndarray, floor: float = CANDIDATE
 class MarkNet:
     """The learned ArrowFinder (module docstring): the model in `path`, or "" for the shipped one.
     `threshold`: the score from which a mark is reported; by default the model's own (its
-    metadata's THRESHOLD_KEY, which train-marks writes), else THRESHOLD."""
+    metadata's THRESHOLD_KEY, which train-marks writes), else THRESHOLD. `smallest_mm`: the
+    smallest mark looked for on a face whose scale depth gives."""
 
-    def __init__(self, path: str | Path = "", *, threshold: float | None = None, threads: int = 1) -> None:
+    def __init__(self, path: str | Path = "", *, threshold: float | None = None, threads: int = 1,
+                 smallest_mm: float = SMALLEST_MM) -> None:
         import onnxruntime as ort
+
+        if not (math.isfinite(smallest_mm) and smallest_mm > 0):
+            raise ValueError(f"smallest_mm = {smallest_mm} must be a number > 0")
+        self.smallest_mm = float(smallest_mm)
 
         self.path = Path(path) if str(path) else SHIPPED
         if not self.path.is_file():
@@ -209,16 +220,17 @@ class MarkNet:
 
     def find(self, frame: Frame, detection: Detection) -> tuple[ArrowDirection, float, float | None,
                                                                tuple[float, float] | None]:
-        prepared = face_of(frame, detection)
-        if prepared is None:
+        face = face_of(frame, detection)
+        if face is None:
             return ArrowDirection.NONE, 0.5, None, None
-        face, inside, to_frame = prepared
-        score, cls, u, v, side = read(face, inside, self.run, floor=self.threshold)
+        smallest_px = SMALLEST_PX if face.px_per_mm is None else self.smallest_mm * face.px_per_mm
+        score, cls, u, v, side = read(face.picture, face.inside, self.run, floor=self.threshold,
+                                      smallest_px=smallest_px)
         if score < self.threshold:
             return ArrowDirection.NONE, 1.0 - score, None, None
         vu, vv = VECTORS[cls - 1]
         ends = np.array([[[u, v], [u + TIP_FRACTION * side * vu, v + TIP_FRACTION * side * vv]]], np.float64)
-        centre, tip = cv2.perspectiveTransform(ends, to_frame)[0]
+        centre, tip = cv2.perspectiveTransform(ends, face.to_frame)[0]
         du, dv = tip - centre
         norm = max(math.hypot(du, dv), 1e-9)
         du, dv = du / norm, dv / norm
@@ -226,12 +238,34 @@ class MarkNet:
                 (float(tip[0]), float(tip[1])))
 
 
-def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(the face seen square on and turned square to the picture, uint8 BGR; the mask of its
-    pixels; the 3 x 3 homography from its pixels to the frame's), or None for a face too small to
+@dataclass(frozen=True, slots=True)
+class SquaredFace:
+    """A face as the reader reads it (`face_of`): its picture (uint8 BGR), the mask of its pixels
+    there, the 3 x 3 homography from the picture's pixels to the frame's, and the picture's pixels
+    per millimetre on the face where depth gives them (else None)."""
+
+    picture: np.ndarray
+    inside: np.ndarray
+    to_frame: np.ndarray
+    px_per_mm: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class _Plane:
+    """A face's plane fitted to its depth: its unit normal towards the camera in the camera's axes,
+    and how far it lies from the camera's centre (along the normal) and ahead of it, mm."""
+
+    normal: np.ndarray
+    distance_mm: float
+    ahead_mm: float
+
+
+def face_of(frame: Frame, d: Detection) -> SquaredFace | None:
+    """The face seen square on and turned square to the picture, or None for a face too small to
     hold a mark. Square on: where depth gives the face's plane, the picture a camera turned to
     face it from the same place would take (`_frontal`), so a side face turned from the camera is
-    not foreshortened."""
+    not foreshortened; its scale is then known too (a camera of focal length f px looking
+    straight at a plane d mm away sees f / d px per mm)."""
     (x0, y0, x1, y1), inside = face_region(d, *frame.color.shape[:2])
     if min(x1 - x0, y1 - y0) < SMALLEST_PX:
         return None
@@ -247,8 +281,12 @@ def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndar
     face[:] = fill
     cv2.copyTo(crop, mask, face)
     crop_to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
-    square_on = _frontal(frame, inside, x0, y0)
+    plane = _plane(frame, inside, x0, y0)
+    square_on = None if plane is None else _frontal(frame, plane, x0, y0)
     frontal = np.eye(3) if square_on is None else square_on
+    focal = None if frame.camera is None else math.sqrt(frame.camera.intrinsics.fx * frame.camera.intrinsics.fy)
+    px_per_mm = None if plane is None or focal is None else focal / (
+        plane.ahead_mm if square_on is None else plane.distance_mm)
     turn = 0.0
     if len(outline) >= 3:
         seen = cv2.perspectiveTransform(outline[None].astype(np.float64), frontal)[0]
@@ -257,9 +295,10 @@ def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndar
                 np.linalg.norm(np.roll(seen, -1, 0) - seen, axis=1), 1e-9)
             frontal = np.diag([grow.max(), grow.max(), 1.0]) @ frontal
             seen = seen * grow.max()
+            px_per_mm = None if px_per_mm is None else px_per_mm * float(grow.max())
         turn = _square_turn_deg(seen)
     if abs(turn) < 2.0 and square_on is None:
-        return face, mask > 0, crop_to_frame
+        return SquaredFace(face, mask > 0, crop_to_frame, px_per_mm)
     rot = np.vstack([cv2.getRotationMatrix2D((0.0, 0.0), turn, 1.0), [0.0, 0.0, 1.0]])  # counter-clockwise
     warp = rot @ frontal  # crop -> out, before the shift that brings the face's corners in view
     ch, cw = face.shape[:2]
@@ -267,20 +306,18 @@ def face_of(frame: Frame, d: Detection) -> tuple[np.ndarray, np.ndarray, np.ndar
     corners = cv2.perspectiveTransform(ends[None].astype(np.float64), warp)[0]  # the face's, in the out picture
     low, high = corners.min(axis=0) - 1.0, corners.max(axis=0) + 1.0
     tw, th = (int(math.ceil(v)) for v in high - low)
-    if tw * th > MAX_GROWTH * cw * ch:  # a plane seen nearly edge on: read it as it is
-        return face, mask > 0, crop_to_frame
+    if tw * th > MAX_GROWTH * cw * ch:  # a plane seen nearly edge on: read it as it is, its scale unknown
+        return SquaredFace(face, mask > 0, crop_to_frame, None)
     warp = np.array([[1.0, 0.0, -low[0]], [0.0, 1.0, -low[1]], [0.0, 0.0, 1.0]]) @ warp
     turned = cv2.warpPerspective(face, warp, (tw, th), flags=cv2.INTER_LINEAR,
                                  borderValue=tuple(int(f) for f in fill))
     inside = cv2.warpPerspective(mask, warp, (tw, th), flags=cv2.INTER_NEAREST, borderValue=0) > 0
-    return turned, inside, crop_to_frame @ np.linalg.inv(warp)
+    return SquaredFace(turned, inside, crop_to_frame @ np.linalg.inv(warp), px_per_mm)
 
 
-def _frontal(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> np.ndarray | None:
-    """The homography (3 x 3) from crop pixels (the crop at x0, y0 of the frame) to those of the
-    camera turned about its centre to look straight at the face's plane (fitted to the depth of
-    the face's pixels, `inside`); None where there is no depth, no plane, or it faces the
-    camera already."""
+def _plane(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> _Plane | None:
+    """The plane fitted to the depth of the face's pixels (`inside`, of the crop at x0, y0 of the
+    frame); None where there is no depth or no plane."""
     if frame.depth_mm is None or frame.camera is None:
         return None
     h, w = inside.shape
@@ -294,19 +331,28 @@ def _frontal(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> np.ndarray |
     pts = camera.from_depth(np.stack([uu[pick] + x0, vv[pick] + y0], axis=1), z[vv[pick], uu[pick]])
     for _ in range(2):  # fitted, then fitted again to the points within PLANE_MM of the first fit
         centre = pts.mean(axis=0)
-        _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)
+        _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
         near = np.abs((pts - centre) @ vt[2]) <= PLANE_MM
         if near.sum() < 0.8 * len(pts):
             return None
         pts = pts[near]
-    n = camera.rotation @ (vt[2] if vt[2] @ (camera.centre_mm - centre) > 0 else -vt[2])  # to the camera, its axes
+    towards = vt[2] if vt[2] @ (camera.centre_mm - centre) > 0 else -vt[2]
+    return _Plane(camera.rotation @ towards, float(abs(towards @ (camera.centre_mm - centre))),
+                  float((centre - camera.centre_mm) @ camera.rotation[2]))
+
+
+def _frontal(frame: Frame, plane: _Plane, x0: int, y0: int) -> np.ndarray | None:
+    """The homography (3 x 3) from crop pixels (the crop at x0, y0 of the frame) to those of the
+    camera turned about its centre to look straight at the face's plane; None where it faces the
+    camera already."""
+    assert frame.camera is not None, "a plane is fitted only where the frame has a camera"
     facing = np.array([0.0, 0.0, -1.0])
-    angle = math.acos(float(np.clip(n @ facing, -1.0, 1.0)))
+    angle = math.acos(float(np.clip(plane.normal @ facing, -1.0, 1.0)))
     if math.degrees(angle) < FRONTAL_MIN_DEG:
         return None
-    axis = np.cross(n, facing)
+    axis = np.cross(plane.normal, facing)
     r, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * angle)
-    km = camera.intrinsics.matrix
+    km = frame.camera.intrinsics.matrix
     return km @ r @ np.linalg.inv(km) @ np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
 
 

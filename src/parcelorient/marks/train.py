@@ -22,6 +22,10 @@ HARD_REPEAT times, for the next round. AdamW with a one-cycle rate per round. Af
 the threshold from which the reader reports a mark is chosen on whole validation faces (the
 lowest of THRESHOLDS at which at most MAX_FALSE_FACES of those without a mark show one) and
 written into the ONNX file's metadata, where MarkNet reads it.
+
+Training may start from the weights of an earlier run (`init`, its marks.pt) rather than from
+scratch: the network then already reads marks, so its hard negatives are mined before the first
+round too, and every round runs at the later rounds' rate.
 """
 
 from __future__ import annotations
@@ -118,13 +122,16 @@ class MarkTraining:
 
 def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 3000, batch: int = 128,
                 seed: int = 0, width: int = 16, val_faces: int = 200, progress=print,
-                net_kind: str = "separable") -> MarkTraining:
+                net_kind: str = "separable", init: Path | None = None) -> MarkTraining:
     """Draw the training windows, train the network in `rounds` (hard negatives between them),
-    export ONNX to out/marks.onnx; the figures of each round in out/history.json."""
+    from scratch or from the weights in `init`; export ONNX to out/marks.onnx; the figures of
+    each round in out/history.json."""
     torch = _torch()
-    build_network(width, net_kind)  # an unknown kind fails before anything is drawn
+    net = build_network(width, net_kind)  # an unknown kind fails before anything is drawn
     if faces < 1 or rounds < 1 or steps < 4 or batch < 2:
         raise TrainingError("need at least one face, one round, four steps a round and a batch of two")
+    if init is not None:
+        _load(torch, net, init, width, net_kind)
     torch.manual_seed(seed)
     torch.set_num_threads(2)
     started = time.perf_counter()
@@ -132,13 +139,17 @@ def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 300
     vx, vy = draw(out / "val", val_faces, seed + 1_000_003)
     progress(f"drew {len(y)} training windows ({int((y > 0).sum())} marks) and {len(vy)} validation ones "
              f"in {time.perf_counter() - started:.0f} s")
-    net = build_network(width, net_kind)
     hard = np.zeros((0, 3, WINDOW_PX, WINDOW_PX), np.float16)
     history: list[dict] = []
     rng = np.random.default_rng(seed)
+    if init is not None:  # a network that reads marks already: its hard negatives before the first round
+        hard = mine(torch, net, np.random.default_rng([seed, 12]), max(1, faces // MINED_SHARE))
+        progress(f"from {init}: {len(hard)} hard negatives before the first round")
     for r in range(rounds):
-        _fit(torch, net, x, y, hard, steps, batch, rng, lr=3e-3 if r == 0 else 1.5e-3)
+        _fit(torch, net, x, y, hard, steps, batch, rng, lr=3e-3 if r == 0 and init is None else 1.5e-3)
         figures = {"round": r + 1, "hard_negatives": len(hard)} | validate(torch, net, vx, vy)
+        if r == 0 and init is not None:
+            figures["init"] = str(init)
         if r + 1 < rounds:
             found = mine(torch, net, np.random.default_rng([seed, 11, r]), max(1, faces // MINED_SHARE))
             hard = np.concatenate([hard, found])
@@ -156,6 +167,19 @@ def train_marks(out: Path, faces: int = 32000, rounds: int = 4, steps: int = 300
     torch.save(net.state_dict(), weights)
     onnx = export(torch, net, out / "marks.onnx", threshold)
     return MarkTraining(onnx, weights, rounds, time.perf_counter() - started, history[-1])
+
+
+def _load(torch, net, path: Path, width: int, kind: str) -> None:
+    """The weights of an earlier run (its marks.pt) into `net`, or a TrainingError that says why not."""
+    if not Path(path).is_file():
+        raise TrainingError(f"--init {path}: no such file (an earlier train-marks run's marks.pt)")
+    try:
+        state = torch.load(str(path), map_location="cpu", weights_only=True)
+        net.load_state_dict(state)
+    except Exception as e:  # torch raises RuntimeError, pickle and zip errors for a foreign or damaged file
+        raise TrainingError(f"--init {path} is not the weights of a {kind} network of width {width} "
+                            f"(train-marks' marks.pt; --net and --width as it was trained): "
+                            f"{str(e).splitlines()[0][:200]}") from None
 
 
 def _fit(torch, net, x: np.ndarray, y: np.ndarray, hard: np.ndarray, steps: int, batch: int,
