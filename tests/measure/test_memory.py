@@ -55,6 +55,25 @@ def test_a_parcel_is_read_every_n_frames_and_its_tip_moves_with_it():
         assert answer[3] == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))  # carried tips follow the box
 
 
+class UnsureFinder(CountingFinder):
+    """Finds no mark, with the confidence it is given."""
+
+    def __init__(self, confidence: float) -> None:
+        super().__init__()
+        self.confidence = confidence
+
+    def find(self, frame, detection):
+        super().find(frame, detection)
+        return ArrowDirection.NONE, self.confidence, None, None
+
+
+@pytest.mark.parametrize(("confidence", "reads"), [(0.9, [0, 4, 8]), (0.6, list(range(9)))])
+def test_a_reading_less_sure_than_asked_is_read_again_in_the_next_frame(confidence, reads):
+    finder = UnsureFinder(confidence)
+    run(ArrowMemory(finder, 4, sure=0.65), [(frame(i), [parcel(1000.0 / FPS * i)]) for i in range(9)])
+    assert [i for i, _ in finder.reads] == reads
+
+
 def test_two_parcels_side_by_side_keep_their_own_readings():
     finder = CountingFinder()
     frames = [(frame(i), [parcel(66.7 * i, y_mm=-150.0), parcel(66.7 * i - 20.0, y_mm=150.0)]) for i in range(4)]

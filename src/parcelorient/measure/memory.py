@@ -4,7 +4,10 @@ A parcel stays in a camera's view for about 30 frames and its mark does not chan
 reading it in every frame is most of a camera's work (docs/BENCHMARKS.md). ArrowMemory links
 each parcel to itself in the camera's previous frame and carries that frame's reading over
 (the tip moved with the parcel) until the reading is `every` frames old, then reads it afresh.
-Ages differ from parcel to parcel, so the fresh readings spread over the frames.
+Ages differ from parcel to parcel, so the fresh readings spread over the frames. A reading less
+sure than `sure` (its confidence) is not carried: a face the reader nearly took for a mark, or
+whose mark it nearly missed, is read again in the next frame, where the parcel stands a little
+further in view, rather than `every` - 1 frames later.
 
 A parcel that runs out of the image is carried over the same way while one of its ends moves
 with the belt (the free end; the cut one stays at the image's edge): its reading moves with that
@@ -61,10 +64,10 @@ class ArrowMemory:
     frame is read). Keeps the previous frame's readings: one ArrowMemory per camera."""
 
     def __init__(self, finder: ArrowFinder, every: int = 1, *, max_speed_mm_s: float = 2500.0,
-                 tolerance_mm: float = 30.0, max_gap_s: float = 0.1) -> None:
+                 tolerance_mm: float = 30.0, max_gap_s: float = 0.1, sure: float = 0.0) -> None:
         if every < 1:
             raise ValueError(f"every = {every} must be at least 1")
-        self.finder, self.every = finder, every
+        self.finder, self.every, self.sure = finder, every, sure
         self.max_speed_mm_s, self.tolerance_mm, self.max_gap_s = max_speed_mm_s, tolerance_mm, max_gap_s
         self._previous: list[_Reading] = []
         self._previous_s: float | None = None
@@ -78,7 +81,7 @@ class ArrowMemory:
         for i, d in enumerate(detections):
             before = links.get(i)
             carried = None
-            if before is not None and before.age + 1 < self.every:
+            if before is not None and before.age + 1 < self.every and before.answer[1] >= self.sure:
                 if before.whole and not d.truncated:  # the tip moves as the box does
                     (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
                     carried = _moved(before.answer, u - u0, v - v0)
