@@ -69,6 +69,30 @@ def test_the_mark_reader_trains_offline_and_its_onnx_file_reads_faces(tmp_path):
     assert len(answer) == 4 and 0.0 <= answer[1] <= 1.0
 
 
+def test_the_mark_reader_trains_on_from_an_earlier_runs_weights_and_refuses_other_ones(tmp_path):
+    """`train-marks --init` starts from an earlier run's marks.pt: its first round already has
+    the hard negatives that network finds, and it says where it started from; weights of another
+    width, or no file, are a clear error and no traceback."""
+    import json
+
+    def train(out, *extra):
+        return subprocess.run([sys.executable, "-m", "parcelorient", "train-marks", "--out", str(tmp_path / out),
+                               "--faces", "40", "--val-faces", "4", "--rounds", "1", "--steps", "6", "--batch", "8",
+                               *extra], capture_output=True, text=True,
+                              env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"}, timeout=600)
+
+    first = train("a", "--width", "8")
+    assert first.returncode == 0, first.stderr[-2000:]
+    weights = tmp_path / "a" / "marks.pt"
+    again = train("b", "--width", "8", "--init", str(weights))
+    assert again.returncode == 0, again.stderr[-2000:]
+    (round1,) = json.loads((tmp_path / "b" / "history.json").read_text())
+    assert round1["init"] == str(weights) and round1["hard_negatives"] >= 0
+    for extra in (("--width", "16", "--init", str(weights)), ("--init", str(tmp_path / "none.pt"))):
+        refused = train("c", *extra)
+        assert refused.returncode != 0 and "--init" in refused.stderr and "Traceback" not in refused.stderr
+
+
 @pytest.mark.parametrize("kind", ["plain", "separable"])
 def test_both_mark_networks_read_one_window_per_stride_inside_the_picture(kind):
     """Either network answers once for a 48 px window, and over a picture the reader keeps one
