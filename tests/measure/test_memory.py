@@ -157,6 +157,40 @@ def test_a_parcel_cut_at_both_ends_is_read_in_every_frame():
     assert [i for i, _ in finder.reads] == [0, 1, 2, 3]
 
 
+def test_an_unsure_reading_of_a_cut_parcel_is_carried_as_a_sure_one_is():
+    # a cut view never counts in the record: reading it again in the next frame buys nothing
+    step = 1000.0 / FPS
+    frames = [(frame(i), [cut_parcel(200.0 + step * i, 700.0 + step * i)]) for i in range(9)]  # leaving
+    unsure = UnsureFinder(0.6)
+    run(ArrowMemory(unsure, 4, sure=0.65), frames)
+    assert [i for i, _ in unsure.reads] == [0, 4, 8]
+
+
+def rising(i: int) -> Detection:
+    """A tall parcel entering the view, cut at the image's upstream edge: more of its side comes
+    into view frame by frame, so the centre of what is seen rises 40 mm a frame."""
+    d = cut_parcel(-400.0 + 1000.0 / FPS * i, 100.0 + 1000.0 / FPS * i)
+    x, y, _ = d.centre_mm
+    return Detection(d.box_xyxy, d.outline_uv, d.confidence, centre_mm=(x, y, 100.0 + 40.0 * i), truncated=True,
+                     extent_mm=d.extent_mm)
+
+
+def test_a_cut_parcel_whose_seen_part_rises_as_it_enters_is_still_linked():
+    finder = CountingFinder()
+    run(ArrowMemory(finder, 4), [(frame(i), [rising(i)]) for i in range(9)])
+    assert [i for i, _ in finder.reads] == [0, 4, 8]
+
+
+def test_a_cut_parcel_is_not_linked_across_heights_to_a_whole_one():
+    # the height is compared wherever one of the two views is whole: a whole parcel 40 mm lower is another
+    finder = CountingFinder()
+    whole = parcel(0.0)
+    cut = Detection(whole.box_xyxy, whole.outline_uv, 0.9, centre_mm=(10.0, 0.0, 190.0), truncated=True,
+                    extent_mm=((0.0, -100.0, 0.0), (200.0, 100.0, 300.0)))
+    run(ArrowMemory(finder, 4), [(frame(0), [whole]), (frame(1), [cut])])
+    assert [i for i, _ in finder.reads] == [0, 1]
+
+
 def test_a_whole_parcels_reading_is_not_carried_to_its_cut_view():
     finder = CountingFinder()
     step = 1000.0 / FPS

@@ -7,7 +7,8 @@ each parcel to itself in the camera's previous frame and carries that frame's re
 Ages differ from parcel to parcel, so the fresh readings spread over the frames. A reading less
 sure than `sure` (its confidence) is not carried: a face the reader nearly took for a mark, or
 whose mark it nearly missed, is read again in the next frame, where the parcel stands a little
-further in view, rather than `every` - 1 frames later.
+further in view, rather than `every` - 1 frames later. That is for the record, which counts
+whole views only: a cut view's reading is carried however sure it is.
 
 A parcel that runs out of the image is carried over the same way while one of its ends moves
 with the belt (the free end; the cut one stays at the image's edge): its reading moves with that
@@ -23,7 +24,10 @@ The link is made only where it cannot name another parcel: in belt coordinates (
 without them, from an uncalibrated camera, is read in every frame), within `max_gap_s` of the
 previous frame, and only where exactly one parcel of each frame fits the other: the same place
 across and above the belt within `tolerance_mm`, and downstream by no more than the belt can have
-carried it (`max_speed_mm_s`) in the time between the frames. Everything else is read afresh.
+carried it (`max_speed_mm_s`) in the time between the frames. Between two cut views the height
+is not compared: the centre of what is seen of a tall parcel at the image's edge rises or falls
+as more or less of its side is in view (the uniqueness still holds: a parcel stacked on another
+fits both, and neither is linked). Everything else is read afresh.
 """
 
 from __future__ import annotations
@@ -81,7 +85,7 @@ class ArrowMemory:
         for i, d in enumerate(detections):
             before = links.get(i)
             carried = None
-            if before is not None and before.age + 1 < self.every and before.answer[1] >= self.sure:
+            if before is not None and before.age + 1 < self.every and (before.answer[1] >= self.sure or d.truncated):
                 if before.whole and not d.truncated:  # the tip moves as the box does
                     (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
                     carried = _moved(before.answer, u - u0, v - v0)
@@ -109,8 +113,8 @@ class ArrowMemory:
                 continue
             x, y, z = d.centre_mm
             fits[i] = [k for k, r in enumerate(self._previous)
-                       if -tol <= x - r.centre_mm[0] <= reach + tol
-                       and abs(y - r.centre_mm[1]) <= tol and abs(z - r.centre_mm[2]) <= tol]
+                       if -tol <= x - r.centre_mm[0] <= reach + tol and abs(y - r.centre_mm[1]) <= tol
+                       and (abs(z - r.centre_mm[2]) <= tol or d.truncated and not r.whole)]
         taken: dict[int, int] = {}
         for ks in fits.values():
             for k in ks:
