@@ -93,9 +93,9 @@ def test_the_mark_reader_trains_on_from_an_earlier_runs_weights_and_refuses_othe
         assert refused.returncode != 0 and "--init" in refused.stderr and "Traceback" not in refused.stderr
 
 
-@pytest.mark.parametrize("kind", ["plain", "separable"])
-def test_both_mark_networks_read_one_window_per_stride_inside_the_picture(kind):
-    """Either network answers once for a 48 px window, and over a picture the reader keeps one
+@pytest.mark.parametrize("kind", ["plain", "separable", "light"])
+def test_every_mark_network_reads_one_window_per_stride_inside_the_picture(kind):
+    """Each network answers once for a 48 px window, and over a picture the reader keeps one
     answer per 8 px for the windows wholly inside it: (H // 8 - 5) x (W // 8 - 5)."""
     import numpy as np
     import torch

@@ -19,8 +19,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--steps", type=int, default=3000, help="batches per round")
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--width", type=int, default=16, help="the network's channels at full resolution")
-    p.add_argument("--net", choices=("plain", "separable"), default="separable",
-                   help="the network: a strided first 3x3 and depthwise-separable ones (as shipped), or plain 3x3s")
+    p.add_argument("--net", choices=("plain", "separable", "light"), default="separable",
+                   help="the network: a strided first 3x3 and depthwise-separable ones in the body (separable), "
+                        "in the head too (light), or plain 3x3s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init", type=Path, default=None,
                    help="start from these weights (an earlier run's marks.pt, of the same --net and --width)")

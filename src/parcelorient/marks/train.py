@@ -9,8 +9,11 @@ and 4x channels, each with batch norm and ReLU, a max-pool after each: "plain"; 
 about twice as fast: the first at stride 2 instead of its max-pool, the other two depthwise,
 each followed by a pointwise 1x1 to its channels), then, on the window's 6 x 6 cells
 of STRIDE_PX, two unpadded 3x3 convolutions (6 -> 4 -> 2 cells) and an unpadded 2x2 one (-> 1,
-6x channels) that see the whole window and nothing beyond it, and a 1 x 1 one to the five
-classes. On a WINDOW_PX window it answers once; on a larger picture, once every STRIDE_PX pixels.
+6x channels) that together span the window's cells, and a 1 x 1 one to the five
+classes. "light" is "separable" with these three depthwise too, each followed by a pointwise
+1x1: a fifth of the weights and about half the time, but it read far fewer real marks, so it
+was not shipped (docs/MODEL.md). On a WINDOW_PX window it answers once; on a larger picture,
+once every STRIDE_PX pixels.
 
 Training, in rounds: the windows drawn (parcelorient.marks.data) into the run folder, each
 batch turned by a random quarter and mirrored at random (the class turned along); cross-entropy,
@@ -61,7 +64,7 @@ def _torch():
     return torch
 
 
-NETS = ("plain", "separable")  # the networks build_network makes (module docstring)
+NETS = ("plain", "separable", "light")  # the networks build_network makes (module docstring)
 
 
 def build_network(width: int = 16, kind: str = "separable"):
@@ -81,8 +84,13 @@ def build_network(width: int = 16, kind: str = "separable"):
         body = [*conv(3, w, stride=2), *conv(w, w, groups=w), *conv(w, 2 * w, 1, pad=0), nn.MaxPool2d(2),
                 *conv(2 * w, 2 * w, groups=2 * w), *conv(2 * w, 4 * w, 1, pad=0), nn.MaxPool2d(2)]
     # on a window: 6 x 6 cells after the body, 4 x 4 and 2 x 2 after the unpadded 3x3s, one after the 2x2
-    return nn.Sequential(*body, *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0),
-                         *conv(4 * w, 6 * w, 2, pad=0), nn.Conv2d(6 * w, 5, 1))
+    if kind == "light":  # the head's too depthwise, each followed by a pointwise 1x1
+        head = [*conv(4 * w, 4 * w, pad=0, groups=4 * w), *conv(4 * w, 4 * w, 1, pad=0),
+                *conv(4 * w, 4 * w, pad=0, groups=4 * w), *conv(4 * w, 4 * w, 1, pad=0),
+                *conv(4 * w, 4 * w, 2, pad=0, groups=4 * w), *conv(4 * w, 6 * w, 1, pad=0)]
+    else:
+        head = [*conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 6 * w, 2, pad=0)]
+    return nn.Sequential(*body, *head, nn.Conv2d(6 * w, 5, 1))
 
 
 def _draw_chunk(args: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
