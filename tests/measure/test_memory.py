@@ -181,14 +181,15 @@ def test_a_cut_parcel_whose_seen_part_rises_as_it_enters_is_still_linked():
     assert [i for i, _ in finder.reads] == [0, 4, 8]
 
 
-def test_a_cut_parcel_is_not_linked_across_heights_to_a_whole_one():
-    # the height is compared wherever one of the two views is whole: a whole parcel 40 mm lower is another
+def test_a_cut_view_is_not_linked_across_heights_to_a_whole_one():
+    # the height is compared wherever one of the two views is whole: a cut view 40 mm higher
+    # beside where a whole parcel was does not fit it, so the whole parcel, moved on, is still
+    # its own one fit and is carried; only the cut view is read
     finder = CountingFinder()
-    whole = parcel(0.0)
-    cut = Detection(whole.box_xyxy, whole.outline_uv, 0.9, centre_mm=(10.0, 0.0, 190.0), truncated=True,
-                    extent_mm=((0.0, -100.0, 0.0), (200.0, 100.0, 300.0)))
-    run(ArrowMemory(finder, 4), [(frame(0), [whole]), (frame(1), [cut])])
-    assert [i for i, _ in finder.reads] == [0, 1]
+    cut = Detection((0, 0, 10, 10), np.zeros((4, 2)), 0.9, centre_mm=(40.0, 0.0, 190.0), truncated=True,
+                    extent_mm=((0.0, -100.0, 0.0), (80.0, 100.0, 300.0)))
+    run(ArrowMemory(finder, 4), [(frame(0), [parcel(0.0)]), (frame(1), [parcel(33.0), cut])])
+    assert finder.reads == [(0, 500), (1, 0)]
 
 
 def test_a_whole_parcels_reading_is_not_carried_to_its_cut_view():
