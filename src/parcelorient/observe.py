@@ -45,11 +45,12 @@ class CameraStage:
             arrows = ArrowMemory(ThesisArrows())  # the thesis reads every frame
         else:
             angle = OutlineAngle(belt_axis_deg=camera.belt_axis_deg)
-            finder: ArrowFinder = Rescaled(MarkArrows())
-            sure = 0.0  # the structural finder's readings are all carried
+            finder: ArrowFinder
             if config.measure.reader is MarkReader.LEARNED:
                 net = MarkNet(config.measure.mark_model, smallest_mm=config.measure.smallest_mark_mm)
                 finder, sure = net, 1.0 - net.threshold / 2  # not carried: "no mark" where a face scored half of it
+            else:
+                finder, sure = Rescaled(MarkArrows()), 0.0  # the structural finder's readings are all carried
             arrows = ArrowMemory(EveryFace(finder), config.measure.reread_every,
                                  max_speed_mm_s=config.measure.max_belt_speed_m_s * 1000.0, sure=sure)
         return cls(detector, angle if camera.measure_angle else None, arrows, camera)

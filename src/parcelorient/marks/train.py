@@ -83,14 +83,14 @@ def build_network(width: int = 16, kind: str = "separable"):
     else:  # a strided first 3x3, then depthwise 3x3s each followed by a pointwise 1x1
         body = [*conv(3, w, stride=2), *conv(w, w, groups=w), *conv(w, 2 * w, 1, pad=0), nn.MaxPool2d(2),
                 *conv(2 * w, 2 * w, groups=2 * w), *conv(2 * w, 4 * w, 1, pad=0), nn.MaxPool2d(2)]
+    def unpadded(cin: int, cout: int, k: int):  # "light": depthwise, then a pointwise 1x1
+        if kind != "light":
+            return conv(cin, cout, k, pad=0)
+        return [*conv(cin, cin, k, pad=0, groups=cin), *conv(cin, cout, 1, pad=0)]
+
     # on a window: 6 x 6 cells after the body, 4 x 4 and 2 x 2 after the unpadded 3x3s, one after the 2x2
-    if kind == "light":  # the head's too depthwise, each followed by a pointwise 1x1
-        head = [*conv(4 * w, 4 * w, pad=0, groups=4 * w), *conv(4 * w, 4 * w, 1, pad=0),
-                *conv(4 * w, 4 * w, pad=0, groups=4 * w), *conv(4 * w, 4 * w, 1, pad=0),
-                *conv(4 * w, 4 * w, 2, pad=0, groups=4 * w), *conv(4 * w, 6 * w, 1, pad=0)]
-    else:
-        head = [*conv(4 * w, 4 * w, pad=0), *conv(4 * w, 4 * w, pad=0), *conv(4 * w, 6 * w, 2, pad=0)]
-    return nn.Sequential(*body, *head, nn.Conv2d(6 * w, 5, 1))
+    return nn.Sequential(*body, *unpadded(4 * w, 4 * w, 3), *unpadded(4 * w, 4 * w, 3), *unpadded(4 * w, 6 * w, 2),
+                         nn.Conv2d(6 * w, 5, 1))
 
 
 def _draw_chunk(args: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
