@@ -130,12 +130,30 @@ def cut_parcel(x_low: float, x_high: float) -> Detection:
                      truncated=lo > x_low or hi < x_high, extent_mm=((lo, -100.0, 0.0), (hi, 100.0, 300.0)))
 
 
-def test_a_parcel_leaving_the_view_is_read_every_n_frames():
-    # 1 m/s: its upstream end moves on with the belt, its downstream end is the image's edge
-    finder = CountingFinder()
+def test_a_parcel_leaving_the_view_is_read_once_as_nothing_more_of_it_comes_into_view():
+    # 1 m/s: its upstream end moves on with the belt, its downstream end is the image's edge; no
+    # mark was found on it (one that was is read again once its tip leaves the view, below)
+    finder = UnsureFinder(0.9)
     step = 1000.0 / FPS
     run(ArrowMemory(finder, 4), [(frame(i), [cut_parcel(200.0 + step * i, 700.0 + step * i)]) for i in range(9)])
-    assert [i for i, _ in finder.reads] == [0, 4, 8]
+    assert [i for i, _ in finder.reads] == [0]
+
+
+def test_a_parcel_wider_than_the_view_is_read_again_only_once_more_of_it_is_in_view():
+    # cut across the belt (its box and its extent end at the image's sides), whole along it: both
+    # its ends move on with the belt, and what is seen of it stays the same until, from frame 5,
+    # it has come 40 mm further in across the belt (a parcel turning, a camera seeing the belt's edge)
+    finder = CountingFinder()
+    step = 1000.0 / FPS
+
+    def wide(i: int) -> Detection:
+        d = cut_parcel(100.0 + step * i, 400.0 + step * i)
+        (x0, y0, z0), (x1, y1, z1) = d.extent_mm
+        return Detection(d.box_xyxy, d.outline_uv, 0.9, centre_mm=d.centre_mm, truncated=True,
+                         extent_mm=((x0, y0 - (40.0 if i >= 5 else 0.0), z0), (x1, y1, z1)))
+
+    run(ArrowMemory(finder, 4), [(frame(i), [wide(i)]) for i in range(9)])
+    assert [i for i, _ in finder.reads] == [0, 5]
 
 
 def test_a_parcel_entering_the_view_is_read_every_n_frames_its_tip_moving_with_its_free_end():
@@ -160,7 +178,7 @@ def test_a_parcel_cut_at_both_ends_is_read_in_every_frame():
 def test_an_unsure_reading_of_a_cut_parcel_is_carried_as_a_sure_one_is():
     # a cut view never counts in the record: reading it again in the next frame buys nothing
     step = 1000.0 / FPS
-    frames = [(frame(i), [cut_parcel(200.0 + step * i, 700.0 + step * i)]) for i in range(9)]  # leaving
+    frames = [(frame(i), [cut_parcel(-400.0 + step * i, 100.0 + step * i)]) for i in range(9)]  # entering
     unsure = UnsureFinder(0.6)
     run(ArrowMemory(unsure, 4, sure=0.65), frames)
     assert [i for i, _ in unsure.reads] == [0, 4, 8]

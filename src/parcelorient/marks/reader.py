@@ -57,9 +57,13 @@ Run = Callable[[np.ndarray], np.ndarray]  # (1, 3, H, W) float32 -> (1, 5, h, w)
 def normalised(image: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 or float -> (H, W, 3) float32: each channel less its local mean, over its
     local spread (Gaussians of LOCAL_SIGMA_PX); in training and at run time alike."""
-    x = image.astype(np.float32)
-    d = x - _local(x)
-    return d / (np.sqrt(np.maximum(_local(d * d), 0.0)) + SPREAD_FLOOR)
+    d = image.astype(np.float32)  # a copy: the arithmetic below works in place, on pictures of megabytes
+    d -= _local(d)
+    spread = _local(d * d)  # >= 0: every weight of the smoothing is
+    cv2.sqrt(spread, spread)
+    spread += SPREAD_FLOOR
+    d /= spread
+    return d
 
 
 def _local(x: np.ndarray) -> np.ndarray:
@@ -98,9 +102,13 @@ def pyramid(face: np.ndarray, run: Run, smallest_px: float = SMALLEST_PX) -> Ite
     """The network (`run`) over every level of the face (uint8 BGR) for marks `smallest_px` or larger."""
     h, w = face.shape[:2]
     pad = WINDOW_PX // 2
+    shrunk: list[np.ndarray] = []  # the levels shrunk so far (INTER_AREA reads all of its source)
     for k in scales(h, w, smallest_px):
         size = (max(pad, round(w * k)), max(pad, round(h * k)))
-        level = cv2.resize(face, size, interpolation=cv2.INTER_AREA if k < 1 else cv2.INTER_LINEAR)
+        source = shrunk[-2] if len(shrunk) >= 2 else face  # two levels up: 2.56 times larger
+        level = cv2.resize(source, size, interpolation=cv2.INTER_AREA if k < 1 else cv2.INTER_LINEAR)
+        if k < 1:
+            shrunk.append(level)
         x = cv2.copyMakeBorder(normalised(level), pad, pad, pad, pad, cv2.BORDER_REFLECT)
         probs = _classes(run, x)
         yield Level(k, x, 1.0 - probs[0], 1 + np.argmax(probs[1:], axis=0))
@@ -321,14 +329,15 @@ def _plane(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> _Plane | None:
     if frame.depth_mm is None or frame.camera is None:
         return None
     h, w = inside.shape
-    z = frame.depth_mm[y0:y0 + h, x0:x0 + w].astype(np.float64)
+    z = frame.depth_mm[y0:y0 + h, x0:x0 + w]
     core = cv2.erode(inside.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0  # not the edges' mixed depths
     vv, uu = np.nonzero(core & (z > 0))
     if len(uu) < 50:
         return None
     pick = np.linspace(0, len(uu) - 1, min(len(uu), 3000)).astype(int)
+    vv, uu = vv[pick], uu[pick]
     camera = frame.camera
-    pts = camera.from_depth(np.stack([uu[pick] + x0, vv[pick] + y0], axis=1), z[vv[pick], uu[pick]])
+    pts = camera.from_depth(np.stack([uu + x0, vv + y0], axis=1), z[vv, uu].astype(np.float64))
     for _ in range(2):  # fitted, then fitted again to the points within PLANE_MM of the first fit
         centre = pts.mean(axis=0)
         _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)

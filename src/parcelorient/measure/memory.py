@@ -16,9 +16,12 @@ end, a mark only while its tip stays inside the box by TIP_MARGIN of it (leaving
 towards the cut end). Entering, more of it comes into view frame by frame, and a mark that comes
 in with it is read when the reading is next renewed, at most `every` - 1 frames late: a cut view
 never counts in the parcel's record (parcelorient.line.fuse counts whole views only), and reading
-every entering face afresh was most of a learned reader's work (docs/BENCHMARKS.md). A parcel cut
-at both ends is read in every frame; a reading of the parcel whole is never carried to a cut
-view, nor back.
+every entering face afresh was most of a learned reader's work (docs/BENCHMARKS.md). A cut view's
+reading is renewed only where more of the parcel is in view than when it was read (its seen part
+longer or wider on the belt by ADVANCE_MM): leaving, or wider than the view and wholly in it
+along the belt, nothing new comes into view, and its reading is carried for as long as it is
+linked. A parcel cut at both ends is read in every frame; a reading of the parcel whole is never
+carried to a cut view, nor back.
 
 The link is made only where it cannot name another parcel: in belt coordinates (a detection
 without them, from an uncalibrated camera, is read in every frame), within `max_gap_s` of the
@@ -55,6 +58,7 @@ class _Reading:
     whole: bool  # read with the parcel wholly in view
     box: tuple[int, int, int, int]
     extent_mm: Extent | None
+    read_span_mm: tuple[float, float] | None  # how far the seen part reached along and across the belt when read
 
 
 def _box_centre(box: tuple[int, int, int, int]) -> tuple[float, float]:
@@ -85,20 +89,23 @@ class ArrowMemory:
         for i, d in enumerate(detections):
             before = links.get(i)
             carried = None
-            if before is not None and before.age + 1 < self.every and (before.answer[1] >= self.sure or d.truncated):
+            young = before is not None and before.age + 1 < self.every
+            # a cut view that shows no more of the parcel than when it was read: nothing new to read
+            unchanged = before is not None and d.truncated and not _more_in_view(before, d)
+            if before is not None and (young or unchanged) and (before.answer[1] >= self.sure or d.truncated):
                 if before.whole and not d.truncated:  # the tip moves as the box does
                     (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
                     carried = _moved(before.answer, u - u0, v - v0)
                 elif not before.whole and d.truncated:
                     carried = _cut(before, d)
             if before is not None and carried is not None:
-                answer, age = carried, before.age + 1
+                answer, age, span = carried, before.age + 1, before.read_span_mm
             else:
-                answer, age = self.finder.find(frame, d), 0
+                answer, age, span = self.finder.find(frame, d), 0, _span(d)
             answers.append(answer)
             if d.centre_mm is not None:
                 readings.append(_Reading(d.centre_mm, answer, age, not d.truncated, d.box_xyxy,
-                                         d.extent_mm))
+                                         d.extent_mm, span))
         self._previous, self._previous_s = readings, frame.timestamp_s
         return answers
 
@@ -120,6 +127,23 @@ class ArrowMemory:
             for k in ks:
                 taken[k] = taken.get(k, 0) + 1
         return {i: self._previous[ks[0]] for i, ks in fits.items() if len(ks) == 1 and taken[ks[0]] == 1}
+
+
+def _span(d: Detection) -> tuple[float, float] | None:
+    """How far the seen part of the parcel reaches along and across the belt, mm."""
+    if d.extent_mm is None:
+        return None
+    (x0, y0, _), (x1, y1, _) = d.extent_mm
+    return x1 - x0, y1 - y0
+
+
+def _more_in_view(before: _Reading, d: Detection) -> bool:
+    """Whether more of a cut parcel is in view in `d` than when its reading was made: longer or
+    wider on the belt by more than ADVANCE_MM (or not known)."""
+    now = _span(d)
+    if before.read_span_mm is None or now is None:
+        return True
+    return any(b - a > ADVANCE_MM for a, b in zip(before.read_span_mm, now, strict=True))
 
 
 def _moved(answer: Answer, du: float, dv: float) -> Answer:

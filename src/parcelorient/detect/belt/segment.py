@@ -81,7 +81,9 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     along its line that lie on a run that way, join it.
     `farthest`: the farthest depth within each grid pixel's cell (a seam a pixel wide is all a
     cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself.
-    `cell_mm`: the grid's spacing at the parcels' distance."""
+    `cell_mm`: the grid's spacing at the parcels' distance. The seams are given on and around
+    `fg` (within what the joining can reach of it); farther off, where nothing is segmented, they
+    are not worked out."""
     measured = farthest > 0
     far = np.where(measured, farthest, np.float32(1e6)).astype(np.float32)
     valley = far - cv2.morphologyEx(far, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
@@ -96,9 +98,20 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     # noise breaks a seam's line, and it fades where a tilt lifts one side: the pixels beside it
     # that lie half as deep join it (hysteresis), and so do those ahead of it along its line
     weak = measured & (valley > groove / 2)
-    near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     reach = int(np.ceil(SEAM_MM / max(cell_mm, 1e-3)))
-    return strong | (near_strong & weak) | _continued(strong, weak, reach)
+    # the joining reaches `reach` pixels from a line, and looks two pixels beyond (the runs of
+    # five); so within the box of fg grown by that much, it gives on fg what it gives on the whole grid
+    out = np.zeros(fg.shape, bool)
+    ys, xs = np.nonzero(fg)
+    if len(ys) == 0:
+        return out
+    margin = reach + 6
+    win = (slice(max(0, ys.min() - margin), ys.max() + margin + 1),
+           slice(max(0, xs.min() - margin), xs.max() + margin + 1))
+    strong, weak = strong[win], weak[win]
+    near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    out[win] = strong | (near_strong & weak) | _continued(strong, weak, reach)
+    return out
 
 
 def _straight_runs(mask: np.ndarray, length: int) -> np.ndarray:
