@@ -88,16 +88,7 @@ class ArrowMemory:
         readings: list[_Reading] = []
         for i, d in enumerate(detections):
             before = links.get(i)
-            carried = None
-            young = before is not None and before.age + 1 < self.every
-            # a cut view that shows no more of the parcel than when it was read: nothing new to read
-            unchanged = before is not None and d.truncated and not _more_in_view(before, d)
-            if before is not None and (young or unchanged) and (before.answer[1] >= self.sure or d.truncated):
-                if before.whole and not d.truncated:  # the tip moves as the box does
-                    (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
-                    carried = _moved(before.answer, u - u0, v - v0)
-                elif not before.whole and d.truncated:
-                    carried = _cut(before, d)
+            carried = None if before is None else self._carried(before, d)
             if before is not None and carried is not None:
                 answer, age, span = carried, before.age + 1, before.read_span_mm
             else:
@@ -108,6 +99,22 @@ class ArrowMemory:
                                          d.extent_mm, span))
         self._previous, self._previous_s = readings, frame.timestamp_s
         return answers
+
+    def _carried(self, before: _Reading, d: Detection) -> Answer | None:
+        """The previous frame's reading carried over to `d`, the same parcel; None where it must
+        be read afresh: too old (unless `d` is cut and shows no more of the parcel than when it
+        was read: nothing new to read), too unsure for a whole view, or whole on one side and cut
+        on the other."""
+        if before.age + 1 >= self.every and not (d.truncated and not _more_in_view(before, d)):
+            return None
+        if before.answer[1] < self.sure and not d.truncated:
+            return None
+        if before.whole and not d.truncated:  # the tip moves as the box does
+            (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
+            return _moved(before.answer, u - u0, v - v0)
+        if not before.whole and d.truncated:
+            return _cut(before, d)
+        return None
 
     def _links(self, detections: Sequence[Detection], gap_s: float) -> dict[int, _Reading]:
         """Detection index -> its reading in the previous frame, where exactly one fits each way."""
