@@ -205,6 +205,30 @@ def test_top_and_side_are_joined_by_belt_position_when_they_see_the_parcel_at_di
     assert done[0].cameras_mm[View.SIDE] == (1000.0, -1300.0, 450.0)
 
 
+def test_a_side_view_that_reaches_above_the_parcel_shows_a_taller_one_behind_and_is_not_used():
+    """Two parcels side by side across the belt: a low one (150 mm) nearer the side camera and a
+    tall one (400 mm) behind it. In every other frame the side camera takes the tall one's face
+    over the low one for part of it: one view from the low one's near face to the tall one's,
+    400 mm high. Filed under the low parcel, such a view is no view of it alone."""
+    speed = 1000.0
+    frames = []
+    for i in range(40):
+        x = -700 + speed * i / FPS
+        near, far = top_box(x, -150.0, 400.0, 200.0, 150.0), top_box(x, 150.0, 400.0, 300.0, 400.0)
+        frames.append(frame(View.TOP, i, [obs(*near), obs(*far)]))
+        lo, hi = side_box(x, -150.0, 400.0, 200.0, 150.0)
+        if i % 2:
+            hi = (hi[0], 0.0, 400.0)  # on to the tall one's near face, and up it
+        frames.append(frame(View.SIDE, i, [obs(lo, hi, angle=None, size=False)], camera=(0.0, -1300.0, 450.0)))
+    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=speed)), frames)
+    assert len(done) == 2
+    low = next(d for d in done if any(s.view is View.SIDE for s in d.sightings))
+    side = [s for s in low.sightings if s.view is View.SIDE]
+    assert len(side) == 40
+    assert [s.usable for s in side] == [i % 2 == 0 for i in range(40)]
+    assert all(s.usable for s in low.sightings if s.view is View.TOP)
+
+
 def test_a_parcel_entering_cut_by_the_image_edge_stays_one_parcel():
     """While it comes into view its box grows from the edge; the track is open on that side."""
     frames = []

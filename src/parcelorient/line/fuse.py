@@ -1,6 +1,7 @@
 """One record per parcel: everything the cameras saw of it over its passage, fused.
 
-Only usable sightings count (the parcel whole in the image, not merged with a touching one);
+Only usable sightings count (the parcel whole in the image, not merged with a touching one, not
+reaching above its top face: parcelorient.line.track);
 for the arrows, a view of less than half the parcel (hidden behind another) counts only where it
 found a mark.
 

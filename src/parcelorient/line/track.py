@@ -42,7 +42,10 @@ it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at
 `min_observations` times, once at least whole (less is a flicker, or a sliver at a view's edge,
 not a parcel), and, on a line where a camera places parcels by their whole top faces, if one
 placed it (a parcel crosses that camera's view; a track no top face ever placed is a part of a
-parcel hidden behind others, or of two seen as one, not a parcel of its own). Observations
+parcel hidden behind others, or of two seen as one, not a parcel of its own). A view handed out
+with it that reaches higher than its whole top faces (by more than `tolerance_mm`) shows more
+than this parcel - a taller one behind it that the side camera saw over it and took for one with
+it, or one standing on it - and is not usable to measure or read it. Observations
 without a placement (an uncalibrated camera) are not tracked and keep the thesis's per-frame
 number.
 """
@@ -305,6 +308,7 @@ class Tracker:
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
+            track.top_mm = max(track.top_mm, float(o_high[2]))
             track.measured = self.measuring = True
         elif track.measured:  # other views only tell its height
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
@@ -369,8 +373,16 @@ class Tracker:
         if track.measured:  # every view against the box as the parcel's whole top face placed it
             speed = self._speed() or 0.0
             sightings = tuple(replace(s, coverage=coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
-                                                             s.observation)) for s in sightings)
+                                                             s.observation),
+                                      usable=s.usable and not self._above(track, s)) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
+
+    def _above(self, track: TrackState, s: Sighting) -> bool:
+        """The sighting, other than of a whole top face, reaches above the parcel's whole top faces:
+        it shows more than this parcel (a taller one behind it, seen over it by the side camera
+        and taken for one with it, or one standing on it)."""
+        belt = placement_of(s.observation)
+        return belt.size_mm is None and belt.high_mm[2] > track.top_mm + self.settings.tolerance_mm
 
 
 def _frames_of(track: TrackState) -> tuple[set[tuple[View, int]], set[tuple[View, int]]]:
