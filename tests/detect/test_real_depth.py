@@ -235,6 +235,31 @@ def test_noise_read_as_the_farthest_depth_of_each_cell_makes_no_seam(seed):
     assert found[:, :70].mean() < 0.01 and found[:, 82:].mean() < 0.01
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_a_top_noisier_than_the_others_is_judged_by_its_own_noise(seed):
+    """Two tops 1.1 m away, read as the detector reads them for seams: one with 1 mm RMS noise,
+    one beside it with 4 mm (a white carton's speckle), so that the threshold both set lets the
+    noisy one's noise through: without the tops told apart it marks over a tenth of that top,
+    in tangles that cut it. Told apart (`tops`), each is judged by its own noise as well: under
+    2% of the noisy top is seam, and a 10 mm groove on the quiet top and a 25 mm one on the noisy
+    top (six times its noise) are seams along their lengths."""
+    rng = np.random.default_rng(seed)
+    depth = np.round(1100.0 + rng.normal(0.0, 1.0, (480, 640)))
+    depth[:, 320:] = np.round(1100.0 + rng.normal(0.0, 4.0, (480, 320)))
+    depth[:, 140:144] += 10
+    depth[:, 480:484] += 25
+    farthest = cv2.dilate(depth.astype(np.uint16), np.ones((4, 4), np.uint8))[2::4, 2::4].astype(np.float32)
+    tops = np.ones(farthest.shape, np.intp)
+    tops[:, 80:] = 2
+    noisy = np.s_[:, 82:115], np.s_[:, 126:]
+    everywhere = seams(farthest, np.ones(farthest.shape, bool), cell_mm=4.7)
+    assert np.r_[everywhere[noisy[0]].ravel(), everywhere[noisy[1]].ravel()].mean() > 0.1
+    found = seams(farthest, np.ones(farthest.shape, bool), cell_mm=4.7, tops=tops)
+    assert found[5:-5, 35].mean() > 0.95 and found[5:-5, 120].mean() > 0.95
+    assert found[:, :30].mean() < 0.01
+    assert np.r_[found[noisy[0]].ravel(), found[noisy[1]].ravel()].mean() < 0.02
+
+
 def test_no_seam_spreads_over_the_tops_of_the_realistic_base():
     """Well inside the whole tops of `realistic/base` (a RealSense-like depth: noise, speckle,
     holes) there is no seam. Faint continuations once grew through every pixel noise made

@@ -209,7 +209,9 @@ def test_a_side_view_that_reaches_above_the_parcel_shows_a_taller_one_behind_and
     """Two parcels side by side across the belt: a low one (150 mm) nearer the side camera and a
     tall one (400 mm) behind it. In every other frame the side camera takes the tall one's face
     over the low one for part of it: one view from the low one's near face to the tall one's,
-    400 mm high. Filed under the low parcel, such a view is no view of it alone."""
+    400 mm high. Filed under the low parcel, such a view is no view of it alone; and the low
+    one's own views (15 to 150 mm up) cover 135 of the 155 mm its top faces reach, not of the
+    400 mm those views reached."""
     speed = 1000.0
     frames = []
     for i in range(40):
@@ -226,6 +228,7 @@ def test_a_side_view_that_reaches_above_the_parcel_shows_a_taller_one_behind_and
     side = [s for s in low.sightings if s.view is View.SIDE]
     assert len(side) == 40
     assert [s.usable for s in side] == [i % 2 == 0 for i in range(40)]
+    assert all(s.coverage == pytest.approx(135.0 / 155.0, abs=0.005) for s in side[::2])
     assert all(s.usable for s in low.sightings if s.view is View.TOP)
 
 

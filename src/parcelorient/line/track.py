@@ -370,19 +370,22 @@ class Tracker:
             self.flickers += 1
             return None
         sightings = tuple(track.sightings)
-        if track.measured:  # every view against the box as the parcel's whole top face placed it
+        if track.measured:
             speed = self._speed() or 0.0
-            sightings = tuple(replace(s, coverage=coverage(*track.shifted(speed * (s.timestamp_s - track.t_s)),
-                                                             s.observation),
-                                      usable=s.usable and not self._above(track, s)) for s in sightings)
+            sightings = tuple(self._judged(track, s, speed) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
 
-    def _above(self, track: TrackState, s: Sighting) -> bool:
-        """The sighting, other than of a whole top face, reaches above the parcel's whole top faces:
-        it shows more than this parcel (a taller one behind it, seen over it by the side camera
-        and taken for one with it, or one standing on it)."""
+    def _judged(self, track: TrackState, s: Sighting, speed: float) -> Sighting:
+        """A sighting of a track a whole top face placed, against the box those faces placed (as
+        high as they are, not as high as other views reached): its coverage, and whether it is
+        usable. A view, other than of a whole top face, that reaches higher than them by more
+        than tolerance_mm shows more than this parcel (a taller one behind it, seen over it by
+        the side camera and taken for one with it, or one standing on it) and is not."""
+        low, high = track.shifted(speed * (s.timestamp_s - track.t_s))
+        high[2] = track.top_mm
         belt = placement_of(s.observation)
-        return belt.size_mm is None and belt.high_mm[2] > track.top_mm + self.settings.tolerance_mm
+        above = belt.size_mm is None and belt.high_mm[2] > track.top_mm + self.settings.tolerance_mm
+        return replace(s, coverage=coverage(low, high, s.observation), usable=s.usable and not above)
 
 
 def _frames_of(track: TrackState) -> tuple[set[tuple[View, int]], set[tuple[View, int]]]:

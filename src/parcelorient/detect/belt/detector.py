@@ -25,6 +25,11 @@ from parcelorient.detect.belt.touching import split_touching
 from parcelorient.types import Detection, Frame
 
 
+# a camera whose axis points down by this much (within 30 degrees of straight down) sees the
+# tops from above: each surface its depth steps part is then judged by its own noise for seams
+LOOKS_DOWN = 0.87
+
+
 class BeltDetector:
     """The model-free detector (see the package docstring). `roi_uv`: optional polygon, full-res pixels."""
 
@@ -72,7 +77,10 @@ class BeltDetector:
         highest points at this depth's noise (settings.plateau_mm). The segmentation reads the
         depth cleaned of holes and ridges (segmentation_depth), seams from the farthest depth in
         each cell (a gap or a groove a pixel wide is all a cell shows of it), on whichever faces
-        meet there: tops seen from above, side faces seen from the side."""
+        meet there: tops seen from above, side faces seen from the side. A camera that looks down
+        (LOOKS_DOWN) judges each surface the depth's steps part by its own noise too, so that a
+        noisy carton is not cut by it; a side camera does not (tried on both cameras, the side
+        camera read fewer marks: docs/EVALUATION.md, "Session 21")."""
         s = self.settings
         assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
         raw = grid.sample(frame.depth_mm).astype(np.float32)
@@ -85,7 +93,10 @@ class BeltDetector:
         seeds = fg & ~depth_edges(depth, s.jump_mm) & ~unmeasured_edges(raw, s.jump_mm)
         cell = np.ones((grid.scale, grid.scale), np.uint8)
         cell_mm = grid.cell_mm(float(np.median(raw[fg]))) if fg.any() else s.cell_mm
-        seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm)
+        tops = None
+        if frame.camera.forward[2] < -LOOKS_DOWN:
+            tops = np.asarray(cv2.connectedComponents(seeds.astype(np.uint8), connectivity=4)[1], dtype=np.intp)
+        seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm, tops)
         labels = components(small, fg, seeds, s, grid.scale)
         labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)
         measured = centre_mm + raw[..., None] * grid.rays

@@ -67,7 +67,7 @@ def unmeasured_edges(raw: np.ndarray, jump_mm: float) -> np.ndarray:
     return (holes > 0) & parts[labels]
 
 
-def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
+def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float, tops: np.ndarray | None = None) -> np.ndarray:
     """Grid pixels on a seam between touching parcels: a gap or the groove their rounded edges
     make, a valley at most six cells wide that lies farther than the surfaces on both its sides
     (the depth's morphological top-hat: what an opening, 7 x 7, takes away) and runs as a line at
@@ -83,13 +83,17 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     cell shows of it); a cell without depth, 0, counts as far away, and is no seam itself.
     `cell_mm`: the grid's spacing at the parcels' distance. The seams are given on and around
     `fg` (within what the joining can reach of it); farther off, where nothing is segmented, they
-    are not worked out."""
+    are not worked out. `tops` (labels, 0 for none), where given, are the surfaces the depth's
+    steps part: each is judged by its own noise as well, a valley on it needing the larger of the
+    threshold above and GROOVE_SPREAD times its own median (`_own_grooves`)."""
     measured = farthest > 0
     far = np.where(measured, farthest, np.float32(1e6)).astype(np.float32)
     valley = far - cv2.morphologyEx(far, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
     on = fg & measured
     spread = float(np.median(valley[on])) if np.count_nonzero(on) >= 50 else 0.0
-    groove = max(GROOVE_MM, GROOVE_SPREAD * spread)
+    groove: float | np.ndarray = max(GROOVE_MM, GROOVE_SPREAD * spread)
+    if tops is not None:
+        groove = _own_grooves(valley, on, tops, float(groove))
     deep = _straight_runs(measured & (valley > groove), max(3, int(np.ceil(SEAM_RUN_MM / max(cell_mm, 1e-3)))))
     _, pieces, stats, _ = cv2.connectedComponentsWithStats(deep.astype(np.uint8), connectivity=8)
     lines = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * cell_mm >= SEAM_MM
@@ -112,6 +116,22 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float) -> np.ndarray:
     near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[win] = strong | (near_strong & weak) | _continued(strong, weak, reach)
     return out
+
+
+def _own_grooves(valley: np.ndarray, on: np.ndarray, tops: np.ndarray, groove: float) -> np.ndarray:
+    """Per grid pixel, the depth a valley needs to be a seam, where `tops` says which surface each
+    pixel is on: GROOVE_SPREAD times the median valley over that surface's measured parcel pixels
+    (`on`; 50 of them at least), where that is more than `groove`: a carton noisier than the
+    others in view, whose noise passes the threshold they all set, in tangles that cut it."""
+    labels = np.where(on, tops, 0).ravel()
+    counts = np.bincount(labels, minlength=int(tops.max()) + 1)
+    values = valley.ravel()[np.argsort(labels, kind="stable")]  # grouped by surface, in label order
+    ends = np.cumsum(counts)
+    per_top = np.full(len(counts), groove, np.float32)
+    for r in np.flatnonzero(counts >= 50):
+        if r > 0:
+            per_top[r] = max(groove, GROOVE_SPREAD * float(np.median(values[ends[r] - counts[r]:ends[r]])))
+    return per_top[tops]
 
 
 def _straight_runs(mask: np.ndarray, length: int) -> np.ndarray:
