@@ -79,8 +79,8 @@ class BeltDetector:
         each cell (a gap or a groove a pixel wide is all a cell shows of it), on whichever faces
         meet there: tops seen from above, side faces seen from the side. A camera that looks down
         (LOOKS_DOWN) judges each surface the depth's steps part by its own noise too, so that a
-        noisy carton is not cut by it; a side camera does not (tried on both cameras, the side
-        camera read fewer marks: docs/EVALUATION.md, "Session 21")."""
+        noisy carton is not cut by it; a side camera does not (on both cameras, the side camera
+        found fewer parcels: docs/EVALUATION.md, "Session 22")."""
         s = self.settings
         assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
         raw = grid.sample(frame.depth_mm).astype(np.float32)
