@@ -23,7 +23,6 @@ class TrackState:
     # per camera: when, where (x) and how large (L, W) its whole top face was seen, the latest WHOLE_KEPT
     whole: dict[View, deque[tuple[float, float, np.ndarray]]] = field(default_factory=dict)
     measured: bool = False  # a whole top face has placed it: only such views move its box across the belt
-    top_mm: float = float("-inf")  # the height of the highest of its whole top faces (-inf: none seen)
 
     def shifted(self, dx: float) -> tuple[np.ndarray, np.ndarray]:
         step = np.array([dx, 0.0, 0.0])

@@ -308,7 +308,6 @@ class Tracker:
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
-            track.top_mm = max(track.top_mm, float(o_high[2]))
             track.measured = self.measuring = True
         elif track.measured:  # other views only tell its height
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
@@ -372,19 +371,21 @@ class Tracker:
         sightings = tuple(track.sightings)
         if track.measured:
             speed = self._speed() or 0.0
-            sightings = tuple(self._judged(track, s, speed) for s in sightings)
+            top_mm = max(p.high_mm[2] for s in sightings  # its whole top faces, of any track joined into it too
+                         if s.usable and (p := placement_of(s.observation)).size_mm is not None)
+            sightings = tuple(self._judged(track, s, speed, top_mm) for s in sightings)
         return FinishedTrack(track.id, sightings, dict(self._cameras), reason)
 
-    def _judged(self, track: TrackState, s: Sighting, speed: float) -> Sighting:
+    def _judged(self, track: TrackState, s: Sighting, speed: float, top_mm: float) -> Sighting:
         """A sighting of a track a whole top face placed, against the box those faces placed (as
-        high as they are, not as high as other views reached): its coverage, and whether it is
-        usable. A view, other than of a whole top face, that reaches higher than them by more
-        than tolerance_mm shows more than this parcel (a taller one behind it, seen over it by
-        the side camera and taken for one with it, or one standing on it) and is not."""
+        high as the highest of them, `top_mm`, not as high as other views reached): its coverage,
+        and whether it is usable. A view, other than of a whole top face, that reaches higher than
+        them by more than tolerance_mm shows more than this parcel (a taller one behind it, seen
+        over it by the side camera and taken for one with it, or one standing on it) and is not."""
         low, high = track.shifted(speed * (s.timestamp_s - track.t_s))
-        high[2] = track.top_mm
+        high[2] = top_mm
         belt = placement_of(s.observation)
-        above = belt.size_mm is None and belt.high_mm[2] > track.top_mm + self.settings.tolerance_mm
+        above = belt.size_mm is None and belt.high_mm[2] > top_mm + self.settings.tolerance_mm
         return replace(s, coverage=coverage(low, high, s.observation), usable=s.usable and not above)
 
 
