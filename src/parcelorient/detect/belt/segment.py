@@ -128,9 +128,8 @@ def _own_grooves(valley: np.ndarray, on: np.ndarray, tops: np.ndarray, groove: f
     values = valley.ravel()[np.argsort(labels, kind="stable")]  # grouped by surface, in label order
     ends = np.cumsum(counts)
     per_top = np.full(len(counts), groove, np.float32)
-    for r in np.flatnonzero(counts >= 50):
-        if r > 0:
-            per_top[r] = max(groove, GROOVE_SPREAD * float(np.median(values[ends[r] - counts[r]:ends[r]])))
+    for r in np.flatnonzero(counts[1:] >= 50) + 1:  # label 0, off every top, keeps `groove`
+        per_top[r] = max(groove, GROOVE_SPREAD * float(np.median(values[ends[r] - counts[r]:ends[r]])))
     return per_top[tops]
 
 
