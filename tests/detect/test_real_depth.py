@@ -104,6 +104,24 @@ def test_an_open_flap_reaching_over_a_taller_neighbour_is_no_part_of_its_top(off
         assert length == pytest.approx(400.0, abs=40.0)
 
 
+@pytest.mark.parametrize("angle", [30.0, 60.0, 90.0])
+@pytest.mark.parametrize("yaw", [0.0, 20.0, 90.0])
+def test_an_open_flap_parted_from_its_carton_is_no_parcel(angle, yaw):
+    """A medium carton (400 x 300 x 250) alone, its two outer flaps open (30 degrees from flat
+    out, to standing up). Where a flap is parted from the top at its hinge, it is a region of its
+    own that lies on a slope of 30 degrees or more with nothing level: no top face, so no parcel.
+    The one detection is the carton's top, 400 x 300 mm."""
+    parcels = [replace(make_parcel(1, "medium", yaw_deg=yaw), flaps_deg=(angle, angle))]
+    frame, truth = ConveyorSim(realistic(edge_mm=8.0), parcels=parcels).render(View.TOP, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.TOP].face)).detect(frame)
+    assert len(found) == 1
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found]).pairs) == 1
+    size = footprint(frame.camera, found[0])[0]
+    assert size is not None
+    assert size[0] == pytest.approx(400.0, abs=20.0) and size[1] == pytest.approx(300.0, abs=20.0)
+
+
 @pytest.mark.parametrize("depth", [DepthSpec(holes=0.1), DepthSpec(flying_pixels=0.4),
                                    DepthSpec(noise=3.0, speckle=1.0)])
 def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):

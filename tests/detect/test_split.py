@@ -86,6 +86,18 @@ def test_where_an_l_cuts_into_rectangles_two_ways_the_seam_decides():
     assert_found([top, bottom], split_faces(left | right, 8, across), 0.95)
 
 
+def test_with_a_seam_image_a_cut_must_run_along_a_seam():
+    """Two faces side by side and offset, on one colour with its grain (random gradients, 20 to
+    40): without a seam along their border, the shape alone does not part them; the dark line
+    of worn edges between them does."""
+    a, b = rect((120, 90), (60, 80)), rect((180, 70), (60, 60))
+    grain = np.random.default_rng(3).uniform(20.0, 40.0, SHAPE).astype(np.float32)
+    assert len(split_faces(a | b, 8, grain)) == 1
+    seam = grain.copy()
+    seam[:, 149:152] = 100.0  # the border between the two faces
+    assert_found([a, b], split_faces(a | b, 8, seam))
+
+
 def test_a_notch_filled_by_something_nearer_is_a_hidden_corner_not_two_faces():
     face = rect((150, 90), (120, 90))
     corner = np.zeros(SHAPE, bool)
@@ -134,3 +146,17 @@ def test_the_hidden_part_of_a_level_is_given_on_the_belt():
     hidden, _ = belt_points([(250, 180, 400, 300)])
     assert label_top_faces(xy[seen], 4.0, 80.0).max() == 1  # without knowing it: an L, two faces
     assert (label_top_faces(xy[seen], 4.0, 80.0, hidden_xy_mm=hidden) == 0).all()
+
+
+
+def test_a_notch_hidden_by_something_a_few_cells_short_of_the_level_is_still_hidden():
+    """A 400 x 300 mm level, turned 10 degrees, with a strip 50 mm wide and 200 mm long along one
+    end hidden by something taller; the hidden part is given 16 mm (four cells) short of the
+    level's notch, as a level's edge that is smoothed over two cells leaves it: still one face."""
+    turn = np.radians(10.0)
+    r = np.array([[np.cos(turn), np.sin(turn)], [-np.sin(turn), np.cos(turn)]])
+    xy, _ = belt_points([(0, 0, 400, 300)])
+    seen = ~((xy[:, 0] < 50) & (xy[:, 1] >= 100))
+    hidden, _ = belt_points([(0, 116, 34, 300)])
+    assert label_top_faces(xy[seen] @ r, 4.0, 80.0).max() == 1  # without knowing it: two faces
+    assert (label_top_faces(xy[seen] @ r, 4.0, 80.0, hidden_xy_mm=hidden @ r) == 0).all()

@@ -27,6 +27,7 @@ MAX_TILT = 0.45  # a top face's plane rises at most this much per mm (about 24 d
 FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
 LEVEL_SHARE = 0.2  # a level surface this share of a parcel's pixels, or more, can be its top
 LEVEL_REACH = 3  # grid pixels: a top face's pixels lie this near a level one (level_pixels smooths over 2)
+SLOPE_ONLY = 0.1  # a parcel's pixels of which less than this share lies level show only slopes
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -51,22 +52,38 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
     at least): what stands above it and does not lie level, such as open flaps or a standing
     label, is no part of its top face (where no surface of that size lies level, all of it counts),
     nor is a slope that passes through the top's height (an open flap reaching over a neighbour)
-    further than LEVEL_REACH from any level pixel."""
+    further than LEVEL_REACH from any level pixel. Pixels of which almost none lies level
+    (SLOPE_ONLY) and whose plane is steeper than MAX_TILT (an open flap parted from its carton)
+    show no top face: then none is returned."""
     z = p[..., 2]
-    ref, near_level = _level_top(c, p)
+    ref, near_level, sloping = _level_top(c, p)
+    if sloping and _steep(p[c]):
+        return np.zeros(c.shape, bool), (0.0, 0.0)
     top = _pct95(z[ref])
     band = ref & (z > top - plateau) & (z < top + plateau)
     pts = p[band]
     pts = pts[:: max(1, len(pts) // SAMPLE)]
     above, high, slope = z, top, (0.0, 0.0)  # level, unless a plane fits the plateau
     if len(pts) >= 10:
-        mid = pts.mean(axis=0)
-        design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
-        (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
+        mid, (a, b) = pts.mean(axis=0), _plane(pts)
         if math.hypot(a, b) <= MAX_TILT:
             above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
             high, slope = _pct95(above[ref]), (float(a), float(b))
     return c & near_level & (above > high - plateau) & (above < high + plateau), slope
+
+
+def _plane(pts: np.ndarray) -> tuple[float, float]:
+    """The rise along x and along y (mm per mm) of the plane fitted to points (N, 3), least squares."""
+    mid = pts.mean(axis=0)
+    design = np.column_stack([pts[:, 0] - mid[0], pts[:, 1] - mid[1], np.ones(len(pts))])
+    (a, b, _), *_ = np.linalg.lstsq(design, pts[:, 2].astype(np.float64), rcond=None)
+    return float(a), float(b)
+
+
+def _steep(pts: np.ndarray) -> bool:
+    """Whether the plane fitted to points (N, 3) is steeper than MAX_TILT (too few points: not)."""
+    pts = pts[:: max(1, len(pts) // SAMPLE)]
+    return len(pts) >= 10 and math.hypot(*_plane(pts)) > MAX_TILT
 
 
 def level_pixels(p: np.ndarray) -> np.ndarray:
@@ -79,22 +96,25 @@ def level_pixels(p: np.ndarray) -> np.ndarray:
     return flat
 
 
-def _level_top(c: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _level_top(c: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """The highest level surface among the parcel's pixels `c` of at least LEVEL_SHARE of them
-    (a 4-connected piece of `level_pixels`), or all of `c` where there is none; and the pixels
+    (a 4-connected piece of `level_pixels`), or all of `c` where there is none; the pixels
     within LEVEL_REACH of a level one (everywhere where none is level): a face's edge cells, whose
-    smoothed slopes mix in the side, are its own, the middle of a slope (an open flap) is not."""
+    smoothed slopes mix in the side, are its own, the middle of a slope (an open flap) is not;
+    and whether less than SLOPE_ONLY of `c` lies level."""
     everywhere = np.ones(c.shape, bool)
     if p.shape[0] < 5 or p.shape[1] < 5:
-        return c, everywhere
+        return c, everywhere, False
     level = (c & level_pixels(np.ascontiguousarray(p))).astype(np.uint8)
+    area = np.count_nonzero(c)
+    sloping = bool(np.count_nonzero(level) < SLOPE_ONLY * area)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(level, connectivity=4)
-    big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= LEVEL_SHARE * np.count_nonzero(c)]
+    big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= LEVEL_SHARE * area]
     if not big:
-        return c, everywhere
+        return c, everywhere, sloping
     z = p[..., 2]
     near = cv2.dilate(level, np.ones((2 * LEVEL_REACH + 1, 2 * LEVEL_REACH + 1), np.uint8)) > 0
-    return labels == max(big, key=lambda k: float(np.median(z[labels == k]))), near
+    return labels == max(big, key=lambda k: float(np.median(z[labels == k]))), near, sloping
 
 
 def _pct95(values: np.ndarray) -> float:

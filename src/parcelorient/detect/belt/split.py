@@ -12,7 +12,9 @@ there with `split_faces`.
 of the two edges, and keeps the cut along the strongest seam among those that leave the pieces
 near enough rectangles (the area their minimal rotated rectangles hold beyond them, summed, at
 most GAIN of the region's, and none beyond SHAPELESS of its own: a triangle is no face), each
-piece at least `min_side_px` thick; then the same for each piece. Only a region that holds
+piece at least `min_side_px` thick; where a seam image is given, the cut must run along a seam
+(SEAM_CONTRAST times the region's median at least: a shape made ragged by noise, or by a part
+hidden behind something, has none); then the same for each piece. Only a region that holds
 SQUARE of its area or more beyond its rectangle is cut: one rectangle, or a rectangle with a
 small bite out of it (a corner hidden, missing depth), is left whole. Two faces that together
 make a rectangle (same size, side by side, square to each other) cannot be told apart by shape:
@@ -36,6 +38,7 @@ SHAPELESS = 0.5  # a piece holding more than this share of its area beyond its r
 KERNEL = np.ones((3, 3), np.uint8)  # the morphology of the drawings: one cell each way
 MIN_CELLS = 8  # a face's shortest side must span this many cells of the drawing to be told apart by shape
 HIDDEN = 0.3  # a notch this much filled by something nearer the camera is a hidden part of one face
+SEAM_CONTRAST = 2.0  # a cut runs along a seam: its median seam at least this many times the region's
 TURNS_DEG = (-6.0, -4.0, -2.0, 2.0, 4.0, 6.0)
 
 
@@ -72,8 +75,10 @@ def label_top_faces(xy_mm: np.ndarray, cell_mm: float, min_side_mm: float, seam:
     if hidden_xy_mm is not None and len(hidden_xy_mm):
         hc = np.floor((hidden_xy_mm - origin) / cell_mm).astype(np.intp)
         keep = (hc[:, 0] >= 0) & (hc[:, 0] < w) & (hc[:, 1] >= 0) & (hc[:, 1] < h)
-        hidden = np.zeros((h, w), bool)
-        hidden[hc[keep, 1], hc[keep, 0]] = True
+        hidden = np.zeros((h, w), np.uint8)
+        hidden[hc[keep, 1], hc[keep, 0]] = 1
+        # a level's edge lies a cell or two short of what hides it (its slopes are smoothed over two)
+        hidden = cv2.dilate(hidden, np.ones((5, 5), np.uint8)) > 0
     faces = split_faces(level > 0, min_side_mm / cell_mm, seam_map, hidden)
     if len(faces) < 2:
         return labels
@@ -152,6 +157,7 @@ def _best_cut(region: np.ndarray, min_side_px: float, seam: np.ndarray | None, n
     if defects is None or defects.size == 0:
         return None
     pts = contour.reshape(-1, 2).astype(np.float64)
+    floor = 0.0 if seam is None else SEAM_CONTRAST * float(np.median(seam[region]))
     best, best_key = None, None
     for first, last, far, depth in defects.reshape(-1, 4):
         if depth / 256.0 < depth_px or (nearer is not None and _hidden(pts, first, last, far, nearer)):
@@ -168,6 +174,8 @@ def _best_cut(region: np.ndarray, min_side_px: float, seam: np.ndarray | None, n
                                                for e, p in zip(extra, pieces, strict=True)):
                     continue
                 strength = 0.0 if seam is None else float(np.median(seam[line]))
+                if seam is not None and strength < floor:
+                    continue
                 key = (strength, -left)
                 if best_key is None or key > best_key:
                     best, best_key = pieces, key
