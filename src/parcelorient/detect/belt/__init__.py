@@ -8,7 +8,8 @@ belt's width. This does not care about the parcel's colour, and ignores flat thi
 watershed on the colour image. Where no depth step parts them, their top faces do: a region
 that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
-no single rectangle makes (`split`); each face found then seeds the region's watershed. Each
+no single rectangle makes, cut where a seam shows in colour (`split`); each face found then seeds
+the region's watershed. Each
 parcel's faces are told apart by their surface normals; the outline is the face asked for
 (`face`, a types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
 towards the camera, for the side camera). A vertical face is outlined as the
@@ -31,8 +32,9 @@ gap between them, found in the farthest depth of each cell so that a seam a pixe
 and a top face reaches as far below its highest points as the measured noise needs
 (`settings.plateau_mm`), measured from the plane fitted to it, so that a top that tilts is one
 face, made of the parcel's highest level surface and the cells beside it (`faces.top_face`: a
-flap sloping through its height is none of it; its tilt is taken out when touching parcels are
-told apart by level).
+flap sloping through its height is none of it, and a flap parted from its carton, all slope,
+shows no top face and is no parcel; its tilt is taken out when touching parcels are told apart
+by level).
 What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
 (`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
