@@ -9,8 +9,8 @@ watershed on the colour image. Where no depth step parts them, their top faces d
 that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
 no single rectangle makes, cut where a seam shows in colour (`split`); each face found then seeds
-the region's watershed. Each
-parcel's faces are told apart by their surface normals; the outline is the face asked for
+the region's watershed. Each parcel's faces are told apart by their surface normals; the outline
+is the face asked for
 (`face`, a types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
 towards the camera, for the side camera). A vertical face is outlined as the
 rectangle it is in the belt frame, down to the belt where the parcel stands in view, and the

@@ -92,8 +92,9 @@ def split_faces(mask: np.ndarray, min_side_px: float, seam: np.ndarray | None = 
                 nearer: np.ndarray | None = None, depth_px: float = 3.0) -> list[np.ndarray]:
     """The faces of `mask` (module docstring), largest first; [mask] when it is one face.
     `seam`: optional image of the same shape, how much each pixel looks like the seam between two
-    faces (an image gradient); where an L-shaped region can be cut into two rectangles two ways,
-    the cut along the stronger seam is taken. A piece is at least `min_side_px` thick (its minimal
+    faces (an image gradient); a cut along less than SEAM_CONTRAST times the region's median is
+    not made, and where an L-shaped region can be cut into two rectangles two ways, the cut along
+    the stronger seam is taken. A piece is at least `min_side_px` thick (its minimal
     rotated rectangle's shorter side) and holds at least that squared. `nearer`: optional mask of
     what lies nearer the camera than the region: a notch it fills is a part of one face hidden
     behind something, not a corner between two faces, and is not cut at."""
