@@ -122,6 +122,26 @@ def test_an_open_flap_parted_from_its_carton_is_no_parcel(angle, yaw):
     assert size[0] == pytest.approx(400.0, abs=20.0) and size[1] == pytest.approx(300.0, abs=20.0)
 
 
+@pytest.mark.parametrize("angle", [20.0, 24.0])
+@pytest.mark.parametrize("yaw", [0.0, 20.0, 90.0])
+@pytest.mark.parametrize("depth", [DepthSpec(), DepthSpec(noise=1.5, flying_pixels=0.3)])
+def test_a_flap_open_a_little_way_parted_from_its_carton_is_no_parcel(angle, yaw, depth):
+    """The same carton, its flaps open only 20 to 24 degrees from flat out: a flap parted from the
+    top at its hinge now rises too gently to be all slope (faces.MAX_TILT is 24 degrees), and
+    half of it may lie level to the noise. It rises from the carton's top edge, away from it
+    (flaps.drop_open_flaps): no parcel, and no part of the carton's box either."""
+    parcels = [replace(make_parcel(1, "medium", yaw_deg=yaw), flaps_deg=(angle, angle))]
+    scenario = replace(realistic(edge_mm=8.0), depth=depth)
+    frame, truth = ConveyorSim(scenario, parcels=parcels).render(View.TOP, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.TOP].face)).detect(frame)
+    assert len(found) == 1
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 1
+    size = footprint(frame.camera, found[0])[0]
+    assert size is not None
+    assert size[0] == pytest.approx(400.0, abs=20.0) and size[1] == pytest.approx(300.0, abs=20.0)
+
+
 @pytest.mark.parametrize("depth", [DepthSpec(holes=0.1), DepthSpec(flying_pixels=0.4),
                                    DepthSpec(noise=3.0, speckle=1.0)])
 def test_holes_flying_pixels_and_noise_do_not_split_a_carton(depth):
@@ -175,6 +195,20 @@ def test_a_tilted_top_is_one_face_and_the_carton_is_measured_in_its_plane(tilt_d
     size, _ = footprint(frame.camera, found[0])
     assert size is not None
     assert np.allclose(size, lying_size_mm(truth.parcels[0]), atol=6.0)
+
+
+@pytest.mark.parametrize("tilt_deg", [-12.0, -10.0, 10.0])
+@pytest.mark.parametrize("gap_mm", [0.0, 5.0])
+def test_a_tilted_carton_beside_one_of_its_height_is_no_flap(tilt_deg, gap_mm):
+    """Two medium cartons side by side across the belt, one of them tilted by 10 to 12 degrees
+    about the belt's axis (rising away from the other, or towards it): a plane rising from beside
+    a top of about its own height, but gentler than a flap (flaps.FLAP_TILT, 14 degrees) and
+    standing on the belt. Both are found, each with its own box."""
+    upright = make_parcel(1, "medium", y_mm=MEDIUM_WIDTH_MM / 2 + gap_mm / 2)
+    tilted = make_parcel(2, "medium", y_mm=-MEDIUM_WIDTH_MM / 2 - gap_mm / 2 - 10.0)
+    tilted = replace(tilted, rotation=tilt(0.0, tilt_deg) @ tilted.rotation)
+    truth, found, pairs = found_in(realistic(edge_mm=8.0), [upright, tilted])
+    assert len(truth) == 2 and len(found) == 2 and len(pairs) == 2
 
 
 @pytest.mark.parametrize("seed", range(5))

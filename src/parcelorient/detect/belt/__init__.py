@@ -34,7 +34,9 @@ and a top face reaches as far below its highest points as the measured noise nee
 face, made of the parcel's highest level surface and the cells beside it (`faces.top_face`: a
 flap sloping through its height is none of it, and a flap parted from its carton, all slope,
 shows no top face and is no parcel; its tilt is taken out when touching parcels are told apart
-by level).
+by level). A flap open only a little way, parted from its carton's top at the crease of its
+hinge, is a region that rises evenly from a neighbour's top edge away from it: it is no parcel
+either (`flaps`).
 What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
 (`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 
 from parcelorient.detect.belt.detection import parcel_detection, part_of_a_face
+from parcelorient.detect.belt.flaps import drop_open_flaps
 from parcelorient.detect.belt.grid import Grid, belt_grid
 from parcelorient.detect.belt.segment import (
     BeltColour,
@@ -49,6 +50,8 @@ class BeltDetector:
         plateau = PLATEAU_MM
         if frame.depth_mm is not None and frame.camera is not None:
             labels, points, valid, plateau = self._depth_labels(frame, grid, small, roi)
+            if frame.camera.forward[2] < -LOOKS_DOWN:  # flaps are told by how they rise from a top
+                labels = drop_open_flaps(labels, points, valid, plateau)
         else:
             points = valid = None
             labels = self._colour_labels(small, roi, grid.scale)

@@ -80,10 +80,16 @@ def _plane(pts: np.ndarray) -> tuple[float, float]:
     return float(a), float(b)
 
 
+def plane_rise(pts: np.ndarray) -> tuple[float, float]:
+    """The rise along x and along y (mm per mm) of the plane fitted to SAMPLE of points (N, 3);
+    (0, 0) for fewer than 10."""
+    pts = pts[:: max(1, len(pts) // SAMPLE)]
+    return _plane(pts) if len(pts) >= 10 else (0.0, 0.0)
+
+
 def _steep(pts: np.ndarray) -> bool:
     """Whether the plane fitted to points (N, 3) is steeper than MAX_TILT (too few points: not)."""
-    pts = pts[:: max(1, len(pts) // SAMPLE)]
-    return len(pts) >= 10 and math.hypot(*_plane(pts)) > MAX_TILT
+    return math.hypot(*plane_rise(pts)) > MAX_TILT
 
 
 def level_pixels(p: np.ndarray) -> np.ndarray:
