@@ -22,6 +22,7 @@ out of the label image (its carton keeps its own region, a flap being no part of
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -34,6 +35,19 @@ HINGE_CELLS = 2  # grid pixels between a flap and its carton's region: the creas
 MIN_CELLS = 10
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class _Region:
+    """One region of the label image as a flap is judged: its pixels with depth, the middle of
+    its points on the belt, its plane's rise along x and y, its heights (5th, 50th and 95th
+    percentiles) and its top (the median height of its level pixels, or of all of them)."""
+
+    mask: np.ndarray
+    centre: np.ndarray
+    rise: tuple[float, float]
+    heights: tuple[float, float, float]
+    top: float
+
+
 def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, plateau: float) -> np.ndarray:
     """The label image (0: no parcel) without the regions that are open flaps of a neighbour
     (module docstring); `points`: the grid's belt-frame points, `valid`: where depth was measured."""
@@ -41,29 +55,33 @@ def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, p
     if n < 2:
         return labels
     level = level_pixels(np.ascontiguousarray(points))
-    z = points[..., 2]
-    regions = {}
-    for k in range(1, n + 1):
-        mask = (labels == k) & valid
-        if np.count_nonzero(mask) >= MIN_CELLS:
-            pts = points[mask]
-            low, mid, high = (float(h) for h in np.percentile(pts[:, 2], (5, 50, 95)))
-            inner = pts[(pts[:, 2] >= low) & (pts[:, 2] <= high)]
-            flat = mask & level
-            top = float(np.median(z[flat if flat.any() else mask]))
-            regions[k] = (mask, pts[:, :2].mean(axis=0), plane_rise(inner), (low, mid, high), top)
+    regions = {k: r for k in range(1, n + 1) if (r := _region((labels == k) & valid, points, level)) is not None}
     out = labels
     grow = np.ones((2 * HINGE_CELLS + 1, 2 * HINGE_CELLS + 1), np.uint8)
-    for k, (mask, centre, rise, (low, mid, high), _) in regions.items():
-        if math.hypot(*rise) < FLAP_TILT or mid - low > EVEN * (high - mid):
+    for k, r in regions.items():
+        low, mid, high = r.heights
+        if math.hypot(*r.rise) < FLAP_TILT or mid - low > EVEN * (high - mid):
             continue
-        ring = (cv2.dilate(mask.view(np.uint8), grow) > 0) & ~mask
+        ring = (cv2.dilate(r.mask.view(np.uint8), grow) > 0) & ~r.mask
         for q in np.unique(labels[ring]):
-            if q == k or q not in regions:
+            carton = regions.get(int(q)) if q != k else None
+            if carton is None:
                 continue
-            _, q_centre, _, _, q_top = regions[q]
-            hinged = abs(low - q_top) <= plateau and mid > q_top
-            if hinged and float((centre - q_centre) @ np.asarray(rise)) > 0:
+            hinged = abs(low - carton.top) <= plateau and mid > carton.top
+            if hinged and float((r.centre - carton.centre) @ np.asarray(r.rise)) > 0:
                 out = np.where(labels == k, 0, out)
                 break
     return out
+
+
+def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray) -> _Region | None:
+    """The region of pixels `mask` (None for fewer than MIN_CELLS), its plane fitted to the
+    points between its 5th and 95th percentile of height: no flying pixel tilts it."""
+    if np.count_nonzero(mask) < MIN_CELLS:
+        return None
+    pts = points[mask]
+    low, mid, high = (float(h) for h in np.percentile(pts[:, 2], (5, 50, 95)))
+    inner = pts[(pts[:, 2] >= low) & (pts[:, 2] <= high)]
+    flat = mask & level
+    top = float(np.median(points[..., 2][flat if flat.any() else mask]))
+    return _Region(mask, pts[:, :2].mean(axis=0), plane_rise(inner), (low, mid, high), top)
