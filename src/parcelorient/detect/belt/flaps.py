@@ -54,7 +54,7 @@ def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, p
     n = int(labels.max())
     if n < 2:
         return labels
-    level = level_pixels(np.ascontiguousarray(points))
+    level = _level_around(labels, points)
     regions = {k: r for k in range(1, n + 1) if (r := _region((labels == k) & valid, points, level)) is not None}
     out = labels
     grow = np.ones((2 * HINGE_CELLS + 1, 2 * HINGE_CELLS + 1), np.uint8)
@@ -72,6 +72,16 @@ def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, p
                 out = np.where(labels == k, 0, out)
                 break
     return out
+
+
+def _level_around(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """`faces.level_pixels` over the window that holds every parcel and the 2 cells its 5 x 5
+    derivatives reach beyond it (False outside): the rest of the grid is the belt's."""
+    x, y, w, h = cv2.boundingRect((labels > 0).astype(np.uint8))
+    around = (slice(max(0, y - 2), y + h + 2), slice(max(0, x - 2), x + w + 2))
+    level = np.zeros(labels.shape, bool)
+    level[around] = level_pixels(np.ascontiguousarray(points[around]))
+    return level
 
 
 def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray) -> _Region | None:
