@@ -22,7 +22,7 @@ from parcelorient.detect.belt.grid import belt_grid, grid_scale
 from parcelorient.detect.belt.segment import depth_foreground, noise_mm, seams, segmentation_depth, unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import CartonSpec, DepthSpec, Scenario, load_scenario
+from parcelorient.sim.scenario import SIZE_CLASSES_MM, CartonSpec, DepthSpec, Scenario, load_scenario
 from parcelorient.evaluate.parcels import lying_size_mm
 from parcelorient.placement import footprint
 from parcelorient.sim.scene import Parcel, make_parcel, tilt
@@ -195,6 +195,44 @@ def test_a_tilted_top_is_one_face_and_the_carton_is_measured_in_its_plane(tilt_d
     size, _ = footprint(frame.camera, found[0])
     assert size is not None
     assert np.allclose(size, lying_size_mm(truth.parcels[0]), atol=6.0)
+
+
+@pytest.mark.parametrize("near, far", [("small", "large"), ("small", "medium"), ("medium", "large")])
+@pytest.mark.parametrize("gap_mm", [0.0, 5.0])
+@pytest.mark.parametrize("x_mm", [0.0, 300.0])
+@pytest.mark.parametrize("depth", [DepthSpec(), DepthSpec(noise=1.5, flying_pixels=0.3)])
+def test_the_side_camera_parts_a_carton_from_a_taller_one_behind_it(near, far, gap_mm, x_mm, depth):
+    """Two cartons one behind the other across the belt, touching or 5 mm apart, the farther one
+    taller: the side camera sees the farther one's face above the nearer one's top, joined to the
+    nearer one's face by that top, seen at a slant, with no step in depth. Their faces lie at two
+    distances across the belt (detector.facing), as tops of two heights do from above: each is
+    found, with its own box."""
+    y_near = -150.0
+    y_far = y_near + SIZE_CLASSES_MM[near][1] / 2 + gap_mm + SIZE_CLASSES_MM[far][1] / 2
+    parcels = [make_parcel(1, near, y_mm=y_near, x0_mm=x_mm), make_parcel(2, far, y_mm=y_far, x0_mm=x_mm)]
+    scenario = replace(realistic(edge_mm=8.0), depth=depth)
+    frame, truth = ConveyorSim(scenario, parcels=parcels).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(truth.parcels) == 2 and len(found) == 2
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 2
+
+
+@pytest.mark.parametrize("size", ["medium", "large"])
+@pytest.mark.parametrize("family", ["z-horizontal", "vertical", "horizontal"])
+@pytest.mark.parametrize("yaw_deg", [20.0, 160.0])
+@pytest.mark.parametrize("y_mm", [0.0, 200.0])
+def test_a_face_the_side_camera_sees_turned_is_one_face(size, family, yaw_deg, y_mm):
+    """A lone carton turned 20 degrees on the belt: its face spreads over 70 to 200 mm of distance
+    from the side camera, and noise gives that spread peaks a jump apart. They are no two faces
+    one behind another (touching._parted: nothing but the nearer one's top, seen at a slant, lies
+    between those): one detection, on the carton."""
+    frame, truth = ConveyorSim(realistic(edge_mm=8.0), parcels=[
+        make_parcel(1, size, family, yaw_deg=yaw_deg, y_mm=y_mm)]).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(found) == 1
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found]).pairs) == 1
 
 
 @pytest.mark.parametrize("tilt_deg", [-12.0, -10.0, 10.0])

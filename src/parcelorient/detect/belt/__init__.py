@@ -9,13 +9,18 @@ watershed on the colour image. Where no depth step parts them, their top faces d
 that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
 no single rectangle makes, cut where a seam shows in colour (`split`); each face found then seeds
-the region's watershed. Each parcel's faces are told apart by their surface normals; the outline
-is the face asked for
-(`face`, a types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
-towards the camera, for the side camera). A vertical face is outlined as the
-rectangle it is in the belt frame, down to the belt where the parcel stands in view, and the
-detection then carries the parcel's pixels as its mask (the rectangle may reach over a nearer
-parcel, which the mask leaves out).
+the region's watershed. That is the top camera's view; the side camera parts touching parcels
+the same way by the faces it sees squarely, its parcels' near faces, in a frame turned so that
+its vertical points across the belt towards the camera (`detector.facing`): a parcel behind
+another shows its face at another distance, joined to the nearer one's by that one's top seen
+at a slant, as a taller parcel's top is joined to a lower one's by its side seen from above
+(by level alone there, and only levels with a gap between them: `touching`). Each parcel's faces
+are told apart by their surface normals; the outline is the face asked for (`face`, a
+types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
+towards the camera, for the side camera). A vertical face is outlined as the rectangle it is in
+the belt frame, down to the belt where the parcel stands in view, and the detection then carries
+the parcel's pixels as its mask (the rectangle may reach over a nearer parcel, which the mask
+leaves out).
 
 Without depth (a plain video), a belt colour model learned from the first frame stands in:
 what differs from the belt's colour is a parcel. That path does care about colour and is the

@@ -23,12 +23,25 @@ from parcelorient.detect.belt.segment import (
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
 from parcelorient.detect.belt.stacks import on_layers
 from parcelorient.detect.belt.touching import split_touching
+from parcelorient.camera import CameraModel
 from parcelorient.types import Detection, Frame
 
 
 # a camera whose axis points down by this much (within 30 degrees of straight down) sees the
 # tops from above: each surface its depth steps part is then judged by its own noise for seams
 LOOKS_DOWN = 0.87
+
+
+def facing(camera: CameraModel) -> np.ndarray | None:
+    """The rotation from the belt frame to the one in which the faces `camera` sees squarely lie
+    level, and parcels one behind another as seen from it lie at levels apart (as tops of
+    different heights do from above: parcelorient.detect.belt.touching parts touching parcels by
+    them): None (the belt frame itself) for a camera that looks down (LOOKS_DOWN); for one beside
+    the belt, the frame whose vertical points across the belt towards it."""
+    if camera.forward[2] < -LOOKS_DOWN:
+        return None
+    towards = 1.0 if camera.centre_mm[1] >= 0 else -1.0
+    return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -towards], [0.0, towards, 0.0]], np.float32)
 
 
 class BeltDetector:
@@ -39,6 +52,7 @@ class BeltDetector:
         self.roi_uv = None if roi_uv is None else np.asarray(roi_uv, dtype=np.float64).reshape(-1, 2)
         self._grid: Grid | None = None
         self._grid_key: tuple | None = None
+        self._faced: tuple[np.ndarray, Grid] | None = None  # facing(camera) and the grid turned by it; None: not turned
         self._belt_colour: BeltColour | None = None  # learned from the first frame without depth
 
     def detect(self, frame: Frame) -> list[Detection]:
@@ -101,7 +115,12 @@ class BeltDetector:
             tops = np.asarray(cv2.connectedComponents(seeds.astype(np.uint8), connectivity=4)[1], dtype=np.intp)
         seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm, tops)
         labels = components(small, fg, seeds, s, grid.scale)
-        labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)
+        if self._faced is None:  # touching parcels parted by the faces this camera sees squarely (facing)
+            labels = split_touching(labels, small, points, depth, depth > 0, centre_mm, grid, s, plateau)
+        else:
+            turn, faced = self._faced
+            labels = split_touching(labels, small, points @ turn.T, depth, depth > 0, turn @ centre_mm, faced, s,
+                                    plateau, shapes=False)
         measured = centre_mm + raw[..., None] * grid.rays
         return extend_down(labels, depth, points, roi, s, grid), measured, valid, plateau
 
@@ -118,4 +137,6 @@ class BeltDetector:
         if self._grid is None or key != self._grid_key:
             self._grid = belt_grid(frame.camera, frame.color.shape[:2], self.settings, self.roi_uv)
             self._grid_key = key
+            turn = None if frame.camera is None else facing(frame.camera)
+            self._faced = None if turn is None else (turn, self._grid.turned(turn))
         return self._grid

@@ -13,7 +13,7 @@ DEFAULT_SCALE.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -55,6 +55,13 @@ class Grid:
     def cell_mm(self, depth_mm: float) -> float:
         """The spacing of grid pixels, mm, on a surface square to the camera at `depth_mm`."""
         return depth_mm * self.scale / self.focal_px
+
+    def turned(self, rotation: np.ndarray) -> Grid:
+        """The grid in a frame turned by `rotation` (3 x 3, belt frame to it): its rays turned, and
+        its slant measured against that frame's vertical (its third axis)."""
+        rays = (self.rays @ rotation.T).astype(np.float32)
+        slant = (np.abs(rays[..., 2]) / np.linalg.norm(rays, axis=-1)).astype(np.float32)
+        return replace(self, rays=rays, slant=slant)
 
     def sample(self, image: np.ndarray) -> np.ndarray:
         """The grid pixels of a full-resolution image (its every scale-th pixel, from the middle of the first cell)."""

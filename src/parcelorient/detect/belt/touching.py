@@ -4,6 +4,10 @@ A region that holds two top faces either shows them at two levels (heights apart
 which the camera sees joined by the taller one's side as a ramp of small steps), or at one level
 in a shape no single rectangle makes (parcelorient.detect.belt.split). Each face found then
 seeds a watershed of the region on the colour image, which gives it its sides.
+
+"Top" and "height" are those of the frame the points are given in: the belt frame for the top
+camera, and for the side camera one whose vertical points across the belt towards it
+(parcelorient.detect.belt.detector.facing), where its parcels' near faces are the tops.
 """
 
 from __future__ import annotations
@@ -17,18 +21,23 @@ from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
 from parcelorient.detect.belt.split import MIN_CELLS, SQUARE, excess, label_top_faces
 
 CONVEX = 0.95  # a region filling this share of its convex hull is convex
+GAP = 0.25  # two levels are apart where this share of their own level pixels to the mm, or less, lies between
 
 Window = tuple[slice, slice]
 
 
 def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, depth: np.ndarray, valid: np.ndarray,
                    centre_mm: np.ndarray, grid: Grid, s: BeltDetectorSettings,
-                   plateau: float = PLATEAU_MM) -> np.ndarray:
+                   plateau: float = PLATEAU_MM, shapes: bool = True) -> np.ndarray:
     """Split regions that hold two or more top faces (`_top_faces`): touching parcels whose
     heights differ too little for a depth step, or differ but meet where the camera sees the
     taller one's side in perspective (a ramp of small steps). Each face seeds a watershed of
     its region on the colour image, which gives it its sides. `plateau`: how far below a level
-    its face reaches (settings.plateau_mm: more where the depth is noisier)."""
+    its face reaches (settings.plateau_mm: more where the depth is noisier). `shapes`: whether
+    faces at one level are parted by their shape too, or by level alone and only at levels with a
+    gap between them (`_parted`; the side camera's near faces: seen in perspective, a lone yawed
+    parcel's face and the edge of its end face beside it make no rectangle, and its face spreads
+    over a range of distances; faces in one line along the belt are parted at their seams before)."""
     if s.min_face_mm == 0:
         return labels
     out, n = labels, int(labels.max())
@@ -42,13 +51,13 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
             continue
         mm_per_px = grid.cell_mm(float(np.median(depth[win][comp][::4])))
         p = _levelled(points[win], comp, plateau)
-        if _one_face(comp, p, win, mm_per_px, grid, s, plateau):
+        if _one_face(comp, p, win, mm_per_px, grid, s, plateau, shapes):
             continue
         if frame_maps is None:  # computed once, over the window that holds every parcel
             frame_maps = _frame_maps(labels, small, points, valid)
         seam, flat = frame_maps
         faces = _top_faces(comp, flat[win] & comp, p, win, (labels[win] > 0) & valid[win],
-                           seam[win], mm_per_px, centre_mm, grid, s, plateau)
+                           seam[win], mm_per_px, centre_mm, grid, s, plateau, shapes)
         if len(faces) < 2:
             continue
         if out is labels:
@@ -111,15 +120,17 @@ def _face_scale(pixels: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
 
 
 def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
-              s: BeltDetectorSettings, plateau: float) -> bool:
+              s: BeltDetectorSettings, plateau: float, shapes: bool = True) -> bool:
     """A quick look that spares most parcels `_top_faces`: the region's heights pile up at
     one level only, and its top is a rectangle in the image, or is cut by the view's edge, or
     is seen too slanted for a face's shape to say anything (there only levels are told apart,
     and only the level pixels count: a side face seen squarely spreads over every height)."""
     z = p[..., 2]
     _, min_px, coarse = _face_scale(comp, win, mm_per_px, grid, s)
-    if coarse:
-        return len(_levels(z[comp & level_pixels(np.ascontiguousarray(p))], min_px, s.jump_mm, plateau)) <= 1
+    if coarse or not shapes:
+        flat = z[comp & level_pixels(np.ascontiguousarray(p))]
+        levels = _levels(flat, min_px, s.jump_mm, plateau)
+        return len(levels if shapes else _parted(levels, flat, plateau)) <= 1
     heights = z[comp][::2]  # every other pixel tells the levels as well
     levels = _levels(heights, max(2, min_px // 2), s.jump_mm, plateau)
     if len(levels) > 1:
@@ -133,7 +144,7 @@ def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, gr
 
 def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, standing: np.ndarray,
                seam: np.ndarray, mm_per_px: float, centre_mm: np.ndarray, grid: Grid,
-               s: BeltDetectorSettings, plateau: float) -> list[np.ndarray]:
+               s: BeltDetectorSettings, plateau: float, shapes: bool = True) -> list[np.ndarray]:
     """The top faces in a region (its pixels `comp`, those of them that lie level `flat`, their
     points `p`, all in the grid's window `win`): at each level where a face's worth of it lies
     flat, the flat pieces there, each split by its shape on the belt plane
@@ -142,9 +153,11 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
     between two faces."""
     z = p[..., 2]
     cell, min_px, coarse = _face_scale(flat, win, mm_per_px, grid, s)
+    coarse = coarse or not shapes
     rays = grid.rays[win]
     faces = []
-    for height in _levels(z[flat], min_px, s.jump_mm, plateau):
+    levels = _levels(z[flat], min_px, s.jump_mm, plateau)
+    for height in levels if shapes else _parted(levels, z[flat], plateau):
         level = cv2.morphologyEx((flat & (np.abs(z - height) < plateau)).astype(np.uint8), cv2.MORPH_CLOSE,
                                  np.ones((3, 3), np.uint8))
         level = cv2.morphologyEx(level & comp.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -186,6 +199,24 @@ def _levels(z: np.ndarray, min_px: int, apart_mm: float, plateau: float = PLATEA
         reach = int(np.ceil(apart_mm / step))
         window[max(0, b - reach):b + reach + 1] = 0
     return sorted(found, reverse=True)
+
+
+def _parted(levels: list[float], z: np.ndarray, plateau: float) -> list[float]:
+    """Of `levels` (highest first), those parted from the level kept above them by a gap: between
+    the two, fewer level pixels' heights `z` to the mm than a quarter of either level's. Two faces
+    one behind another leave the gap the nearer one's top makes, seen at a slant (no level pixel
+    of it); a face turned from the camera by its parcel's yaw spreads its level pixels over every
+    height between its ends, and peaks of that spread are no two faces."""
+    def per_mm(lo: float, hi: float) -> float:
+        return np.count_nonzero((z > lo) & (z < hi)) / max(hi - lo, 1e-6)
+
+    kept = levels[:1]
+    for height in levels[1:]:
+        above = kept[-1]
+        ends = min(per_mm(above - plateau / 2, above + plateau / 2), per_mm(height - plateau / 2, height + plateau / 2))
+        if per_mm(height + plateau / 2, above - plateau / 2) < GAP * ends:
+            kept.append(height)
+    return kept
 
 
 def _seam(small: np.ndarray, valid: np.ndarray) -> np.ndarray:
