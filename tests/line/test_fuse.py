@@ -102,8 +102,9 @@ def test_no_mark_seen_on_a_parcel_mostly_hidden_from_the_side_says_nothing():
 
 @pytest.mark.parametrize("sightings, reason", [
     ([sighting(View.TOP, i, usable=False) for i in range(8)], "the top camera saw the parcel whole 0 times"),
-    ([sighting(View.TOP, i, arrow=arrow(View.TOP, d, BeltDirection.UPSTREAM))
-      for i, d in enumerate([ArrowDirection.LEFT, ArrowDirection.RIGHT] * 3)], "arrow readings disagree"),
+    ([sighting(View.TOP, i, arrow=arrow(View.TOP, d, up))
+      for i, (d, up) in enumerate([(ArrowDirection.LEFT, BeltDirection.UPSTREAM),
+                                   (ArrowDirection.RIGHT, BeltDirection.DOWNSTREAM)] * 3)], "arrow readings disagree"),
     ([sighting(View.TOP, i) for i in range(8)] + [sighting(View.SIDE, 0)],
      "the side camera saw the parcel whole 1 time"),
 ])
@@ -144,3 +145,21 @@ def test_a_parcel_crossing_both_views_gives_one_record_that_matches_the_truth(fa
     up = BeltDirection.from_vector(parcel.up_axis_belt)
     assert record.up is UpDirection.of(up, float(sim.cameras[View.SIDE].centre_mm[1]))
     assert np.allclose(record.size_mm, lying_size_mm(top), atol=12.0)
+
+
+def test_a_mark_seen_from_both_ends_of_the_view_is_told_by_where_it_points_on_the_belt():
+    """A parcel lying on its side, up towards the side camera: the side camera sees the marks on its
+    end faces, the front one as the parcel comes in and the back one as it leaves. Arrows pointing
+    at the camera point left in the image on the one and right on the other, but towards the camera
+    on the belt in both: the mark is seen, and says where up is. Readings that disagree on the belt
+    too still tell nothing."""
+    top = [sighting(View.TOP, i) for i in range(8)]
+    ends = [sighting(View.SIDE, i, arrow=arrow(View.SIDE, d, BeltDirection.RIGHT))
+            for i, d in enumerate([ArrowDirection.LEFT] * 4 + [ArrowDirection.RIGHT] * 3)]
+    r = fuse(track(top + ends, side_y=-1300.0), AngleTypes())
+    assert r.orientation_type is OrientationType.HORIZONTAL_LEFT and r.arrow_position is ArrowPosition.SIDE
+    assert r.up is UpDirection.TOWARD_SIDE_CAMERA and (r.arrow_views, r.arrow_agreed) == (7, 7)
+    readings = [(ArrowDirection.LEFT, BeltDirection.RIGHT)] * 4 + [(ArrowDirection.RIGHT, BeltDirection.LEFT)] * 3
+    apart = [sighting(View.SIDE, i, arrow=arrow(View.SIDE, d, up)) for i, (d, up) in enumerate(readings)]
+    r = fuse(track(top + apart), AngleTypes())
+    assert r.orientation_type is OrientationType.UNKNOWN and "arrow readings disagree" in r.unknown_reason

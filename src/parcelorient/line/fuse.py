@@ -14,9 +14,12 @@ readings agree with the mean.
 Arrows, per camera: a mark is seen when it was read in at least two and a fifth of the camera's
 usable sightings (a mark on a side face turned from the camera comes into legible view for part
 of the passage only), and then its direction is the vote of those readings, which must agree at
-least 3 to 1; no mark, when the camera had at least MIN_VIEWS usable sightings and read one in
-fewer; otherwise that camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side
-camera's, else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
+least 3 to 1 - in the image, or else on the belt (a mark on a parcel's end face, or the marks on
+its two end faces, seen as it comes into view and as it leaves, point one way on the belt and
+two ways in the image: then the direction is the one most of those readings give); no mark,
+when the camera had at least MIN_VIEWS usable sightings and read one in fewer; otherwise that
+camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side camera's,
+else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
 
 The record says how many of the deciding camera's views counted and how many of them read the
 direction given (for no mark: both cameras' views, and those that read none).
@@ -166,13 +169,20 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
                            n - len(found))
     votes = Counter(d for d, _ in found)
     direction, count = votes.most_common(1)[0]
-    if count < AGREEMENT * len(found):
-        told = ", ".join(f"{c} {d.value}" for d, c in votes.most_common())
-        return CameraArrow(None, BeltDirection.NONE, None,
-                           f"the {view.value} camera's arrow readings disagree ({told})")
-    ups = Counter(up for d, up in found if d is direction and up is not BeltDirection.NONE)
-    up = ups.most_common(1)[0][0] if ups else BeltDirection.NONE
-    return CameraArrow(direction, up, round(count / n, 3), "", n, count)
+    if count >= AGREEMENT * len(found):
+        ups = Counter(up for d, up in found if d is direction and up is not BeltDirection.NONE)
+        up = ups.most_common(1)[0][0] if ups else BeltDirection.NONE
+        return CameraArrow(direction, up, round(count / n, 3), "", n, count)
+    # the image's directions disagree; where the arrows point on the belt may not: one mark seen
+    # from both ends of the view, or the marks of two faces, point one way on the belt and two in the image
+    placed = Counter(up for _, up in found if up is not BeltDirection.NONE)
+    if placed:
+        up, count = placed.most_common(1)[0]
+        if count >= AGREEMENT * len(found):
+            direction = Counter(d for d, u in found if u is up).most_common(1)[0][0]
+            return CameraArrow(direction, up, round(count / n, 3), "", n, count)
+    told = ", ".join(f"{c} {d.value}" for d, c in votes.most_common())
+    return CameraArrow(None, BeltDirection.NONE, None, f"the {view.value} camera's arrow readings disagree ({told})")
 
 
 def decide_orientation(
