@@ -246,12 +246,12 @@ def test_a_parcel_entering_cut_by_the_image_edge_stays_one_parcel():
     assert len(done) == 1
 
 
-def test_one_parcel_that_began_as_two_tracks_is_joined_once_both_placed_it_as_one_box():
+def test_a_view_within_a_placed_parcel_at_its_level_is_a_piece_of_it_not_a_second_parcel():
     """For its first three frames the detector sees one parcel twice: its top face, placed 25 mm
     downstream of where it is (an open flap over its front edge), and the parcel without a level
-    top; each starts a track in the same frames. From then on its whole top face is seen where
-    it is, and placed by the second track: two tracks, one box, never both seen whole in one
-    frame, are one parcel. Stood on each other (another height), they stay two."""
+    top. The second lies within the parcel the first placed, at its level: a piece of it, not a
+    parcel of its own (the one track it started in the first frame is a flicker). Stood on each
+    other (another height), they stay two."""
     def frames(second_height: float):
         out = []
         for i in range(25):
@@ -264,10 +264,51 @@ def test_one_parcel_that_began_as_two_tracks_is_joined_once_both_placed_it_as_on
         return out
     tracker = Tracker(TrackSettings(belt_speed_mm_s=1000.0))
     _, done = run(tracker, frames(250.0))
-    assert len(done) == 1 and tracker.joined == 1
-    assert len(done[0].sightings) == 28
+    assert len(done) == 1 and len(done[0].sightings) == 25
+    assert tracker.pieces == 2 and tracker.flickers == 1
     _, done = run(Tracker(TrackSettings(belt_speed_mm_s=1000.0)), frames(400.0))
     assert len(done) == 2
+
+
+def test_the_side_cameras_views_go_to_the_parcel_a_top_face_placed_not_to_a_box_grown_over_two():
+    """The side camera sees a parcel before the top camera does, and in its first view takes in a
+    low parcel in front of it (its box reaches 200 mm nearer the camera). The track those views
+    started spans both parcels across the belt, so the parcel's top face, once seen, places a
+    track of its own. The side camera's later views of the parcel lie within both: they are the
+    parcel's whose top face placed it, and its record holds them."""
+    speed = 1000.0
+    frames = []
+    for i in range(40):
+        x = -700 + speed * i / FPS
+        if i >= 8:
+            frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
+        lo, hi = side_box(x)
+        if i == 0:
+            lo = (lo[0], lo[1] - 200.0, lo[2])
+        frames.append(frame(View.SIDE, i, [obs(lo, hi, angle=None, size=False)], camera=(0.0, -1300.0, 450.0)))
+    _, done = run(Tracker(TrackSettings(belt_speed_mm_s=speed)), frames)
+    assert len(done) == 1
+    side = [s.frame_index for s in done[0].sightings if s.view is View.SIDE]
+    assert side == list(range(8, 40))
+
+
+def test_a_placed_parcel_is_not_moved_by_a_part_of_it_while_the_speed_is_unknown():
+    """Before the belt's speed is known, a track's box is moved by how far each new view lies from
+    it. The side camera sees only the downstream 30% of the parcel's near face (the rest is hidden
+    behind a parcel in front), 140 mm from the middle of the box its top face placed: that view
+    does not say the parcel moved, and the top camera's next view of it is the same parcel."""
+    frames = []
+    for i in range(7):
+        x = -300 + 1000.0 * i / FPS
+        frames.append(frame(View.TOP, i, [obs(*top_box(x))]))
+        lo, hi = side_box(x)
+        lo = (hi[0] - 120.0, lo[1], lo[2])
+        frames.append(frame(View.SIDE, i, [obs(lo, hi, angle=None, size=False)], camera=(0.0, -1300.0, 450.0)))
+    tracker = Tracker()
+    numbered, done = run(tracker, frames)
+    assert tracker.estimated_speed_mm_s is None, "the speed stays unknown over these frames"
+    assert {n for f in numbered for n in ids(f)} == {1}
+    assert len(done) == 1
 
 
 def test_a_flicker_is_not_a_parcel():

@@ -15,14 +15,18 @@ Matching (`Tracker.update`, one camera's frame at a time, in time order):
              track" and "track in observation", less `tolerance_mm`): a camera sees all or part
              of a parcel (the side camera its near face, an entering parcel its front), never
              another parcel; plus a tenth of the distance of the centres along the belt;
-    assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`.
+    assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`;
+             an observation within a track a whole top face placed, and no higher than that
+             face, is that parcel's, and goes to no track only other views placed (one the side camera started
+             before the top camera saw the parcel may have grown over two parcels seen as one).
 An observation that holds two or more tracks placed by a whole top face (across the belt and
 along it, and as high as they are: a parcel standing on the one it shows is no second parcel
 in it) is two touching parcels seen as one: it joins the nearest track but is not used to
 measure it. An unassigned observation that lies within a track matched in the same frame is a
 piece of that parcel and is dropped; one that shows a whole top face of its own is a piece
-only of a track a whole top face measured, and only at that parcel's level (a parcel standing
-on it, or one beside it where the track's box had grown over it, is not). Any other unassigned
+only of a track a whole top face measured, and only at that face's level (a parcel standing
+on it, or one beside it where the track's box had grown over it, is not; nor one whose height
+only the box reaches, raised by a side view of a stack). Any other unassigned
 observation starts a track. Two tracks whose boxes turn out to lie one within the other, and
 which no camera ever saw in one frame, are one parcel seen first in pieces (or by each camera
 before either saw it whole): they are joined under the older id. So are two tracks that whole
@@ -34,7 +38,10 @@ face in turn.
 
 A track's box is the parcel's footprint once a whole top face has been seen (its corners, not
 the seen surface, which includes the side a camera sees in perspective); before that, the union
-of what was seen, open on the sides cut by an image's edge. The belt speed is the median of the
+of what was seen, open on the sides cut by an image's edge. While the belt's speed is unknown, a
+box is moved by how far each new view lies from it, except a box whole top faces placed: only the
+next whole top face moves it (the side camera's view of a part of the parcel does not say how
+far the parcel has moved). The belt speed is the median of the
 moves of whole top faces, each over at least SPEED_BASELINE_S.
 
 A track ends when its box has left every camera's view downstream, or when no camera has seen
@@ -60,7 +67,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from parcelorient.config_keys import key, not_a_key
-from parcelorient.line.boxes import TrackState, box_of, coverage, placement_of, sticks_out
+from parcelorient.line.boxes import BoxFit, TrackState, box_of, coverage, fit_boxes, placement_of, sticks_out
 from parcelorient.line.sightings import FinishedTrack, Sighting
 from parcelorient.types import FrameObservations, ParcelObservation, Point3, View
 
@@ -201,6 +208,7 @@ class Tracker:
                     keep.low, keep.high = drop.shifted(speed * (t - drop.t_s))
                     keep.open_low, keep.open_high = drop.open_low.copy(), drop.open_high.copy()
                     keep.t_s, keep.measured = t, True
+                keep.face_mm = max(keep.face_mm, drop.face_mm)
                 keep.sightings = sorted(keep.sightings + drop.sightings, key=lambda s: s.timestamp_s)
                 keep.last_seen_s = max(keep.last_seen_s, drop.last_seen_s)
                 self._tracks.remove(drop)
@@ -222,37 +230,12 @@ class Tracker:
         s = self.settings
         tracks = self._tracks
         obs = [frame.parcels[i] for i in placed]
-        boxes = [box_of(placement_of(o)) for o in obs]
-        o_low, o_high, o_open_low, o_open_high = (np.array([b[n] for b in boxes])[:, None, None, :] for n in range(4))
         if tracks:
             shifts = self._shifts(np.array([frame.timestamp_s - tr.t_s for tr in tracks]))  # (K, S)
-            step = np.zeros(shifts.shape + (3,))
-            step[..., 0] = shifts
-            t_low = np.array([tr.low for tr in tracks])[:, None, :] + step  # (K, S, 3)
-            t_high = np.array([tr.high for tr in tracks])[:, None, :] + step
-            t_open_low = np.array([tr.open_low for tr in tracks])[:, None, :]
-            t_open_high = np.array([tr.open_high for tr in tracks])[:, None, :]
-            # (J, K, S, 3): observation out of track, and track out of observation
-            a = sticks_out(o_low, o_high, t_low, t_high, t_open_low, t_open_high, s.tolerance_mm)
-            b = sticks_out(t_low, t_high, o_low, o_high, o_open_low, o_open_high, s.tolerance_mm)
-            centre = np.abs(o_low[..., 0] + o_high[..., 0] - t_low[..., 0] - t_high[..., 0]) / 2
-            total = np.minimum(a, b).sum(axis=-1) + 0.1 * centre  # (J, K, S)
-            best = np.argmin(total, axis=2)[..., None]
-            cost = np.take_along_axis(total, best, axis=2)[..., 0]
-            b3 = np.take_along_axis(b, best[..., None], axis=2)[:, :, 0, :]  # (J, K, 3), at the best shift
-            a3 = np.take_along_axis(a, best[..., None], axis=2)[:, :, 0, :]
-            a, b = a3[..., :2], b3[..., :2]
-            nested = (np.minimum(a, b) == 0).all(axis=-1)
-            # the observation holds a parcel placed by a whole top face, along the belt or across it,
-            # and as high as it (not one standing on the parcel the observation shows)
-            holds = (nested & (b == 0).any(axis=-1) & (b3[..., 2] == 0)
-                     & np.array([tr.measured for tr in tracks])[None, :])
-            within = (a == 0).all(axis=-1)  # the observation lies within the track
-            # ... and as high: a part of a parcel its whole top face measured, at its own level
-            level = within & (a3[..., 2] == 0) & np.array([tr.measured for tr in tracks])[None, :]
+            fit = fit_boxes(obs, tracks, shifts, s.tolerance_mm, s.gate_mm)
         else:
-            cost = np.full((len(obs), 0), np.inf)
-            holds = within = level = np.zeros((len(obs), 0), bool)
+            fit = BoxFit.empty(len(obs))
+        cost, holds, within, level = fit.cost, fit.holds, fit.within, fit.level
         gated = cost <= s.gate_mm
         merged = {j for j in range(len(obs)) if np.count_nonzero(holds[j] & gated[j]) >= 2}
         pairs: dict[int, int] = {}
@@ -276,7 +259,8 @@ class Tracker:
                 self.pieces += 1
                 out.append((i, None, False, False))
             else:
-                out.append((i, self._new_track(frame.timestamp_s, boxes[j]), not obs[j].truncated, False))
+                track = self._new_track(frame.timestamp_s, box_of(placement_of(obs[j])))
+                out.append((i, track, not obs[j].truncated, False))
         return out
 
     def _shifts(self, dt: np.ndarray) -> np.ndarray:
@@ -295,19 +279,23 @@ class Tracker:
     def _absorb(self, track: TrackState, frame: FrameObservations, obs: ParcelObservation, usable: bool,
                 merged: bool) -> None:
         """Move the track to the frame's time and fold the observation into its box (a merged
-        observation, of two parcels, only moves it)."""
+        observation, of two parcels, only moves it). While the belt's speed is unknown, a box a
+        whole top face placed stays where and when it was placed until the next such face: a
+        part of the parcel (the side camera's near face) does not say how far it has moved."""
         t = frame.timestamp_s
-        if track.sightings:
-            speed = self._speed()
+        belt = placement_of(obs)
+        o_low, o_high, o_open_low, o_open_high = box_of(belt)
+        whole = usable and belt.size_mm is not None
+        speed = self._speed()
+        if track.sightings and (speed is not None or whole or not track.measured):
             dx = speed * (t - track.t_s) if speed is not None else self._fitted_shift(track, obs)
             track.low, track.high = track.shifted(dx)
             track.t_s = t
-        belt = placement_of(obs)
-        o_low, o_high, o_open_low, o_open_high = box_of(belt)
-        if usable and belt.size_mm is not None:  # the whole top face: it says where the parcel is
+        if whole:  # the whole top face: it says where the parcel is
             track.low[:2], track.high[:2] = o_low[:2], o_high[:2]
             track.open_low[:2] = track.open_high[:2] = False
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
+            track.face_mm = max(track.face_mm, float(belt.centre_mm[2]))
             track.measured = self.measuring = True
         elif track.measured:  # other views only tell its height
             track.low[2], track.high[2] = min(track.low[2], o_low[2]), max(track.high[2], o_high[2])
