@@ -17,8 +17,9 @@ Matching (`Tracker.update`, one camera's frame at a time, in time order):
              another parcel; plus a tenth of the distance of the centres along the belt;
     assign   the least total cost (Hungarian), a pair only when its cost is within `gate_mm`;
              an observation within a track a whole top face placed, and no higher than that
-             face, is that parcel's, and goes to no track only other views placed (one the side camera started
-             before the top camera saw the parcel may have grown over two parcels seen as one).
+             face, is that parcel's, and goes to no track only other views placed (one the side
+             camera started before the top camera saw the parcel may have grown over two parcels
+             seen as one).
 An observation that holds two or more tracks placed by a whole top face (across the belt and
 along it, and as high as they are: a parcel standing on the one it shows is no second parcel
 in it) is two touching parcels seen as one: it joins the nearest track but is not used to
@@ -26,8 +27,8 @@ measure it. An unassigned observation that lies within a track matched in the sa
 piece of that parcel and is dropped; one that shows a whole top face of its own is a piece
 only of a track a whole top face measured, and only at that face's level (a parcel standing
 on it, or one beside it where the track's box had grown over it, is not; nor one whose height
-only the box reaches, raised by a side view of a stack). Any other unassigned
-observation starts a track. Two tracks whose boxes turn out to lie one within the other, and
+only the box reaches, raised by a side view of a stack). Any other unassigned observation
+starts a track. Two tracks whose boxes turn out to lie one within the other, and
 which no camera ever saw in one frame, are one parcel seen first in pieces (or by each camera
 before either saw it whole): they are joined under the older id. So are two tracks that whole
 top faces placed as the same box (each within the other, height and all: not a parcel standing
@@ -41,8 +42,8 @@ the seen surface, which includes the side a camera sees in perspective); before 
 of what was seen, open on the sides cut by an image's edge. While the belt's speed is unknown, a
 box is moved by how far each new view lies from it, except a box whole top faces placed: only the
 next whole top face moves it (the side camera's view of a part of the parcel does not say how
-far the parcel has moved). The belt speed is the median of the
-moves of whole top faces, each over at least SPEED_BASELINE_S.
+far the parcel has moved). The belt speed is the median of the moves of whole top faces, each
+over at least SPEED_BASELINE_S.
 
 A track ends when its box has left every camera's view downstream, or when no camera has seen
 it for `lost_after_s`; it is handed out then (`FinishedTrack`) if it was seen at least
