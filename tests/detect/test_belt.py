@@ -10,8 +10,8 @@ from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
 from parcelorient.detect.belt.faces import vertical_outline
 from parcelorient.detect.belt.grid import grid_scale
-from parcelorient.evaluate.metrics import match
-from parcelorient.sim.scenario import Scenario
+from parcelorient.evaluate.metrics import iou, match
+from parcelorient.sim.scenario import Scenario, load_scenario
 from parcelorient.sim.scene import make_cameras, make_parcel
 from parcelorient.types import View
 
@@ -51,6 +51,22 @@ def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
     assert len(truth) == len(found) == len(pairs) == 2
     _, found, _ = detect(specs, min_face_mm=0.0)
     assert len(found) == 1
+
+
+@pytest.mark.parametrize("family, y_mm, apart_mm", [("horizontal", -100.0, 240.0), ("vertical", 150.0, 250.0)])
+def test_a_tall_parcels_side_seen_in_perspective_is_in_its_box(family, y_mm, apart_mm):
+    """Away from the image's middle, under a real depth camera's noise, the top camera sees the
+    side of a tall carton (a medium one on its side or its end) that touches a lower one across
+    the belt. Each box is all that is seen of its parcel (the simulator's box of the parcel's
+    pixels, within IoU 0.9), the tall one's side included, not its top alone."""
+    scenario = load_scenario("realistic/base")
+    frame, truth = sim_with(dict(size_class="medium", family=family, x0_mm=-350.0, y_mm=y_mm),
+                            dict(size_class="medium", x0_mm=-350.0, y_mm=y_mm - apart_mm),
+                            scenario=scenario).render(View.TOP, 0)
+    found = BeltDetector(Config().detect).detect(frame)
+    assert len(truth.parcels) == len(found) == 2
+    for t in truth.parcels:
+        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.9
 
 
 @pytest.mark.parametrize("view", list(View))

@@ -55,6 +55,32 @@ def test_a_parcel_is_read_every_n_frames_and_its_tip_moves_with_it():
         assert answer[3] == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))  # carried tips follow the box
 
 
+class FaceFinder(CountingFinder):
+    """Answers LEFT with its tip at the middle of the outlined face."""
+
+    def find(self, frame, detection):
+        super().find(frame, detection)
+        (u0, v0), (u1, v1) = detection.outline_uv.min(axis=0), detection.outline_uv.max(axis=0)
+        return ArrowDirection.LEFT, 0.9, 180.0, ((u0 + u1) / 2.0, (v0 + v1) / 2.0)
+
+
+def test_a_carried_tip_moves_with_the_face_not_with_the_sides_in_the_box():
+    """A tall parcel coming towards the image's middle: its box also holds the side the camera
+    sees in perspective, which narrows by 6 px a frame, while its face moves on by 17 px. A
+    reading carried over moves as the face does."""
+    finder = FaceFinder()
+    frames = []
+    for i in range(4):
+        d = parcel(1000.0 / FPS * i)
+        x0, y0, x1, y1 = d.box_xyxy
+        frames.append((frame(i), [Detection((x0 - 40 + 6 * i, y0, x1, y1), d.outline_uv, 0.9, centre_mm=d.centre_mm)]))
+    answers = run(ArrowMemory(finder, 4), frames)
+    assert [i for i, _ in finder.reads] == [0]
+    for (_, (d,)), (answer,) in zip(frames, answers, strict=True):
+        (u0, v0), (u1, v1) = d.outline_uv.min(axis=0), d.outline_uv.max(axis=0)
+        assert answer[3] == pytest.approx(((u0 + u1) / 2, (v0 + v1) / 2))
+
+
 class UnsureFinder(CountingFinder):
     """Finds no mark, with the confidence it is given."""
 

@@ -38,6 +38,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from parcelorient.measure.base import ArrowFinder
 from parcelorient.types import ArrowDirection, Detection, Frame
 
@@ -57,13 +59,21 @@ class _Reading:
     age: int
     whole: bool  # read with the parcel wholly in view
     box: tuple[int, int, int, int]
+    face_uv: tuple[float, float]  # the middle of its outlined face in the image (_face_centre)
     extent_mm: Extent | None
     read_span_mm: tuple[float, float] | None  # how far the seen part reached along and across the belt when read
 
 
-def _box_centre(box: tuple[int, int, int, int]) -> tuple[float, float]:
-    x0, y0, x1, y1 = box
-    return (x0 + x1) / 2.0, (y0 + y1) / 2.0
+def _face_centre(d: Detection) -> tuple[float, float]:
+    """The middle of the detection's outlined face in the image (of its box, without an outline):
+    a mark on it moves with it, while the box also holds the sides seen in perspective, which
+    widen or narrow as the parcel moves."""
+    outline = np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2)
+    if len(outline) == 0:
+        x0, y0, x1, y1 = d.box_xyxy
+        return (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    low, high = outline.min(axis=0), outline.max(axis=0)
+    return float(low[0] + high[0]) / 2.0, float(low[1] + high[1]) / 2.0
 
 
 class ArrowMemory:
@@ -95,7 +105,7 @@ class ArrowMemory:
                 answer, age, span = self.finder.find(frame, d), 0, _span(d)
             answers.append(answer)
             if d.centre_mm is not None:
-                readings.append(_Reading(d.centre_mm, answer, age, not d.truncated, d.box_xyxy,
+                readings.append(_Reading(d.centre_mm, answer, age, not d.truncated, d.box_xyxy, _face_centre(d),
                                          d.extent_mm, span))
         self._previous, self._previous_s = readings, frame.timestamp_s
         return answers
@@ -109,8 +119,8 @@ class ArrowMemory:
             return None
         if before.answer[1] < self.sure and not d.truncated:
             return None
-        if before.whole and not d.truncated:  # the tip moves as the box does
-            (u, v), (u0, v0) = _box_centre(d.box_xyxy), _box_centre(before.box)
+        if before.whole and not d.truncated:  # the tip moves as the face does
+            (u, v), (u0, v0) = _face_centre(d), before.face_uv
             return _moved(before.answer, u - u0, v - v0)
         if not before.whole and d.truncated:
             return _cut(before, d)

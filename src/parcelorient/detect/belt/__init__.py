@@ -45,16 +45,21 @@ either (`flaps`).
 What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
 (`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
-parcel's top stands on it, and is measured from there (`stacks`).
+parcel's top stands on it, and is measured from there (`stacks`). A box is all that is seen of
+its parcel: where the segmentation left a tall parcel's side seen in perspective out of its
+region, the box of a whole top face is grown over the points below it on its footprint (`sides`;
+only the box: the region, the extent and the placement stay those of the parcel's own pixels).
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share
     grid       the belt grid: each grid pixel's ray into the belt frame, the region of interest
     segment    foreground from depth or colour, connected parcels, grown down to the belt
     touching   touching parcels split by their top faces: levels apart, or (`split`) their shape
+    flaps      (top camera) a flap open a little way, rising from a neighbour's top edge, is no parcel
     faces      the face each camera reads, told apart by normals, and its outline
     detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
     stacks     parcels standing on parcels: what each top stands on
+    sides      a whole top face's box grown over its parcel's sides seen in perspective
 """
 
 from parcelorient.detect.belt.detection import SURFACE_PCT, seen_surface

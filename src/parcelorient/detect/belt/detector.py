@@ -21,6 +21,7 @@ from parcelorient.detect.belt.segment import (
     unmeasured_edges,
 )
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings, plateau_mm
+from parcelorient.detect.belt.sides import with_sides
 from parcelorient.detect.belt.stacks import on_layers
 from parcelorient.detect.belt.touching import split_touching
 from parcelorient.camera import CameraModel
@@ -69,7 +70,7 @@ class BeltDetector:
         else:
             points = valid = None
             labels = self._colour_labels(small, roi, grid.scale)
-        out = []
+        out, ks = [], []
         for k in range(1, int(labels.max()) + 1):
             comp8 = cv2.compare(labels, k, cv2.CMP_EQ)  # type: ignore[call-overload]  # cv2 stubs: no scalar src2
             x, y, w, h = cv2.boundingRect(comp8)
@@ -81,10 +82,12 @@ class BeltDetector:
                                  (x0, y0), None if valid is None else valid[win], plateau)
             if d is not None:
                 out.append(d)
-        if points is not None and frame.camera is not None:
+                ks.append(k)
+        if points is not None and valid is not None and frame.camera is not None:
             out = [part_of_a_face(d, frame.camera, self.settings.min_face_mm) for d in out]
             if len(out) > 1:
                 out = on_layers(out, frame.camera, self.settings.min_height_mm)
+            out = with_sides(out, ks, labels, points, valid, grid, frame.camera, plateau, frame.color.shape[:2])
         return out
 
     def _depth_labels(self, frame: Frame, grid: Grid, small: np.ndarray,

@@ -1,0 +1,108 @@
+"""A parcel's sides in its box: what the camera sees of it below its whole top face.
+
+A camera above sees a tall parcel away from the image's middle with the side that faces the
+camera in perspective, and `Detection.box_xyxy` is the box of everything seen of the parcel. The
+segmentation may leave that side out of the parcel's region: where touching parcels are parted
+(parcelorient.detect.belt.touching), the belt around them seeds the watershed too and can take
+it. A grid point that lies over the parcel's footprint on the belt (within `margin` of its whole
+top face's rectangle), below that face and above what the parcel stands on, and that no other
+parcel's region holds, can only be on the parcel's own side: the box is grown over such points.
+Only the box changes: the parcel's region, its belt-frame extent and its placement stay those of
+its pixels and its top face (the tracker places a parcel by its top face).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from parcelorient.camera import CameraModel
+from parcelorient.detect.belt.grid import Grid
+from parcelorient.detect.belt.settings import LOW_BAND_MM
+from parcelorient.placement import footprint
+from parcelorient.types import Detection
+
+
+def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, points: np.ndarray, valid: np.ndarray,
+               grid: Grid, camera: CameraModel, margin: float, shape: tuple[int, int]) -> list[Detection]:
+    """The detections `found` (the regions labelled `own` in `labels`), each with a whole top face
+    with its box grown over its sides (module docstring). `points` and `valid`: the grid's
+    belt-frame points and where they were measured; `margin`: how far outside a face's rectangle
+    its side may be seen (depth noise, rounded edges); `shape`: the image's (rows, columns). A point
+    within `margin` of two parcels' faces, and at a height either could have there (from what it
+    stands on to its top, and `margin` above), is the nearer one's."""
+    nearest = np.full(labels.shape, np.inf, np.float32)
+    owner = np.full(labels.shape, -1, np.int32)
+    sides: list[tuple[tuple[slice, slice], np.ndarray] | None] = []
+    for i, (d, k) in enumerate(zip(found, own, strict=True)):
+        near = _near_face(d, points, grid, camera, margin)
+        if near is None:
+            sides.append(None)
+            continue
+        win, distance, low = near
+        z = points[win][..., 2]
+        assert d.face_height_mm is not None, "a whole top face has its height"
+        mine = labels[win]
+        could = valid[win] & ((mine == 0) | (mine == k)) & (z >= low) & (z <= d.face_height_mm + margin)
+        closer = could & (distance < nearest[win])
+        nearest[win][closer] = distance[closer]
+        owner[win][closer] = i
+        sides.append((win, could & (z <= d.face_height_mm)))
+    out = []
+    for i, (d, side) in enumerate(zip(found, sides, strict=True)):
+        if side is None:
+            out.append(d)
+            continue
+        win, below = side
+        out.append(_grown(d, below & (owner[win] == i), win, grid, shape))
+    return out
+
+
+def _near_face(d: Detection, points: np.ndarray, grid: Grid, camera: CameraModel,
+               margin: float) -> tuple[tuple[slice, slice], np.ndarray, float] | None:
+    """For a detection with a whole top face: the grid window where the parcel below that face
+    (grown by `margin`) can be seen, how far outside the face's rectangle on the belt each of its
+    points lies (mm; infinite beyond `margin`), and the lowest height a side is looked for at (what
+    the parcel stands on, and `margin` above: the belt's own points stay out). None otherwise."""
+    _, foot = footprint(camera, d)
+    if foot is None or d.face_height_mm is None:
+        return None
+    (cx, cy), (w, h), angle = cv2.minAreaRect(foot.astype(np.float32))
+    low = d.rests_on_mm + max(LOW_BAND_MM, margin)
+    if d.face_height_mm <= low:
+        return None
+    corners = cv2.boxPoints(((cx, cy), (w + 2 * margin, h + 2 * margin), angle)).astype(np.float64)
+    solid = np.vstack([np.column_stack([corners, np.full(4, z)]) for z in (low, d.face_height_mm + margin)])
+    uv, depth = camera.project(solid)
+    if np.any(depth <= 0) or not np.all(np.isfinite(uv)):
+        return None
+    c0, c1 = np.searchsorted(grid.u, uv[:, 0].min()), np.searchsorted(grid.u, uv[:, 0].max(), side="right")
+    r0, r1 = np.searchsorted(grid.v, uv[:, 1].min()), np.searchsorted(grid.v, uv[:, 1].max(), side="right")
+    if c1 <= c0 or r1 <= r0:
+        return None
+    win = (slice(int(r0), int(r1)), slice(int(c0), int(c1)))
+    p = points[win]
+    t = np.radians(angle)
+    dx, dy = p[..., 0] - cx, p[..., 1] - cy
+    along = np.abs(dx * np.cos(t) + dy * np.sin(t)) - w / 2
+    across = np.abs(-dx * np.sin(t) + dy * np.cos(t)) - h / 2
+    distance = np.maximum(np.maximum(along, across), 0.0).astype(np.float32)
+    distance[~(distance <= margin)] = np.inf
+    return win, distance, low
+
+
+def _grown(d: Detection, side: np.ndarray, win: tuple[slice, slice], grid: Grid, shape: tuple[int, int]) -> Detection:
+    """`d` with its box grown over the grid pixels `side` of the window `win`."""
+    if not side.any():
+        return d
+    ys, xs = np.nonzero(side)
+    r0, c0 = win[0].start, win[1].start
+    half = grid.scale / 2
+    rows, cols = shape
+    x0, y0, x1, y1 = d.box_xyxy
+    box = (min(x0, max(0, int(grid.u[c0 + xs.min()] - half))), min(y0, max(0, int(grid.v[r0 + ys.min()] - half))),
+           max(x1, min(cols, int(grid.u[c0 + xs.max()] + half + 1))),
+           max(y1, min(rows, int(grid.v[r0 + ys.max()] + half + 1))))
+    return d if box == d.box_xyxy else replace(d, box_xyxy=box)
