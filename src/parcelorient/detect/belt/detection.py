@@ -57,7 +57,7 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
         face = seen.pixels
         if seen.horizontal:
             face_height, slope = float(np.median(points[face][:, 2])), seen.slope
-    box = _box(comp, offset, grid, grid.scale, frame.color.shape[:2])
+    box = cells_box(comp, offset, grid, grid.scale, frame.color.shape[:2])
     found = outline(face, offset, grid, grid.scale)
     if found is None:
         return None
@@ -79,8 +79,8 @@ def parcel_detection(frame: Frame, grid: Grid, s: BeltDetectorSettings, comp: np
                      other_faces_uv=others, extent_mm=extent, face_slope=slope)
 
 
-def _box(comp: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int,
-         shape: tuple[int, int]) -> tuple[int, int, int, int]:
+def cells_box(comp: np.ndarray, offset: tuple[int, int], grid: Grid, scale: int,
+              shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """The box (x0, y0, x1, y1, full-resolution pixels, within an image of `shape`) around the
     grid pixels `comp` of a window starting at `offset`, each standing for the cell around it."""
     ys, xs = np.nonzero(comp)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
+from parcelorient.detect.belt.detection import cells_box
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import LOW_BAND_MM
 from parcelorient.placement import footprint
@@ -97,12 +98,7 @@ def _grown(d: Detection, side: np.ndarray, win: tuple[slice, slice], grid: Grid,
     """`d` with its box grown over the grid pixels `side` of the window `win`."""
     if not side.any():
         return d
-    ys, xs = np.nonzero(side)
-    r0, c0 = win[0].start, win[1].start
-    half = grid.scale / 2
-    rows, cols = shape
-    x0, y0, x1, y1 = d.box_xyxy
-    box = (min(x0, max(0, int(grid.u[c0 + xs.min()] - half))), min(y0, max(0, int(grid.v[r0 + ys.min()] - half))),
-           max(x1, min(cols, int(grid.u[c0 + xs.max()] + half + 1))),
-           max(y1, min(rows, int(grid.v[r0 + ys.max()] + half + 1))))
+    x0, y0, x1, y1 = cells_box(side, (win[1].start, win[0].start), grid, grid.scale, shape)
+    bx0, by0, bx1, by1 = d.box_xyxy
+    box = (min(x0, bx0), min(y0, by0), max(x1, bx1), max(y1, by1))
     return d if box == d.box_xyxy else replace(d, box_xyxy=box)
