@@ -69,6 +69,24 @@ def test_a_tall_parcels_side_seen_in_perspective_is_in_its_box(family, y_mm, apa
         assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.9
 
 
+@pytest.mark.parametrize("near, behind", [("small", "medium"), ("medium", "large")])
+def test_a_carton_before_a_taller_one_is_whole_in_the_side_view(near, behind):
+    """Seen from the side, 500 mm upstream of its axis, under a real depth camera's noise, a
+    carton touches a taller one behind it across the belt: the two near faces are parted by
+    their distance, and what else that camera sees of the parcels (the near one's top from
+    above, their ends at a slant) is theirs. Each box is all that is seen of its parcel (the
+    simulator's box of the parcel's pixels, within IoU 0.8)."""
+    half_near, half_behind = (float(make_parcel(1, c).half_extents_belt[1]) for c in (near, behind))
+    frame, truth = sim_with(dict(size_class=near, x0_mm=-500.0, y_mm=150.0 - half_behind - half_near),
+                            dict(size_class=behind, x0_mm=-440.0, y_mm=150.0),
+                            scenario=load_scenario("realistic/base")).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(truth.parcels) == len(found) == 2
+    for t in truth.parcels:
+        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.8
+
+
 @pytest.mark.parametrize("view", list(View))
 @pytest.mark.parametrize("family", ["vertical", "horizontal", "z-horizontal"])
 @pytest.mark.parametrize("size", ["small", "medium", "large"])

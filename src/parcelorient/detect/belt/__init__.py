@@ -14,8 +14,10 @@ the same way by the faces it sees squarely, its parcels' near faces, in a frame 
 its vertical points across the belt towards the camera (`detector.facing`): a parcel behind
 another shows its face at another distance, joined to the nearer one's by that one's top seen
 at a slant, as a taller parcel's top is joined to a lower one's by its side seen from above
-(by level alone there, and only levels with a gap between them: `touching`). Each parcel's faces
-are told apart by their surface normals; the outline is the face asked for (`face`, a
+(by level alone there, and only levels with a gap between them: `touching`). Each near face
+found seeds the region's watershed there too, and whatever of the region no face reached (the
+near parcel's top seen from above, an end at a slant) goes to the nearest face. Each parcel's
+faces are told apart by their surface normals; the outline is the face asked for (`face`, a
 types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
 towards the camera, for the side camera). A vertical face is outlined as the rectangle it is in
 the belt frame, down to the belt where the parcel stands in view, and the detection then carries

@@ -62,7 +62,7 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
             continue
         if out is labels:
             out = labels.copy()
-        n = _reseed(out, win, comp8[win] > 0, faces, small, k, n)
+        n = _reseed(out, win, comp8[win] > 0, faces, small, k, n, whole=not shapes)
     return out
 
 
@@ -92,10 +92,15 @@ def _frame_maps(labels: np.ndarray, small: np.ndarray, points: np.ndarray,
 
 
 def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarray], small: np.ndarray, k: int,
-            n: int) -> int:
+            n: int, whole: bool = False) -> int:
     """Relabel region `k` (its pixels `mine` in the window `win` of the label image `out`, in
     place) by a watershed on the colour image seeded by its `faces`: the first keeps `k`, the
-    others take new labels after `n`. Returns the highest label now in use."""
+    others take new labels after `n`. Returns the highest label now in use.
+    What no face reaches (the watershed floods it from around the region) is, seen from above,
+    the sides the tops show in perspective: it stays out, so that the region's extent is its top's
+    (parcelorient.detect.belt.sides gives the box its sides). Seen from the side (`whole`), the
+    faces are the parcels' near faces and the rest is what that camera sees of them besides (a
+    top from above, an end at a slant): each such pixel goes to the face it lies nearest to."""
     markers = np.where(mine, 0, 1).astype(np.int32)
     for j, face in enumerate(faces):
         markers[cv2.erode(face.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = j + 2
@@ -106,6 +111,14 @@ def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarr
         if j:
             n += 1
         region[mine & (markers == j + 2)] = n if j else k
+    placed = mine & (markers >= 2)
+    left = mine & ~placed
+    if whole and left.any() and placed.any():
+        _, nearest = cv2.distanceTransformWithLabels((~placed).astype(np.uint8), cv2.DIST_L2, 3,
+                                                     labelType=cv2.DIST_LABEL_PIXEL)
+        label_of = np.zeros(int(nearest.max()) + 1, region.dtype)
+        label_of[nearest[placed]] = region[placed]  # each placed pixel is its own nearest
+        region[left] = label_of[nearest[left]]
     return n
 
 
