@@ -37,7 +37,8 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
     faces at one level are parted by their shape too, or by level alone and only at levels with a
     gap between them (`_parted`; the side camera's near faces: seen in perspective, a lone yawed
     parcel's face and the edge of its end face beside it make no rectangle, and its face spreads
-    over a range of distances; faces in one line along the belt are parted at their seams before)."""
+    over a range of distances; faces in one line along the belt are parted at their seams before;
+    there, too, what of a region no face reached goes to the nearest face: `_reseed`)."""
     if s.min_face_mm == 0:
         return labels
     out, n = labels, int(labels.max())
