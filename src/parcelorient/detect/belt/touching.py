@@ -112,9 +112,11 @@ def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarr
         if j:
             n += 1
         region[mine & (markers == j + 2)] = n if j else k
+    if not whole:
+        return n
     placed = mine & (markers >= 2)
     left = mine & ~placed
-    if whole and left.any() and placed.any():
+    if left.any() and placed.any():
         _, nearest = cv2.distanceTransformWithLabels((~placed).astype(np.uint8), cv2.DIST_L2, 3,
                                                      labelType=cv2.DIST_LABEL_PIXEL)
         label_of = np.zeros(int(nearest.max()) + 1, region.dtype)
