@@ -286,7 +286,7 @@ def face_of(frame: Frame, d: Detection) -> SquaredFace | None:
     some = crop[grid][mask[grid] > 0]
     fill = np.median(some if len(some) else crop[mask > 0], axis=0).astype(np.uint8)
     face = np.empty_like(crop)
-    face[:] = fill
+    face.reshape(len(face), -1)[:] = np.tile(fill, crop.shape[1])  # row by row: numpy's broadcast of 3 is slow
     cv2.copyTo(crop, mask, face)
     crop_to_frame = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
     plane = _plane(frame, inside, x0, y0)
@@ -331,11 +331,10 @@ def _plane(frame: Frame, inside: np.ndarray, x0: int, y0: int) -> _Plane | None:
     h, w = inside.shape
     z = frame.depth_mm[y0:y0 + h, x0:x0 + w]
     core = cv2.erode(inside.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0  # not the edges' mixed depths
-    vv, uu = np.nonzero(core & (z > 0))
-    if len(uu) < 50:
+    at = np.flatnonzero(core & (z > 0))  # flat: numpy finds a 2-d array's nonzero pixels far slower
+    if len(at) < 50:
         return None
-    pick = np.linspace(0, len(uu) - 1, min(len(uu), 3000)).astype(int)
-    vv, uu = vv[pick], uu[pick]
+    vv, uu = np.divmod(at[np.linspace(0, len(at) - 1, min(len(at), 3000)).astype(int)], w)
     camera = frame.camera
     pts = camera.from_depth(np.stack([uu + x0, vv + y0], axis=1), z[vv, uu].astype(np.float64))
     for _ in range(2):  # fitted, then fitted again to the points within PLANE_MM of the first fit

@@ -57,12 +57,11 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
     show no top face: then none is returned."""
     z = p[..., 2]
     ref, near_level, sloping = _level_top(c, p)
-    if sloping and _steep(p[c]):
+    if sloping and _steep(_sample(p, c)):
         return np.zeros(c.shape, bool), (0.0, 0.0)
     top = _pct95(z[ref])
     band = ref & (z > top - plateau) & (z < top + plateau)
-    pts = p[band]
-    pts = pts[:: max(1, len(pts) // SAMPLE)]
+    pts = _sample(p, band)
     above, high, slope = z, top, (0.0, 0.0)  # level, unless a plane fits the plateau
     if len(pts) >= 10:
         mid, (a, b) = pts.mean(axis=0), _plane(pts)
@@ -286,10 +285,11 @@ def vertical_outline(face: np.ndarray, normal: np.ndarray | None, parcel: np.nda
 
 
 def _sample(points: np.ndarray, mask: np.ndarray, n: int = SAMPLE) -> np.ndarray:
-    """About `n` of the points (H x W x 3) under the mask, evenly taken, as an (N, 3) array."""
-    ys, xs = np.nonzero(mask)
-    step = max(1, len(ys) // n)
-    return points[ys[::step], xs[::step]]
+    """About `n` of the points (H x W x 3) under the mask, evenly taken (every k-th in row
+    order), as an (N, 3) array; for n or more, at least n."""
+    at = np.flatnonzero(mask)  # flat: numpy finds a 2-d array's nonzero pixels several times slower
+    ys, xs = np.divmod(at[::max(1, len(at) // n)], mask.shape[1])
+    return points[ys, xs]
 
 
 def _ends(values: np.ndarray) -> tuple[float, float]:

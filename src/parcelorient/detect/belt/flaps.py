@@ -89,9 +89,11 @@ def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray) -> _Region 
     points between its 5th and 95th percentile of height: no flying pixel tilts it."""
     if np.count_nonzero(mask) < MIN_CELLS:
         return None
-    pts = points[mask]
+    bx, by, bw, bh = cv2.boundingRect(mask.view(np.uint8))
+    win = (slice(by, by + bh), slice(bx, bx + bw))  # its box: its pixels in the same order, far fewer to look at
+    pts = points[win][mask[win]]
     low, mid, high = (float(h) for h in np.percentile(pts[:, 2], (5, 50, 95)))
     inner = pts[(pts[:, 2] >= low) & (pts[:, 2] <= high)]
-    flat = mask & level
-    top = float(np.median(points[..., 2][flat if flat.any() else mask]))
+    flat = mask[win] & level[win]
+    top = float(np.median(points[win][..., 2][flat if flat.any() else mask[win]]))
     return _Region(mask, pts[:, :2].mean(axis=0), plane_rise(inner), (low, mid, high), top)

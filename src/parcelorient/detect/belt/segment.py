@@ -106,12 +106,11 @@ def seams(farthest: np.ndarray, fg: np.ndarray, cell_mm: float, tops: np.ndarray
     # the joining reaches `reach` pixels from a line, and looks two pixels beyond (the runs of
     # five); so within the box of fg grown by that much, it gives on fg what it gives on the whole grid
     out = np.zeros(fg.shape, bool)
-    ys, xs = np.nonzero(fg)
-    if len(ys) == 0:
+    x, y, w, h = cv2.boundingRect(fg.view(np.uint8))
+    if w == 0:
         return out
     margin = reach + 6
-    win = (slice(max(0, ys.min() - margin), ys.max() + margin + 1),
-           slice(max(0, xs.min() - margin), xs.max() + margin + 1))
+    win = (slice(max(0, y - margin), y + h + margin), slice(max(0, x - margin), x + w + margin))
     strong, weak = strong[win], weak[win]
     near_strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[win] = strong | (near_strong & weak) | _continued(strong, weak, reach)
