@@ -69,6 +69,21 @@ def test_a_tall_parcels_side_seen_in_perspective_is_in_its_box(family, y_mm, apa
         assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.9
 
 
+@pytest.mark.parametrize("family, y_mm, apart_mm, x0_mm", [("horizontal", -100.0, 240.0, -600.0),
+                                                         ("vertical", 150.0, 250.0, 600.0),
+                                                         ("horizontal", 100.0, 240.0, -550.0)])
+def test_touching_parcels_cut_by_the_images_edge_have_their_sides_in_their_boxes(family, y_mm, apart_mm, x0_mm):
+    """The pair above, at the image's edge: both tops are cut by it, and each box is still all
+    that is seen of its parcel (within IoU 0.9), the sides of what is seen of its top included."""
+    frame, truth = sim_with(dict(size_class="medium", family=family, x0_mm=x0_mm, y_mm=y_mm),
+                            dict(size_class="medium", x0_mm=x0_mm, y_mm=y_mm - apart_mm),
+                            scenario=load_scenario("realistic/base")).render(View.TOP, 0)
+    found = BeltDetector(Config().detect).detect(frame)
+    assert len(truth.parcels) == len(found) == 2 and all(d.truncated for d in found)
+    for t in truth.parcels:
+        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.9
+
+
 @pytest.mark.parametrize("near, behind", [("small", "medium"), ("medium", "large")])
 def test_a_carton_before_a_taller_one_is_whole_in_the_side_view(near, behind):
     """Seen from the side, 500 mm upstream of its axis, under a real depth camera's noise, a

@@ -49,8 +49,9 @@ What is measured reads the depth as it came. A top face narrower on the belt tha
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
 parcel's top stands on it, and is measured from there (`stacks`). A box is all that is seen of
 its parcel: where the segmentation left a tall parcel's side seen in perspective out of its
-region, the box of a whole top face is grown over the points below it on its footprint (`sides`;
-only the box: the region, the extent and the placement stay those of the parcel's own pixels).
+region, the box of a top face (of what is seen of it, where the image's edge cuts it) is grown
+over the points below it on its footprint (`sides`; only the box: the region, the extent and the
+placement stay those of the parcel's own pixels).
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share
@@ -61,7 +62,7 @@ One module per step, in the order `BeltDetector` (`detector`) runs them:
     faces      the face each camera reads, told apart by normals, and its outline
     detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
     stacks     parcels standing on parcels: what each top stands on
-    sides      a whole top face's box grown over its parcel's sides seen in perspective
+    sides      a top face's box grown over its parcel's sides seen in perspective
 """
 
 from parcelorient.detect.belt.detection import SURFACE_PCT, seen_surface

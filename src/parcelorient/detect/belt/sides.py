@@ -1,12 +1,13 @@
-"""A parcel's sides in its box: what the camera sees of it below its whole top face.
+"""A parcel's sides in its box: what the camera sees of it below its top face.
 
 A camera above sees a tall parcel away from the image's middle with the side that faces the
 camera in perspective, and `Detection.box_xyxy` is the box of everything seen of the parcel. The
 segmentation may leave that side out of the parcel's region: where touching parcels are parted
 (parcelorient.detect.belt.touching), the belt around them seeds the watershed too and can take
-it. A grid point that lies over the parcel's footprint on the belt (within `margin` of its whole
-top face's rectangle), below that face and above what the parcel stands on, and that no other
-parcel's region holds, can only be on the parcel's own side: the box is grown over such points.
+it. A grid point that lies over the parcel's footprint on the belt (within `margin` of its top
+face's rectangle, of the part in view where the image's edge cuts the face), below that face and
+above what the parcel stands on, and that no other parcel's region holds, can only be on the
+parcel's own side: the box is grown over such points.
 Only the box changes: the parcel's region, its belt-frame extent and its placement stay those of
 its pixels and its top face (the tracker places a parcel by its top face).
 """
@@ -28,7 +29,7 @@ from parcelorient.types import Detection
 
 def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, points: np.ndarray, valid: np.ndarray,
                grid: Grid, camera: CameraModel, margin: float, shape: tuple[int, int]) -> list[Detection]:
-    """The detections `found` (the regions labelled `own` in `labels`), each with a whole top face
+    """The detections `found` (the regions labelled `own` in `labels`), each with a top face
     with its box grown over its sides (module docstring). `points` and `valid`: the grid's
     belt-frame points and where they were measured; `margin`: how far outside a face's rectangle
     its side may be seen (depth noise, rounded edges); `shape`: the image's (rows, columns). A point
@@ -44,7 +45,7 @@ def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, point
             continue
         win, distance, low = near
         z = points[win][..., 2]
-        assert d.face_height_mm is not None, "a whole top face has its height"
+        assert d.face_height_mm is not None, "a top face has its height"
         mine = labels[win]
         could = valid[win] & ((mine == 0) | (mine == k)) & (z >= low) & (z <= d.face_height_mm + margin)
         closer = could & (distance < nearest[win])
@@ -63,11 +64,12 @@ def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, point
 
 def _near_face(d: Detection, points: np.ndarray, grid: Grid, camera: CameraModel,
                margin: float) -> tuple[tuple[slice, slice], np.ndarray, float] | None:
-    """For a detection with a whole top face: the grid window where the parcel below that face
-    (grown by `margin`) can be seen, how far outside the face's rectangle on the belt each of its
+    """For a detection with a top face, whole or cut by the view's edge (then as far as it is
+    seen: the sides seen below it are those of that part): the grid window where the parcel
+    below that face (grown by `margin`) can be seen, how far outside the face's rectangle on the belt each of its
     points lies (mm; infinite beyond `margin`), and the lowest height a side is looked for at (what
     the parcel stands on, and `margin` above: the belt's own points stay out). None otherwise."""
-    _, foot = footprint(camera, d)
+    _, foot = footprint(camera, d, cut=True)
     if foot is None or d.face_height_mm is None:
         return None
     (cx, cy), (w, h), angle = cv2.minAreaRect(foot.astype(np.float32))
