@@ -66,9 +66,10 @@ def _near_face(d: Detection, points: np.ndarray, grid: Grid, camera: CameraModel
                margin: float) -> tuple[tuple[slice, slice], np.ndarray, float] | None:
     """For a detection with a top face, whole or cut by the view's edge (then as far as it is
     seen: the sides seen below it are those of that part): the grid window where the parcel
-    below that face (grown by `margin`) can be seen, how far outside the face's rectangle on the belt each of its
-    points lies (mm; infinite beyond `margin`), and the lowest height a side is looked for at (what
-    the parcel stands on, and `margin` above: the belt's own points stay out). None otherwise."""
+    below that face (grown by `margin`) can be seen, how far outside the face's rectangle on the
+    belt each of its points lies (mm; infinite beyond `margin`), and the lowest height a side is
+    looked for at (what the parcel stands on, and `margin` above: the belt's own points stay
+    out). None otherwise."""
     _, foot = footprint(camera, d, cut=True)
     if foot is None or d.face_height_mm is None:
         return None
