@@ -102,6 +102,28 @@ def test_a_carton_before_a_taller_one_is_whole_in_the_side_view(near, behind):
         assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.8
 
 
+@pytest.mark.parametrize("near, behind, end_mm", [("medium", "large", -450.0), ("small", "large", -450.0),
+                                                 ("small", "medium", -600.0), ("medium", "large", 450.0)])
+def test_the_lined_up_ends_of_cartons_side_by_side_are_each_their_own(near, behind, end_mm):
+    """Seen from the side, off its axis (`end_mm` along the belt), under a real depth camera's
+    noise, a carton touches a taller one behind it across the belt (5 mm apart), their ends
+    facing the camera lined up at `end_mm`: the camera sees both ends at a slant as one surface,
+    the farther carton's end beside the nearer one's face in the image. Each end goes with its
+    own carton: each box is all that is seen of its parcel (within IoU 0.85; given by nearness
+    in the image, the farther carton's end went to the nearer one: 0.66 to 0.82)."""
+    half_near, half_behind = (make_parcel(1, c).half_extents_belt for c in (near, behind))
+    away = 1.0 if end_mm > 0 else -1.0  # the ends the camera sees face it
+    frame, truth = sim_with(dict(size_class=near, x0_mm=end_mm + away * float(half_near[0]),
+                                 y_mm=145.0 - float(half_behind[1] + half_near[1])),
+                            dict(size_class=behind, x0_mm=end_mm + away * float(half_behind[0]), y_mm=150.0),
+                            scenario=load_scenario("realistic/base")).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(truth.parcels) == len(found) == 2
+    for t in truth.parcels:
+        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.85
+
+
 @pytest.mark.parametrize("view", list(View))
 @pytest.mark.parametrize("family", ["vertical", "horizontal", "z-horizontal"])
 @pytest.mark.parametrize("size", ["small", "medium", "large"])

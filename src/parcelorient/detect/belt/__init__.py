@@ -16,7 +16,10 @@ another shows its face at another distance, joined to the nearer one's by that o
 at a slant, as a taller parcel's top is joined to a lower one's by its side seen from above
 (by level alone there, and only levels with a gap between them: `touching`). Each near face
 found seeds the region's watershed there too, and whatever of the region no face reached (the
-near parcel's top seen from above, an end at a slant) goes to the nearest face. Each parcel's
+near parcel's top seen from above, an end at a slant) goes to the face it lies behind: of the
+faces in front of it that span its place along the belt and reach its height, the farthest
+(the ends of cartons side by side, lined up, are one surface at a slant; each is its own
+carton's), else to the nearest face in the image. Each parcel's
 faces are told apart by their surface normals; the outline is the face asked for (`face`, a
 types.Face: HORIZONTAL = the top face, for the top camera; VERTICAL = the side face turned most
 towards the camera, for the side camera). A vertical face is outlined as the rectangle it is in

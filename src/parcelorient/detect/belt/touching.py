@@ -38,7 +38,7 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
     gap between them (`_parted`; the side camera's near faces: seen in perspective, a lone yawed
     parcel's face and the edge of its end face beside it make no rectangle, and its face spreads
     over a range of distances; faces in one line along the belt are parted at their seams before;
-    there, too, what of a region no face reached goes to the nearest face: `_reseed`)."""
+    there, too, what of a region no face reached goes to the face it lies behind: `_reseed`)."""
     if s.min_face_mm == 0:
         return labels
     out, n = labels, int(labels.max())
@@ -63,7 +63,8 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
             continue
         if out is labels:
             out = labels.copy()
-        n = _reseed(out, win, comp8[win] > 0, faces, small, k, n, whole=not shapes)
+        n = _reseed(out, win, comp8[win] > 0, faces, small, k, n, None if shapes else points[win], s.jump_mm,
+                    plateau / 2)
     return out
 
 
@@ -93,15 +94,18 @@ def _frame_maps(labels: np.ndarray, small: np.ndarray, points: np.ndarray,
 
 
 def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarray], small: np.ndarray, k: int,
-            n: int, whole: bool = False) -> int:
+            n: int, whole: np.ndarray | None = None, tolerance_mm: float = 0.0, noise_mm: float = 0.0) -> int:
     """Relabel region `k` (its pixels `mine` in the window `win` of the label image `out`, in
     place) by a watershed on the colour image seeded by its `faces`: the first keeps `k`, the
     others take new labels after `n`. Returns the highest label now in use.
     What no face reaches (the watershed floods it from around the region) is, seen from above,
     the sides the tops show in perspective: it stays out, so that the region's extent is its top's
-    (parcelorient.detect.belt.sides gives the box its sides). Seen from the side (`whole`), the
-    faces are the parcels' near faces and the rest is what that camera sees of them besides (a
-    top from above, an end at a slant): each such pixel goes to the face it lies nearest to."""
+    (parcelorient.detect.belt.sides gives the box its sides). Seen from the side (`whole`: the
+    window's points, in the frame whose vertical points towards that camera), the faces are the
+    parcels' near faces and the rest is what that camera sees of them besides (a top from above,
+    an end at a slant): each such pixel goes to the face it lies behind (`_behind`; `noise_mm`:
+    how far a face's points scatter about its level), else to the face it lies nearest to in the
+    image."""
     markers = np.where(mine, 0, 1).astype(np.int32)
     for j, face in enumerate(faces):
         markers[cv2.erode(face.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = j + 2
@@ -112,17 +116,45 @@ def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarr
         if j:
             n += 1
         region[mine & (markers == j + 2)] = n if j else k
-    if not whole:
+    if whole is None:
         return n
     placed = mine & (markers >= 2)
-    left = mine & ~placed
-    if left.any() and placed.any():
+    if not placed.any():
+        return n
+    _behind(region, placed, mine & ~placed, whole, tolerance_mm, noise_mm)
+    left = mine & (region == 0)
+    if left.any():
+        placed = mine & (region > 0)
         _, nearest = cv2.distanceTransformWithLabels((~placed).astype(np.uint8), cv2.DIST_L2, 3,
                                                      labelType=cv2.DIST_LABEL_PIXEL)
         label_of = np.zeros(int(nearest.max()) + 1, region.dtype)
         label_of[nearest[placed]] = region[placed]  # each placed pixel is its own nearest
         region[left] = label_of[nearest[left]]
     return n
+
+
+def _behind(region: np.ndarray, placed: np.ndarray, left: np.ndarray, p: np.ndarray, tolerance_mm: float,
+            noise_mm: float) -> None:
+    """Give each pixel `left` (its point in `p`, in the frame whose vertical points towards the
+    camera, so that its second axis is the height above the belt, up or down) the label of the
+    face it lies behind, in place: of the faces (`region`'s labels on its `placed` pixels) no
+    farther from the camera than it (within `noise_mm`), spanning its place along the belt and
+    reaching as high as it (within `tolerance_mm`), the farthest; 0 where there is none. Parcels
+    side by side across the belt whose ends line up show those ends as one surface at a slant,
+    each end joined to its own parcel's face, the nearer parcel's in front of the farther's."""
+    labels = np.unique(region[placed])
+    level, start, end, top = np.empty((4, len(labels)))
+    for i, lab in enumerate(labels):
+        f = p[placed & (region == lab)]
+        level[i] = np.median(f[:, 2])
+        start[i], end[i] = np.percentile(f[:, 0], (2, 98))
+        top[i] = np.percentile(np.abs(f[:, 1]), 98)
+    q = p[left]
+    x, height, near = q[:, 0:1], np.abs(q[:, 1:2]), q[:, 2:3]
+    t = tolerance_mm
+    front = (level >= near - noise_mm) & (x >= start - t) & (x <= end + t) & (height <= top + t)  # (pixels, faces)
+    farthest = np.where(front, level, np.inf).argmin(axis=1)
+    region[left] = np.where(front.any(axis=1), labels[farthest], 0)
 
 
 def _face_scale(pixels: np.ndarray, win: Window, mm_per_px: float, grid: Grid,
