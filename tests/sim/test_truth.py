@@ -75,3 +75,29 @@ def test_a_top_whose_sides_are_alike_to_a_camera_has_its_angle_known_modulo_90(s
     parcel = replace(make_parcel(1, "medium", "z-horizontal", yaw_deg=30.0), size_mm=size)
     angle, got = rotate_angle(parcel)
     assert got == symmetry and angle == pytest.approx(30.0)
+
+
+def test_a_mark_under_a_cable_is_not_asked_for():
+    """A cable lying across a top through its mark's centre covers the mark in part: the truth asks
+    for no mark there, and excuses a reading of it (as of one partly covered by tape); the same
+    cable 40 mm off the mark's centre leaves it readable."""
+    parcel = make_parcel(1, "medium", "vertical", yaw_deg=90.0, x0_mm=-200.0, y_mm=40.0)
+    sim = ConveyorSim(load_scenario("default"), [parcel])
+    frame = 6
+    ((_, _, look),) = sim.parcels_at(frame / sim.fps)
+    top = parcel.top_face
+    fu, fv, _ = look.mark_places[top][0]
+    _, _, _, hw, hh = parcel.face_in_belt(top)
+    u, v = (2 * fu - 1) * hw, (1 - 2 * fv) * hh  # the mark's centre on the face, mm from its middle
+
+    def seen(cable: tuple[float, float, float]):
+        truth = ConveyorSim(load_scenario("default"), [replace(parcel, cable=cable)]).render(View.TOP, frame)[1]
+        t = truth.by_id()[1]
+        return t.arrow_position, t.excused_direction
+
+    assert seen((u, v + 40.0, 0.0))[0] is ArrowPosition.TOP
+    assert seen((u + 40.0, v, 90.0))[0] is ArrowPosition.TOP
+    readable_direction = ConveyorSim(load_scenario("default"), [parcel]).render(View.TOP, frame)[1].by_id()[1]
+    assert readable_direction.arrow_position is ArrowPosition.TOP
+    for cable in ((u, v, 0.0), (u + 3.0, v, 90.0)):
+        assert seen(cable) == (ArrowPosition.NONE, readable_direction.arrow_direction)

@@ -11,7 +11,7 @@ from parcelorient.camera import CameraModel
 from parcelorient.sim import printing, textures
 from parcelorient.sim.render import Quad, box_quads
 from parcelorient.sim.scenario import Scenario
-from parcelorient.sim.scene import FACE_NAMES, MarkPlaces, Parcel
+from parcelorient.sim.scene import CABLE_WIDTH_MM, FACE_NAMES, MarkPlaces, Parcel
 
 LIGHT = {  # global gain, sensor noise sigma (8-bit levels), ambient share
     "dim": (0.55, 6.0, 0.50),
@@ -123,7 +123,7 @@ def _face_quads(parcel: Parcel, faces: dict[str, np.ndarray], edge_mm: float,
 
 
 def _cable_quads(parcel: Parcel, texture: np.ndarray) -> list[Quad]:
-    """A cable (12 mm wide, 10 mm thick) lying across the parcel's top, about its centre at
+    """A cable (CABLE_WIDTH_MM wide, 10 mm thick) lying across the parcel's top, about its centre at
     the origin, along the chord of the top face through its offset at its angle."""
     if parcel.cable is None:
         return []
@@ -139,7 +139,7 @@ def _cable_quads(parcel: Parcel, texture: np.ndarray) -> list[Quad]:
     centre = parcel.face_centre(parcel.top_face, np.zeros(3)) + right * (u + mid * c) + up * (v + mid * s) \
         + nt * (5.0 + max(parcel.bulge_mm, 0.0))
     rotation = np.column_stack([d, np.cross(nt, d), nt])
-    return box_quads(centre, np.array([t1 - t0, 12.0, 10.0]), lambda w, h: texture, rotation)
+    return box_quads(centre, np.array([t1 - t0, CABLE_WIDTH_MM, 10.0]), lambda w, h: texture, rotation)
 
 
 def _flap_quads(parcel: Parcel, top_texture: np.ndarray) -> list[Quad]:

@@ -12,6 +12,7 @@ Then the parcel is turned by its yaw about the belt's z axis.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -51,6 +52,7 @@ def rot_z(deg: float) -> np.ndarray:
     return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
 
 
+CABLE_WIDTH_MM = 12.0  # a cable or strap lying across a top (Parcel.cable)
 STACK_TOP_MM = 900.0  # a stack is no higher (a robot unloading a truck sets parcels down, it builds no towers)
 
 
@@ -121,6 +123,17 @@ class Parcel:
 
     def face_centre(self, face: str, centre: np.ndarray) -> np.ndarray:
         return centre + self._faces[face][5]
+
+    def under_cable(self, face: str, mark_uv_frac: tuple[float, float]) -> bool:
+        """Whether the cable lying across the top (if any) covers this place of `face` (fractions
+        of its texture, as a mark's place is given)."""
+        if self.cable is None or face != self.top_face:
+            return False
+        _, _, _, hw, hh = self.face_in_belt(face)
+        u, v, angle = self.cable
+        a, b = (2 * mark_uv_frac[0] - 1) * hw - u, (1 - 2 * mark_uv_frac[1]) * hh - v
+        c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        return abs(b * c - a * s) < CABLE_WIDTH_MM / 2
 
     def corners(self, centre: np.ndarray) -> np.ndarray:
         """The 8 corners (8 x 3) in the belt frame for a given centre."""

@@ -4,6 +4,8 @@ Truth per camera follows the same rules the pipeline is judged by:
     arrow on TOP   (top camera): a marked face is the parcel's top face and the mark is in view.
     arrow on SIDE  (side camera): a marked side face is turned to the camera (at most ~70 degrees
                    off) and the mark's centre is in view, not hidden by another parcel.
+    either camera: no cable lies over the mark's centre (one that does covers it in part, as tape
+                   can: the mark is excused, below).
     either camera: the mark is MIN_MARK_PX or more across in the image, and the exposure's motion
                    blur smears it along the belt by no more than MAX_BLUR_SHARE of that (at 2.5
                    m/s and 12 ms the belt moves 30 mm: a 40 mm mark is a smudge, an 80 mm one
@@ -11,9 +13,9 @@ Truth per camera follows the same rules the pipeline is judged by:
     arrow direction: where the mark's arrows point in that camera's image, nearest of the four.
     excused direction: where no mark is readable by these rules, that of a mark the camera still
                    sees (its face turned to it, its centre in view, not hidden) beyond their
-                   limits: seen further off square on, smaller, smeared more, or with less than
-                   printing.LEGIBLE of its ink left by wear and cover; a reader may read it, rightly,
-                   or not (parcelorient.evaluate.frames), as the per-parcel judge allows
+                   limits: seen further off square on, smaller, smeared more, under a cable, or
+                   with less than printing.LEGIBLE of its ink left by wear and cover; a reader may
+                   read it, rightly, or not (parcelorient.evaluate.frames), as the per-parcel judge allows
                    (parcelorient.evaluate.parcels.ParcelOutcome.type_right).
     orientation type: how the parcel lies by the thesis's types (4.3.12.2, Fig. 4.3), from the
                    marks the cameras can really read: a mark on its top face (it lies on a marked
@@ -141,6 +143,7 @@ def _mark_seen(parcel: Parcel, face: str, centre: np.ndarray, camera: CameraMode
         return None
     if codes[v, u] != CODE_PARCEL0 + 6 * slot + FACE_NAMES.index(face):
         return None
+    readable = readable and not parcel.under_cable(face, (fu, fv))  # partly covered: as tape over it
     d = uv[1] - uv[0]
     return cos, ArrowDirection.from_image_vector(float(d[0]), float(d[1])), readable
 
