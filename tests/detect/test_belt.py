@@ -95,11 +95,7 @@ def test_a_carton_before_a_taller_one_is_whole_in_the_side_view(near, behind):
     frame, truth = sim_with(dict(size_class=near, x0_mm=-500.0, y_mm=150.0 - half_behind - half_near),
                             dict(size_class=behind, x0_mm=-440.0, y_mm=150.0),
                             scenario=load_scenario("realistic/base")).render(View.SIDE, 0)
-    config = Config()
-    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
-    assert len(truth.parcels) == len(found) == 2
-    for t in truth.parcels:
-        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.8
+    _assert_side_boxes(frame, truth, 0.8)
 
 
 @pytest.mark.parametrize("near, behind, end_mm", [("medium", "large", -450.0), ("small", "large", -450.0),
@@ -117,11 +113,17 @@ def test_the_lined_up_ends_of_cartons_side_by_side_are_each_their_own(near, behi
                                  y_mm=145.0 - float(half_behind[1] + half_near[1])),
                             dict(size_class=behind, x0_mm=end_mm + away * float(half_behind[0]), y_mm=150.0),
                             scenario=load_scenario("realistic/base")).render(View.SIDE, 0)
+    _assert_side_boxes(frame, truth, 0.85)
+
+
+def _assert_side_boxes(frame, truth, at_least: float) -> None:
+    """The side camera's detector finds the frame's two parcels, each box within IoU `at_least`
+    of the truth's box of its pixels."""
     config = Config()
     found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
     assert len(truth.parcels) == len(found) == 2
     for t in truth.parcels:
-        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.85
+        assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= at_least
 
 
 @pytest.mark.parametrize("view", list(View))
