@@ -75,10 +75,10 @@ def footprint(camera: CameraModel, d: Detection,
     cut by the view's edge too, as far as it is seen (the size is then of that part, not of the
     parcel). The seen surface is not the parcel's footprint: a camera above sees the side facing
     it too, the downstream side of a parcel upstream of the camera and the upstream side
-    downstream. A top that tilts
-    (`face_slope`) is measured in its own plane, and the parcel's height is that of a box whose
-    lowest corner rests on the belt: its top's lowest corner, over the cosine of the tilt; or, on a
-    parcel below (`rests_on_mm`), its top's height above that one's."""
+    downstream. A top that tilts (`face_slope`) is measured in its own plane, and the parcel's
+    height is that of a box whose lowest corner rests on the belt: its top's lowest corner, over
+    the cosine of the tilt; or, on a parcel below (`rests_on_mm`), its top's height above that
+    one's."""
     if d.face_height_mm is None or (d.truncated and not cut) or d.face_height_mm <= 0:
         return None, None
     uv = np.asarray(d.outline_uv, dtype=np.float64).reshape(-1, 2)

@@ -94,13 +94,13 @@ def _frame_maps(labels: np.ndarray, small: np.ndarray, points: np.ndarray,
 
 
 def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarray], small: np.ndarray, k: int,
-            n: int, whole: np.ndarray | None = None, tolerance_mm: float = 0.0, noise_mm: float = 0.0) -> int:
+            n: int, facing: np.ndarray | None = None, tolerance_mm: float = 0.0, noise_mm: float = 0.0) -> int:
     """Relabel region `k` (its pixels `mine` in the window `win` of the label image `out`, in
     place) by a watershed on the colour image seeded by its `faces`: the first keeps `k`, the
     others take new labels after `n`. Returns the highest label now in use.
     What no face reaches (the watershed floods it from around the region) is, seen from above,
     the sides the tops show in perspective: it stays out, so that the region's extent is its top's
-    (parcelorient.detect.belt.sides gives the box its sides). Seen from the side (`whole`: the
+    (parcelorient.detect.belt.sides gives the box its sides). Seen from the side (`facing`: the
     window's points, in the frame whose vertical points towards that camera), the faces are the
     parcels' near faces and the rest is what that camera sees of them besides (a top from above,
     an end at a slant): each such pixel goes to the face it lies behind (`_behind`; `noise_mm`:
@@ -116,12 +116,12 @@ def _reseed(out: np.ndarray, win: Window, mine: np.ndarray, faces: list[np.ndarr
         if j:
             n += 1
         region[mine & (markers == j + 2)] = n if j else k
-    if whole is None:
+    if facing is None:
         return n
     placed = mine & (markers >= 2)
     if not placed.any():
         return n
-    _behind(region, placed, mine & ~placed, whole, tolerance_mm, noise_mm)
+    _behind(region, placed, mine & ~placed, facing, tolerance_mm, noise_mm)
     left = mine & (region == 0)
     if left.any():
         placed = mine & (region > 0)
