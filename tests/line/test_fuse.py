@@ -39,8 +39,18 @@ def track(sightings, side_y=-1300.0) -> FinishedTrack:
 
 def test_angles_fuse_on_the_face_symmetry_and_outliers_are_left_out():
     readings = [179.0, 1.0, 0.5, 179.5, 60.0]  # around 0 = 180; one stray reading
-    angle, spread, reason = fuse_angle([sighting(View.TOP, i, angle=a) for i, a in enumerate(readings)], 180.0)
+    angle, spread, reason = fuse_angle([sighting(View.TOP, i, angle=a) for i, a in enumerate(readings)], square=False)
     assert reason == "" and min(angle, 180.0 - angle) < 0.5 and spread < 1.0
+
+
+@pytest.mark.parametrize("readings, expected", [([120.0, 121.0, 119.5, 120.5, 120.0, 30.0], [120.0]),
+                                                ([30.0, 120.0, 30.5, 120.5, 29.5, 119.5], [30.0, 120.0])])
+def test_a_near_square_top_keeps_its_long_edge_where_the_camera_tells_it(readings, expected):
+    """A top face square to within 8% (410 x 390 mm) whose readings agree on one long edge (5 in
+    6 at 120 degrees) gets that edge's angle, not the same modulo 90 (30); readings that keep
+    swapping its two edges tell it modulo 90 only."""
+    angle, _, reason = fuse_angle([sighting(View.TOP, i, angle=a) for i, a in enumerate(readings)], square=True)
+    assert reason == "" and min(abs((angle - e + 90.0) % 180.0 - 90.0) for e in expected) < 1.0
 
 
 def test_a_mark_on_top_makes_a_vertical_record_whose_up_side_points_along_the_belt():
@@ -163,3 +173,21 @@ def test_a_mark_seen_from_both_ends_of_the_view_is_told_by_where_it_points_on_th
     apart = [sighting(View.SIDE, i, arrow=arrow(View.SIDE, d, up)) for i, (d, up) in enumerate(readings)]
     r = fuse(track(top + apart), AngleTypes())
     assert r.orientation_type is OrientationType.UNKNOWN and "arrow readings disagree" in r.unknown_reason
+
+
+@pytest.mark.parametrize("directions, belt, expected, up", [
+    ([ArrowDirection.DOWN] * 3 + [ArrowDirection.LEFT] * 2 + [ArrowDirection.RIGHT], BeltDirection.RIGHT,
+     OrientationType.HORIZONTAL_LEFT, UpDirection.TOWARD_SIDE_CAMERA),
+    ([ArrowDirection.RIGHT] * 3 + [ArrowDirection.UP] * 2 + [ArrowDirection.LEFT], BeltDirection.UP,
+     OrientationType.Z_HORIZONTAL_UP, UpDirection.UP),
+])
+def test_a_mark_told_by_the_belt_names_an_image_direction_that_agrees_with_it(directions, belt, expected, up):
+    """The side camera's readings disagree in the image but point one way on the belt: the type
+    takes the image direction that says the same as that way (Horizontal for up across the belt,
+    Z-Horizontal for up or down), not merely the most common one, which would contradict the
+    record's own up."""
+    top = [sighting(View.TOP, i) for i in range(8)]
+    side = [sighting(View.SIDE, i, arrow=arrow(View.SIDE, d, belt)) for i, d in enumerate(directions)]
+    r = fuse(track(top + side, side_y=-1300.0), AngleTypes())
+    assert r.orientation_type is expected and r.up is up
+    assert (r.arrow_views, r.arrow_agreed) == (6, 6)

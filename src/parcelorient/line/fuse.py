@@ -6,17 +6,22 @@ for the arrows, a view of less than half the parcel (hidden behind another) coun
 found a mark.
 
 Angle (top camera): a robust circular mean of the readings, weighted by detection confidence, on
-the face's symmetry (180 degrees, or 90 when the top face is square to within 8%): the mean, then
-the mean again over the readings within 10 degrees of it. Its spread is their circular standard
-deviation. Unknown when the top camera never saw the whole top face, or when fewer than half the
-readings agree with the mean.
+the face's symmetry: the mean, then the mean again over the readings within 10 degrees of it. The
+symmetry is 180 degrees (the long edge), or 90 for a top face square to within 8% whose readings
+do not agree on its long edge (fewer than 3 in 4 of them within 10 degrees of their mean on 180:
+a face 410 x 390 mm has a long edge the camera tells every frame, a square one has none). Its
+spread is their circular standard deviation. Unknown when the top camera never saw the whole top
+face, or when fewer than half the readings agree with the mean.
 
 Arrows, per camera: a mark is seen when it was read in at least two and a fifth of the camera's
 usable sightings (a mark on a side face turned from the camera comes into legible view for part
 of the passage only), and then its direction is the vote of those readings, which must agree at
 least 3 to 1 - in the image, or else on the belt (a mark on a parcel's end face, or the marks on
 its two end faces, seen as it comes into view and as it leaves, point one way on the belt and
-two ways in the image: then the direction is the one most of those readings give); no mark,
+two ways in the image: then the direction is the one most of those readings give that agrees
+with where they point on the belt - for the side camera, up or down in the image for up or down
+on the belt, left or right for along or across it, so that the type does not contradict the
+record's up); no mark,
 when the camera had at least MIN_VIEWS usable sightings and read one in fewer; otherwise that
 camera cannot tell. The thesis's rule then picks: the top camera's mark, else the side camera's,
 else none; where the camera it needs cannot tell, the type is UNKNOWN with the reason.
@@ -33,6 +38,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +50,7 @@ from parcelorient.types import (ArrowDirection, ArrowPosition, BeltDirection, Or
                                 UpDirection, View)
 
 SQUARE_RATIO = 1.08
+LONG_EDGE_SHARE = 0.75  # of a near-square top's angle readings agreeing on 180 degrees: it has a long edge
 ANGLE_INLIER_DEG = 10.0
 MARK_SHARE = 0.2
 MIN_MARK_READINGS = 2
@@ -75,8 +82,8 @@ def fuse(track: FinishedTrack, angle_types: AngleTypes, views: frozenset[View] =
     side = [s for s in track.sightings if s.view is View.SIDE]
     usable_top = [s for s in top if s.usable]
     size = _size(usable_top)
-    symmetry = 90.0 if size is not None and size[0] / max(size[1], 1e-6) < SQUARE_RATIO else 180.0
-    angle, spread, angle_reason = fuse_angle(usable_top, symmetry)
+    square = size is not None and size[0] / max(size[1], 1e-6) < SQUARE_RATIO
+    angle, spread, angle_reason = fuse_angle(usable_top, square)
     usable = {View.TOP: usable_top, View.SIDE: [s for s in side if s.usable]}
     arrows = {v: camera_arrow(usable[v], v) if v in views else CameraArrow(None, BeltDirection.NONE, None, _absent(v))
               for v in View}
@@ -123,25 +130,38 @@ def _absent(view: View) -> str:
     return f"no {view.value} camera on this line"
 
 
-def fuse_angle(sightings: list[Sighting], symmetry_deg: float) -> tuple[float | None, float | None, str]:
-    """(angle in [0, 180), spread, reason when unknown) from the top camera's usable sightings."""
+def fuse_angle(sightings: list[Sighting], square: bool) -> tuple[float | None, float | None, str]:
+    """(angle in [0, 180), spread, reason when unknown) from the top camera's usable sightings;
+    `square`: the top face is square to within SQUARE_RATIO (see module docstring)."""
     readings = [(s.observation.angle_deg, s.observation.confidence) for s in sightings
                 if s.observation.angle_deg is not None]
     if not readings:
         return None, None, "angle: the top camera never saw the whole top face"
+    angle, spread, share = _robust_mean(readings, 180.0)
+    if square and share < LONG_EDGE_SHARE:
+        angle, spread, share = _robust_mean(readings, 90.0)
+    if share < 0.5:
+        return None, None, f"angle: the top camera's {len(readings)} readings disagree"
+    return angle, spread, ""
+
+
+def _robust_mean(readings: list[tuple[float, float]], symmetry_deg: float) -> tuple[float, float, float]:
+    """(angle in [0, 180), spread, share of the readings within ANGLE_INLIER_DEG of the mean) of
+    (angle, confidence) readings on `symmetry_deg`."""
     k = 360.0 / symmetry_deg
     angles = np.radians(np.array([a for a, _ in readings]) * k)
     weights = np.array([max(c, 1e-3) for _, c in readings])
     mean = _circular_mean(angles, weights)
     off = np.abs(np.angle(np.exp(1j * (angles - mean)))) / k
     inliers = off <= math.radians(ANGLE_INLIER_DEG)
-    if inliers.sum() * 2 < len(readings):
-        return None, None, f"angle: the top camera's {len(readings)} readings disagree"
+    share = float(inliers.sum()) / len(readings)
+    if not inliers.any():
+        return 0.0, 0.0, share
     mean = _circular_mean(angles[inliers], weights[inliers])
     r = abs(np.average(np.exp(1j * angles[inliers]), weights=weights[inliers]))
     spread = math.degrees(math.sqrt(max(0.0, -2.0 * math.log(max(r, 1e-12))))) / k
     angle = (math.degrees(mean) / k) % symmetry_deg % 180.0
-    return round(angle, 2) % 180.0, round(spread, 2), ""
+    return round(angle, 2) % 180.0, round(spread, 2), share
 
 
 def _circular_mean(angles: np.ndarray, weights: np.ndarray) -> float:
@@ -179,10 +199,23 @@ def arrow_vote(readings: list[tuple[ArrowDirection, BeltDirection]], view: View)
     if placed:
         up, count = placed.most_common(1)[0]
         if count >= AGREEMENT * len(found):
-            direction = Counter(d for d, u in found if u is up).most_common(1)[0][0]
-            return CameraArrow(direction, up, round(count / n, 3), "", n, count)
+            return CameraArrow(_image_direction(found, up, view), up, round(count / n, 3), "", n, count)
     told = ", ".join(f"{c} {d.value}" for d, c in votes.most_common())
     return CameraArrow(None, BeltDirection.NONE, None, f"the {view.value} camera's arrow readings disagree ({told})")
+
+
+def _image_direction(found: Sequence[tuple[ArrowDirection, BeltDirection]], up: BeltDirection,
+                     view: View) -> ArrowDirection:
+    """The image direction to name for a mark told by where it points on the belt (`up`): the
+    most common among the readings that point there and agree with it - for the side camera, up
+    or down in the image when up is up or down on the belt, left or right when it lies along or
+    across the belt (the type says which: Z-Horizontal or Horizontal); any of them otherwise."""
+    there = [d for d, u in found if u is up]
+    if view is View.SIDE:
+        vertical = up in (BeltDirection.UP, BeltDirection.DOWN)
+        agreeing = [d for d in there if (d in (ArrowDirection.UP, ArrowDirection.DOWN)) == vertical]
+        there = agreeing or there
+    return Counter(there).most_common(1)[0][0]
 
 
 def decide_orientation(
