@@ -69,6 +69,24 @@ def test_a_tall_parcels_side_seen_in_perspective_is_in_its_box(family, y_mm, apa
         assert max(iou(t.box_xyxy, d.box_xyxy) for d in found) >= 0.9
 
 
+def test_a_lower_cartons_box_holds_nothing_of_the_tall_ones_side_beside_it():
+    """From 1.7 m at 640 x 480 (`realistic/far_vga`), a carton 400 mm tall stands 15 mm from one
+    250 mm tall, nearer the camera's axis: the camera sees the tall one's side in perspective, a
+    strip a few pixels wide along its edge, beside the lower one's top and flooded from it by the
+    segmentation. What of it lies over the tall one's footprint, or above the lower one's top, is
+    no part of the lower one: its box is its own (IoU 0.65 with the truth's; 0.53 with that strip)."""
+    tall, low = (make_parcel(1, c, family="horizontal").half_extents_belt for c in ("medium", "small"))
+    y_tall = 250.0
+    frame, truth = sim_with(dict(size_class="medium", family="horizontal", x0_mm=-300.0, y_mm=y_tall),
+                            dict(size_class="small", family="horizontal", x0_mm=-300.0,
+                                 y_mm=y_tall - float(tall[1] + low[1]) - 15.0),
+                            scenario=load_scenario("realistic/far_vga")).render(View.TOP, 0)
+    found = BeltDetector(Config().detect).detect(frame)
+    assert len(truth.parcels) == len(found) == 2
+    lower = next(t for t in truth.parcels if t.parcel_id == 2)
+    assert max(iou(lower.box_xyxy, d.box_xyxy) for d in found) >= 0.65
+
+
 @pytest.mark.parametrize("family, y_mm, apart_mm, x0_mm", [("horizontal", -100.0, 240.0, -600.0),
                                                          ("vertical", 150.0, 250.0, 600.0),
                                                          ("horizontal", 100.0, 240.0, -550.0)])
