@@ -74,7 +74,8 @@ def test_a_lower_cartons_box_holds_nothing_of_the_tall_ones_side_beside_it():
     250 mm tall, nearer the camera's axis: the camera sees the tall one's side in perspective, a
     strip a few pixels wide along its edge, beside the lower one's top and flooded from it by the
     segmentation. What of it lies over the tall one's footprint, or above the lower one's top, is
-    no part of the lower one: its box is its own (IoU 0.65 with the truth's; 0.53 with that strip)."""
+    no part of the lower one: its box is its own (IoU at least 0.65 with the truth's; 0.53 with
+    that strip in it)."""
     tall, low = (make_parcel(1, c, family="horizontal").half_extents_belt for c in ("medium", "small"))
     y_tall = 250.0
     frame, truth = sim_with(dict(size_class="medium", family="horizontal", x0_mm=-300.0, y_mm=y_tall),
