@@ -44,8 +44,10 @@ def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, point
     nearer one's."""
     nearest = np.full(labels.shape, np.inf, np.float32)
     owner = np.full(labels.shape, -1, np.int32)
-    body = np.zeros(labels.shape, bool)  # the points over some parcel's footprint, not above its top
-    held = np.zeros(labels.shape, bool)  # ... of those, the ones in that parcel's own region
+    # a point can be taken from a parcel's box only by another one with a top face
+    others = sum(d.face_height_mm is not None for d in found) > 1
+    body = np.zeros(labels.shape if others else (0, 0), bool)  # points over some parcel's footprint, not above its top
+    held = np.zeros_like(body)  # ... of those, the ones in that parcel's own region
     sides: list[tuple[tuple[slice, slice], np.ndarray] | None] = []
     for i, (d, k) in enumerate(zip(found, own, strict=True)):
         near = _near_face(d, points, grid, camera, margin)
@@ -60,11 +62,12 @@ def with_sides(found: list[Detection], own: list[int], labels: np.ndarray, point
         closer = could & (distance < nearest[win])
         nearest[win][closer] = distance[closer]
         owner[win][closer] = i
-        in_body = valid[win] & np.isfinite(distance) & (z <= d.face_height_mm + margin)
-        body[win] |= in_body
-        held[win] |= in_body & (mine == k)
+        if others:
+            in_body = valid[win] & np.isfinite(distance) & (z <= d.face_height_mm + margin)
+            body[win] |= in_body
+            held[win] |= in_body & (mine == k)
         sides.append((win, could & (z <= d.face_height_mm)))
-    stray = body & ~held & (labels > 0)  # in a region, over another parcel's footprint and not its own
+    stray = body & ~held & (labels > 0) if others else body  # in a region, over another's footprint, not its own
     strayed = set(np.unique(labels[stray]).tolist()) if stray.any() else set()
     out = []
     for i, (d, k, side) in enumerate(zip(found, own, sides, strict=True)):
