@@ -122,6 +122,20 @@ def test_an_open_flap_parted_from_its_carton_is_no_parcel(angle, yaw):
     assert size[0] == pytest.approx(400.0, abs=20.0) and size[1] == pytest.approx(300.0, abs=20.0)
 
 
+@pytest.mark.parametrize("size, angle, yaw, y_mm", [
+    ("medium", 30.0, 90.0, -150.0), ("medium", 45.0, 90.0, 0.0), ("medium", 75.0, 90.0, 150.0),
+    ("medium", 60.0, 0.0, 150.0), ("small", 20.0, 0.0, 150.0), ("small", 45.0, 90.0, -150.0),
+])
+def test_the_side_camera_takes_an_open_flap_above_its_carton_for_no_parcel(size, angle, yaw, y_mm):
+    """A carton alone, its two outer flaps open, seen by the side camera: a flap parted from the
+    carton's face at its hinge is a region above the carton's highest points that leans towards
+    or away from the camera (hinged along the belt, opened less than 76 degrees) or, hinged
+    across it, is seen end on; a parcel's faces stand upright. One detection: the carton."""
+    parcels = [replace(make_parcel(1, size, yaw_deg=yaw, y_mm=y_mm), flaps_deg=(angle, angle))]
+    truth, found, pairs = found_in(realistic(edge_mm=8.0), parcels, View.SIDE)
+    assert len(truth) == 1 and len(found) == 1 and len(pairs) == 1
+
+
 @pytest.mark.parametrize("angle", [20.0, 24.0])
 @pytest.mark.parametrize("yaw", [0.0, 20.0, 90.0])
 @pytest.mark.parametrize("depth", [DepthSpec(), DepthSpec(noise=1.5, flying_pixels=0.3)])

@@ -46,7 +46,8 @@ flap sloping through its height is none of it, and a flap parted from its carton
 shows no top face and is no parcel; its tilt is taken out when touching parcels are told apart
 by level). A flap open only a little way, parted from its carton's top at the crease of its
 hinge, is a region that rises evenly from a neighbour's top edge away from it: it is no parcel
-either (`flaps`).
+either (`flaps`); from the side, such a region leans towards or away from the camera above its
+carton's face, where a parcel's faces stand upright.
 What is measured reads the depth as it came. A top face narrower on the belt than any parcel's
 (`min_face_mm`: a sliver of a side seen at a slant, a top mostly hidden) is a part of a parcel,
 not its whole top (`detection.part_of_a_face`). A parcel whose footprint lies on a lower
@@ -61,7 +62,7 @@ One module per step, in the order `BeltDetector` (`detector`) runs them:
     grid       the belt grid: each grid pixel's ray into the belt frame, the region of interest
     segment    foreground from depth or colour, connected parcels, grown down to the belt
     touching   touching parcels split by their top faces: levels apart, or (`split`) their shape
-    flaps      (top camera) a flap open a little way, rising from a neighbour's top edge, is no parcel
+    flaps      a flap open part way, rising from a neighbour's top edge (leaning, from the side), is no parcel
     faces      the face each camera reads, told apart by normals, and its outline
     detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
     stacks     parcels standing on parcels: what each top stands on

@@ -65,8 +65,7 @@ class BeltDetector:
         plateau = PLATEAU_MM
         if frame.depth_mm is not None and frame.camera is not None:
             labels, points, valid, plateau = self._depth_labels(frame, grid, small, roi)
-            if frame.camera.forward[2] < -LOOKS_DOWN:  # flaps are told by how they rise from a top
-                labels = drop_open_flaps(labels, points, valid, plateau)
+            labels = drop_open_flaps(labels, points, valid, plateau, None if self._faced is None else self._faced[0])
         else:
             points = valid = None
             labels = self._colour_labels(small, roi, grid.scale)

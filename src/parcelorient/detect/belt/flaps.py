@@ -17,6 +17,18 @@ region seen from above is such a flap when
 A parcel beside another stands on the belt: its side falls to the belt, so its lowest points lie
 far below its neighbour's top, and it is kept. The flap's pixels are no parcel's: they are taken
 out of the label image (its carton keeps its own region, a flap being no part of its footprint).
+
+A camera beside the belt sees the same flap above its carton's near face, in the frame in which
+the faces it sees squarely lie level (`detector.facing`, given as `turn`): there a parcel's faces,
+upright, lie level whichever way it is turned on the belt (turned, a face rises along the belt,
+not up it), and a flap leans: it rises towards or away from the camera going up by FLAP_TILT or
+more (one hinged along the belt, opened less than about 76 degrees), or, hinged across the belt
+and seen end on, fits no plane facing the camera at all. The hinge is the carton's highest
+points (its 95th percentile of height: from the side its top shows at a slant, if at all), and
+which way a face seen from the side rises says nothing of where its carton is, so that last test
+is the top camera's only. A parcel standing on another, seen from the side, shows its upright
+face above the lower one's top: it does not lean, and is kept; a flap standing straight up
+does not lean either, and stays a region of its own.
 """
 
 from __future__ import annotations
@@ -38,8 +50,9 @@ MIN_CELLS = 10
 @dataclass(frozen=True, slots=True, eq=False)
 class _Region:
     """One region of the label image as a flap is judged: its pixels with depth, the middle of
-    its points on the belt, its plane's rise along x and y, its heights (5th, 50th and 95th
-    percentiles) and its top (the median height of its level pixels, or of all of them)."""
+    its points on the belt, its plane's rise along x and y (in the frame its camera sees faces
+    squarely in: the belt frame from above), its heights (5th, 50th and 95th percentiles) and
+    its top (the median height of its level pixels, or of all of them)."""
 
     mask: np.ndarray
     centre: np.ndarray
@@ -48,27 +61,33 @@ class _Region:
     top: float
 
 
-def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, plateau: float) -> np.ndarray:
+def drop_open_flaps(labels: np.ndarray, points: np.ndarray, valid: np.ndarray, plateau: float,
+                    turn: np.ndarray | None = None) -> np.ndarray:
     """The label image (0: no parcel) without the regions that are open flaps of a neighbour
-    (module docstring); `points`: the grid's belt-frame points, `valid`: where depth was measured."""
+    (module docstring); `points`: the grid's belt-frame points, `valid`: where depth was measured,
+    `turn`: for a camera beside the belt, the rotation into the frame it sees faces squarely in
+    (`detector.facing`; None for one above)."""
     n = int(labels.max())
     if n < 2:
         return labels
     level = _level_around(labels, points)
-    regions = {k: r for k in range(1, n + 1) if (r := _region((labels == k) & valid, points, level)) is not None}
+    regions = {k: r for k in range(1, n + 1)
+               if (r := _region((labels == k) & valid, points, level, turn)) is not None}
     out = labels
     grow = np.ones((2 * HINGE_CELLS + 1, 2 * HINGE_CELLS + 1), np.uint8)
     for k, r in regions.items():
         low, mid, high = r.heights
-        if math.hypot(*r.rise) < FLAP_TILT or mid - low > EVEN * (high - mid):
+        lean = math.hypot(*r.rise) if turn is None else abs(r.rise[1])  # from the side: up, not along the belt
+        if lean < FLAP_TILT or mid - low > EVEN * (high - mid):
             continue
         ring = (cv2.dilate(r.mask.view(np.uint8), grow) > 0) & ~r.mask
         for q in np.unique(labels[ring]):
             carton = regions.get(int(q)) if q != k else None
             if carton is None:
                 continue
-            hinged = abs(low - carton.top) <= plateau and mid > carton.top
-            if hinged and float((r.centre - carton.centre) @ np.asarray(r.rise)) > 0:
+            top = carton.top if turn is None else carton.heights[2]
+            hinged = abs(low - top) <= plateau and mid > top
+            if hinged and (turn is not None or float((r.centre - carton.centre) @ np.asarray(r.rise)) > 0):
                 out = np.where(labels == k, 0, out)
                 break
     return out
@@ -84,9 +103,10 @@ def _level_around(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
     return level
 
 
-def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray) -> _Region | None:
+def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray, turn: np.ndarray | None) -> _Region | None:
     """The region of pixels `mask` (None for fewer than MIN_CELLS), its plane fitted to the
-    points between its 5th and 95th percentile of height: no flying pixel tilts it."""
+    points between its 5th and 95th percentile of height (no flying pixel tilts it), turned by
+    `turn` where it is given."""
     if np.count_nonzero(mask) < MIN_CELLS:
         return None
     bx, by, bw, bh = cv2.boundingRect(mask.view(np.uint8))
@@ -96,4 +116,5 @@ def _region(mask: np.ndarray, points: np.ndarray, level: np.ndarray) -> _Region 
     inner = pts[(pts[:, 2] >= low) & (pts[:, 2] <= high)]
     flat = mask[win] & level[win]
     top = float(np.median(points[win][..., 2][flat if flat.any() else mask[win]]))
-    return _Region(mask, pts[:, :2].mean(axis=0), plane_rise(inner), (low, mid, high), top)
+    rise = plane_rise(inner if turn is None else inner @ turn.T)
+    return _Region(mask, pts[:, :2].mean(axis=0), rise, (low, mid, high), top)
