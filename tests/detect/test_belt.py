@@ -41,6 +41,24 @@ def test_touching_parcels_of_one_height_are_told_apart_by_the_shape_of_their_top
     assert len(found) == 1
 
 
+@pytest.mark.parametrize("min_area_px", [108_000, 110_000, 112_000])
+def test_a_cut_that_would_leave_a_face_smaller_than_any_parcel_is_not_made(min_area_px):
+    """The same two cartons, told that no parcel shows less than a little more than one of
+    their tops does (about 107,000 pixels here): a cut between them would leave two faces each
+    too small to be a parcel, and both would be dropped. The region stays whole, one parcel
+    over both, rather than none."""
+    specs = [dict(size_class="medium", x0_mm=0.0, y_mm=-60.0),
+             dict(size_class="medium", x0_mm=MEDIUM_LENGTH_MM, y_mm=60.0)]
+    frame, truth = sim_with(*specs).render(View.TOP, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.TOP].face,
+                                 min_area_px=min_area_px)).detect(frame)
+    boxes = np.array([t.box_xyxy for t in truth.parcels])
+    both = (*boxes[:, :2].min(axis=0), *boxes[:, 2:].max(axis=0))
+    assert len(found) == 1
+    assert iou(found[0].box_xyxy, both) > 0.95
+
+
 def test_touching_parcels_whose_step_the_camera_sees_as_a_ramp_are_two():
     # a medium carton beside a small one, off the camera's axis: the top camera sees the taller
     # one's side, so the height step between them is a slope of small depth steps

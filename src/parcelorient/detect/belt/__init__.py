@@ -8,8 +8,9 @@ belt's width. This does not care about the parcel's colour, and ignores flat thi
 watershed on the colour image. Where no depth step parts them, their top faces do: a region
 that holds two top faces either shows them at two levels (heights apart by `jump_mm`, which the
 camera sees joined by the taller one's side as a ramp of small steps), or at one level in a shape
-no single rectangle makes, cut where a seam shows in colour (`split`); each face found then seeds
-the region's watershed. That is the top camera's view; the side camera parts touching parcels
+no single rectangle makes, cut where a seam shows in colour (`split`; not where a face would be
+left smaller than the smallest parcel, `min_area_px`); each face found then seeds the region's
+watershed. That is the top camera's view; the side camera parts touching parcels
 the same way by the faces it sees squarely, its parcels' near faces, in a frame turned so that
 its vertical points across the belt towards the camera (`detector.facing`): a parcel behind
 another shows its face at another distance, joined to the nearer one's by that one's top seen

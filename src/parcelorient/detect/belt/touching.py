@@ -198,7 +198,10 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
     flat, the flat pieces there, each split by its shape on the belt plane
     (parcelorient.detect.belt.split). Where something taller (`standing`: any parcel's pixels)
     hides part of a level, or where the view ends, the notch it leaves is not a corner
-    between two faces."""
+    between two faces. A piece is left whole where a cut would leave a face of fewer pixels
+    than the smallest parcel (`min_area_px`): such a face would be dropped as none, and the
+    parcel with it (a small carton's top 117 mm wide, with a label's edge across it and a
+    corner hidden by a taller neighbour, seen by a 640 x 480 camera 1.7 m up)."""
     z = p[..., 2]
     cell, min_px, coarse = _face_scale(flat, win, mm_per_px, grid, s)
     coarse = coarse or not shapes
@@ -223,11 +226,18 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
                 continue
             piece = pieces == i
             face = label_top_faces(p[piece][:, :2], cell, s.min_face_mm, seam[piece], behind)
+            if face.max() > 0 and _smallest(face) * grid.scale * grid.scale < s.min_area_px:
+                face = np.zeros_like(face)  # no two parcels: one would be no parcel (detection.parcel_detection)
             for j in range(int(face.max()) + 1):
                 mask = np.zeros(piece.shape, bool)
                 mask[piece] = face == j
                 faces.append(mask)
     return faces
+
+
+def _smallest(face: np.ndarray) -> int:
+    """The points of the smallest face of a level piece labelled by `split.label_top_faces`."""
+    return int(np.bincount(face[face >= 0]).min())
 
 
 def _levels(z: np.ndarray, min_px: int, apart_mm: float, plateau: float = PLATEAU_MM) -> list[float]:
