@@ -8,12 +8,13 @@ from conftest import sim_with
 
 from parcelorient.config import Config
 from parcelorient.detect.belt import BeltDetector
+from parcelorient.detect.belt.detection import pieces_joined
 from parcelorient.detect.belt.faces import vertical_outline
 from parcelorient.detect.belt.grid import grid_scale
 from parcelorient.evaluate.metrics import iou, match
 from parcelorient.sim.scenario import Scenario, load_scenario
 from parcelorient.sim.scene import make_cameras, make_parcel
-from parcelorient.types import View
+from parcelorient.types import Detection, View
 
 MEDIUM_LENGTH_MM = float(make_parcel(1, "medium").half_extents_belt[0] * 2)  # 400 mm along the belt, lying flat
 SMALL_LENGTH_MM = float(make_parcel(1, "small").half_extents_belt[0] * 2)
@@ -218,3 +219,34 @@ def test_a_side_face_seen_as_a_narrow_strip_is_turned_by_its_normal():
     assert _off_face(outline, camera, -196.0, 196.0, 100.0, 250.0) < 6.0
     wrong = vertical_outline(face, None, parcel, camera, None)  # no normal: the points' own line
     assert _off_face(wrong, camera, -196.0, 196.0, 100.0, 250.0) > 50.0
+
+
+def side_detection(box: tuple[int, int, int, int], across_mm: tuple[float, float], with_mask: bool = True) -> Detection:
+    """A side camera's detection: its box, and its seen surface from across_mm[0] to [1] across the belt."""
+    x0, y0, x1, y1 = box
+    return Detection(box_xyxy=box, outline_uv=np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float),
+                     confidence=0.9, mask=np.zeros((y1 - y0, x1 - x0), bool) if with_mask else None,
+                     extent_mm=((-200.0, across_mm[0], 0.0), (200.0, across_mm[1], 250.0)))
+
+
+@pytest.mark.parametrize("piece_box, across_mm, joined", [
+    ((150, 300, 220, 380), (-160.0, -140.0), True),  # within the face's box, at its distance: a piece of it
+    ((150, 300, 220, 380), (-125.0, -115.0), True),  # ... within the 30 mm that parts two surfaces
+    ((150, 300, 220, 380), (-320.0, -280.0), False),  # nearer the camera: a parcel in front
+    ((150, 300, 220, 380), (-60.0, -40.0), False),  # farther: one seen behind
+    ((350, 300, 460, 380), (-160.0, -140.0), False),  # half out of the box: beside it
+])
+def test_a_piece_of_a_side_face_joins_the_face_it_lies_within(piece_box, across_mm, joined):
+    """The side camera sees a carton's face 150 mm across the belt from its centreline (the
+    camera at -1300 mm): a detection whose box lies within the face's and whose surface lies at
+    the face's distance is a part the segmentation cut off, and its pixels join the face's mask;
+    one nearer or farther is a parcel of its own, as is one beside it."""
+    whole = side_detection((100, 100, 400, 400), (-170.0, -130.0))
+    piece = side_detection(piece_box, across_mm)
+    piece.mask[...] = True
+    out = pieces_joined([piece, whole], apart_mm=Config().detect.jump_mm)
+    assert len(out) == (1 if joined else 2)
+    kept = next(d for d in out if d.box_xyxy == whole.box_xyxy)
+    assert kept.mask is not None
+    assert kept.mask[200:280, 50:120].all() == joined  # the piece's pixels, in the face's box
+    assert not kept.mask[:200].any()  # nothing else

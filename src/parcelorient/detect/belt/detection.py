@@ -20,6 +20,7 @@ from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
 from parcelorient.placement import footprint
 from parcelorient.types import Detection, Face, Frame, Point3
 
+WITHIN = 0.9  # a box with this share of its area inside another's lies within it
 # a seen surface's box spans these percentiles of its points: stray depth pixels do not stretch it,
 # and from the side, where a parcel behind shows its rim above the one in front, nor does that rim
 SURFACE_PCT = {Face.HORIZONTAL: 2.0, Face.VERTICAL: 8.0, Face.ANY: 8.0}
@@ -119,6 +120,61 @@ def _truncated(face: np.ndarray, offset: tuple[int, int], border: np.ndarray) ->
     if ys.min() < m or xs.min() < m or ys.max() >= h - m or xs.max() >= w - m:
         return True
     return bool(border[ys, xs].any())
+
+
+def pieces_joined(detections: list[Detection], apart_mm: float) -> list[Detection]:
+    """The side camera's detections less the pieces of another's face: a detection whose box
+    lies within a larger one's (WITHIN of its area) and whose seen surface lies at that one's
+    distance across the belt (its extent within the other's, give or take `apart_mm`, the depth
+    step that parts two surfaces) is a part of that parcel's face the segmentation cut off (at a
+    hole in the depth, a mark's or a label's edge, a watershed line), not a parcel: a parcel in
+    front of another lies nearer the camera, one seen behind it farther. Its pixels join the
+    larger one's mask, where a mark on them is looked for. Smallest pieces first; each joins
+    the smallest detection it lies within."""
+    out = list(detections)
+    dropped: set[int] = set()
+    for i in sorted(range(len(out)), key=lambda k: _area(out[k].box_xyxy)):
+        into = [j for j in range(len(out)) if j != i and j not in dropped and _piece_of(out[i], out[j], apart_mm)]
+        if into:
+            j = min(into, key=lambda k: _area(out[k].box_xyxy))
+            out[j] = _with_pixels_of(out[j], out[i])
+            dropped.add(i)
+    return [d for k, d in enumerate(out) if k not in dropped]
+
+
+def _area(box: tuple[int, int, int, int]) -> int:
+    return max(0, box[2] - box[0]) * max(0, box[3] - box[1])
+
+
+def _piece_of(piece: Detection, whole: Detection, apart_mm: float) -> bool:
+    """Is `piece` a part of `whole`'s face (see pieces_joined)?"""
+    a, b = piece.box_xyxy, whole.box_xyxy
+    if piece.extent_mm is None or whole.extent_mm is None or _area(a) >= _area(b):
+        return False
+    inside = _area((max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])))
+    if inside < WITHIN * _area(a):
+        return False
+    (_, low, _), (_, high, _) = piece.extent_mm  # across the belt: the distance from a camera beside it
+    (_, whole_low, _), (_, whole_high, _) = whole.extent_mm
+    return low >= whole_low - apart_mm and high <= whole_high + apart_mm
+
+
+def _with_pixels_of(whole: Detection, piece: Detection) -> Detection:
+    """`whole` with `piece`'s pixels (its mask, or its box without one) in its mask."""
+    if whole.mask is None:
+        return whole
+    x0, y0, x1, y1 = whole.box_xyxy
+    px0, py0, px1, py1 = (max(x0, piece.box_xyxy[0]), max(y0, piece.box_xyxy[1]),
+                          min(x1, piece.box_xyxy[2]), min(y1, piece.box_xyxy[3]))
+    if px1 <= px0 or py1 <= py0:
+        return whole
+    theirs = np.ones((py1 - py0, px1 - px0), bool)
+    if piece.mask is not None:
+        qx, qy = piece.box_xyxy[0], piece.box_xyxy[1]
+        theirs = piece.mask[py0 - qy:py1 - qy, px0 - qx:px1 - qx]
+    mask = whole.mask.copy()
+    mask[py0 - y0:py1 - y0, px0 - x0:px1 - x0] |= theirs
+    return replace(whole, mask=mask)
 
 
 def part_of_a_face(d: Detection, camera: CameraModel, min_face_mm: float) -> Detection:

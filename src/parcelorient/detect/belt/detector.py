@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from parcelorient.detect.belt.detection import parcel_detection, part_of_a_face
+from parcelorient.detect.belt.detection import parcel_detection, part_of_a_face, pieces_joined
 from parcelorient.detect.belt.flaps import drop_open_flaps
 from parcelorient.detect.belt.grid import Grid, belt_grid
 from parcelorient.detect.belt.segment import (
@@ -87,6 +87,8 @@ class BeltDetector:
             if len(out) > 1:
                 out = on_layers(out, frame.camera, self.settings.min_height_mm)
             out = with_sides(out, ks, labels, points, valid, grid, frame.camera, plateau, frame.color.shape[:2])
+            if self._faced is not None:  # from above, a box grown over a tall parcel's sides holds others'
+                out = pieces_joined(out, self.settings.jump_mm)
         return out
 
     def _depth_labels(self, frame: Frame, grid: Grid, small: np.ndarray,
