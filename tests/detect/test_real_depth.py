@@ -232,6 +232,26 @@ def test_the_side_camera_parts_a_carton_from_a_taller_one_behind_it(near, far, g
     assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 2
 
 
+@pytest.mark.parametrize("noise", [2.5, 3.0, 3.5])
+@pytest.mark.parametrize("tilt_deg", [0.0, 5.0, 10.0])
+def test_the_side_camera_judges_a_farther_cartons_face_by_its_own_noise(noise, tilt_deg):
+    """Two medium cartons apart along the belt, one 200 mm towards the side camera, one 250 mm
+    beyond the centreline (1.1 and 1.55 m from the camera), under the realistic suite's depth
+    error with its noise raised: the farther face's noise is twice the nearer one's (it grows
+    with the square of the distance), and judged by the nearer one's, its noise made tangles of
+    'seams' that cut the face into pieces. Each face is judged by its own noise: two
+    detections, each on its carton."""
+    depth = replace(load_scenario("realistic/base").depth, noise=noise)
+    far = make_parcel(2, "medium", y_mm=250.0, x0_mm=350.0)
+    parcels = [make_parcel(1, "medium", y_mm=-200.0, x0_mm=-300.0),
+               replace(far, rotation=tilt(0.0, tilt_deg) @ far.rotation)]
+    frame, truth = ConveyorSim(replace(realistic(edge_mm=8.0), depth=depth), parcels=parcels).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(truth.parcels) == 2 and len(found) == 2
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 2
+
+
 @pytest.mark.parametrize("size", ["medium", "large"])
 @pytest.mark.parametrize("family", ["z-horizontal", "vertical", "horizontal"])
 @pytest.mark.parametrize("yaw_deg", [20.0, 160.0])

@@ -98,10 +98,12 @@ class BeltDetector:
         highest points at this depth's noise (settings.plateau_mm). The segmentation reads the
         depth cleaned of holes and ridges (segmentation_depth), seams from the farthest depth in
         each cell (a gap or a groove a pixel wide is all a cell shows of it), on whichever faces
-        meet there: tops seen from above, side faces seen from the side. A camera that looks down
-        (LOOKS_DOWN) judges each surface the depth's steps part by its own noise too, so that a
-        noisy carton is not cut by it; a side camera does not (on both cameras, the side camera
-        found fewer parcels: docs/EVALUATION.md, "Session 22")."""
+        meet there: tops seen from above, side faces seen from the side. Each surface the depth's
+        steps part is judged by its own noise too, so that a noisy carton is not cut by it: from
+        the side, a carton farther across the belt is the noisier (the noise grows with the
+        square of the distance), and noise alone passed the threshold the nearer ones set, in
+        tangles that cut its face into pieces (docs/EVALUATION.md, "Session 32"; in session 22,
+        before the side camera's faces were parted as they are now, it found fewer parcels)."""
         s = self.settings
         assert frame.depth_mm is not None and frame.camera is not None, "only frames with depth and a camera"
         raw = grid.sample(frame.depth_mm).astype(np.float32)
@@ -114,9 +116,7 @@ class BeltDetector:
         seeds = fg & ~depth_edges(depth, s.jump_mm) & ~unmeasured_edges(raw, s.jump_mm)
         cell = np.ones((grid.scale, grid.scale), np.uint8)
         cell_mm = grid.cell_mm(float(np.median(raw[fg]))) if fg.any() else s.cell_mm
-        tops = None
-        if frame.camera.forward[2] < -LOOKS_DOWN:
-            tops = np.asarray(cv2.connectedComponents(seeds.astype(np.uint8), connectivity=4)[1], dtype=np.intp)
+        tops = np.asarray(cv2.connectedComponents(seeds.astype(np.uint8), connectivity=4)[1], dtype=np.intp)
         seeds &= ~seams(grid.sample(cv2.dilate(frame.depth_mm, cell)).astype(np.float32), fg, cell_mm, tops)
         labels = components(small, fg, seeds, s, grid.scale)
         if self._faced is None:  # touching parcels parted by the faces this camera sees squarely (facing)
