@@ -39,7 +39,8 @@ holes are filled from the farthest surface around them and narrow ridges (a cabl
 off before segmenting; touching faces at one distance (tops of one height from above, side faces
 in one line from the side) are parted at their seam, the groove their rounded edges make or the
 gap between them, found in the farthest depth of each cell so that a seam a pixel wide shows
-(`segment.seams`: a valley deeper than noise gives there, along a line at least 40 mm long);
+(`segment.seams`: a valley deeper than noise gives there, on the whole view and on each surface
+the depth's steps part, along a line at least 40 mm long);
 and a top face reaches as far below its highest points as the measured noise needs
 (`settings.plateau_mm`), measured from the plane fitted to it, so that a top that tilts is one
 face, made of the parcel's highest level surface and the cells beside it (`faces.top_face`: a
@@ -56,7 +57,9 @@ parcel's top stands on it, and is measured from there (`stacks`). A box is all t
 its parcel: where the segmentation left a tall parcel's side seen in perspective out of its
 region, the box of a top face (of what is seen of it, where the image's edge cuts it) is grown
 over the points below it on its footprint (`sides`; only the box: the region, the extent and the
-placement stay those of the parcel's own pixels).
+placement stay those of the parcel's own pixels). From the side, a detection whose box lies
+within a larger one's, its surface at that one's distance, is a piece of that face the
+segmentation cut off, and joins it (`detection.pieces_joined`).
 
 One module per step, in the order `BeltDetector` (`detector`) runs them:
     settings   BeltDetectorSettings (the `[detect]` config section) and the constants steps share
@@ -65,7 +68,7 @@ One module per step, in the order `BeltDetector` (`detector`) runs them:
     touching   touching parcels split by their top faces: levels apart, or (`split`) their shape
     flaps      a flap open part way, rising from a neighbour's top edge (leaning, from the side), is no parcel
     faces      the face each camera reads, told apart by normals, and its outline
-    detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`)
+    detection  one parcel's Detection: box, outline, confidence, mask and extent (`seen_surface`); pieces joined
     stacks     parcels standing on parcels: what each top stands on
     sides      a top face's box grown over its parcel's sides seen in perspective
 """

@@ -1,4 +1,5 @@
 """One parcel's Detection from its grid pixels: its box, the outline of the face asked for, its mask and extent.
+From the side, a detection that is a piece of another's face joins it (`pieces_joined`).
 
 The box bounds the parcel's grid pixels in full-resolution pixels; the confidence is how well
 its face's outline fills its minimal rotated rectangle. With depth the detection also carries

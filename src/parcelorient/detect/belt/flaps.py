@@ -19,16 +19,16 @@ far below its neighbour's top, and it is kept. The flap's pixels are no parcel's
 out of the label image (its carton keeps its own region, a flap being no part of its footprint).
 
 A camera beside the belt sees the same flap above its carton's near face, in the frame in which
-the faces it sees squarely lie level (`detector.facing`, given as `turn`): there a parcel's faces,
-upright, lie level whichever way it is turned on the belt (turned, a face rises along the belt,
-not up it), and a flap leans: it rises towards or away from the camera going up by FLAP_TILT or
-more (one hinged along the belt, opened less than about 76 degrees), or, hinged across the belt
-and seen end on, fits no plane facing the camera at all. The hinge is the carton's highest
-points (its 95th percentile of height: from the side its top shows at a slant, if at all), and
-which way a face seen from the side rises says nothing of where its carton is, so that last test
-is the top camera's only. A parcel standing on another, seen from the side, shows its upright
-face above the lower one's top: it does not lean, and is kept; a flap standing straight up
-does not lean either, and stays a region of its own.
+the faces it sees squarely lie level (`detector.facing`, given as `turn`): there a parcel's faces
+stand upright whichever way it is turned on the belt (turned, a face's distance from the camera
+changes along the belt, not with height), and a flap leans: it comes towards or goes away from
+the camera as it rises, by FLAP_TILT or more (one hinged along the belt, opened less than about
+76 degrees), or, hinged across the belt and seen end on, fits no plane facing the camera at all.
+The hinge is the carton's highest points (its 95th percentile of height: from the side its top
+shows at a slant, if at all), and which way a face seen from the side rises says nothing of where
+its carton is, so that last test is the top camera's only. A parcel standing on another, seen
+from the side, shows its upright face above the lower one's top: it does not lean, and is kept;
+a flap standing straight up does not lean either, and stays a region of its own.
 """
 
 from __future__ import annotations
