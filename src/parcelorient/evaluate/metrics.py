@@ -13,17 +13,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
-from parcelorient.detect.base import Box, iou  # noqa: F401  (iou is one of the metrics)
+from parcelorient.detect.base import Box, covered, iou  # noqa: F401  (iou and covered are metrics too)
 
 WITHIN_DEG = 5.0  # the thesis's threshold between a right and a wrong angle (Table 6.1)
-
-
-def covered(inner: Box, outer: Box) -> float:
-    """The share of box `inner` that lies inside box `outer` (0 for an empty `inner`)."""
-    w = min(inner[2], outer[2]) - max(inner[0], outer[0])
-    h = min(inner[3], outer[3]) - max(inner[1], outer[1])
-    area = (inner[2] - inner[0]) * (inner[3] - inner[1])
-    return 0.0 if w <= 0 or h <= 0 or area <= 0 else w * h / area
 
 
 @dataclass(frozen=True, slots=True)

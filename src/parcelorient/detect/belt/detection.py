@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from parcelorient.camera import CameraModel
+from parcelorient.detect.base import covered
 from parcelorient.detect.belt.faces import as_rectangles, outline, seen_face
 from parcelorient.detect.belt.grid import Grid
 from parcelorient.detect.belt.settings import PLATEAU_MM, BeltDetectorSettings
@@ -150,10 +151,7 @@ def _area(box: tuple[int, int, int, int]) -> int:
 def _piece_of(piece: Detection, whole: Detection, apart_mm: float) -> bool:
     """Is `piece` a part of `whole`'s face (see pieces_joined)?"""
     a, b = piece.box_xyxy, whole.box_xyxy
-    if piece.extent_mm is None or whole.extent_mm is None or _area(a) >= _area(b):
-        return False
-    inside = _area((max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])))
-    if inside < WITHIN * _area(a):
+    if piece.extent_mm is None or whole.extent_mm is None or _area(a) >= _area(b) or covered(a, b) < WITHIN:
         return False
     (_, low, _), (_, high, _) = piece.extent_mm  # across the belt: the distance from a camera beside it
     (_, whole_low, _), (_, whole_high, _) = whole.extent_mm
