@@ -232,6 +232,27 @@ def test_the_side_camera_parts_a_carton_from_a_taller_one_behind_it(near, far, g
     assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 2
 
 
+@pytest.mark.parametrize("x_mm", [-1000.0, -950.0, -900.0, -850.0])
+@pytest.mark.parametrize("gap_mm", [0.0, 5.0, 20.0])
+def test_the_side_camera_parts_a_carton_whose_end_it_sees_from_one_behind_it(x_mm, gap_mm):
+    """Two small cartons side by side across the belt, square to it, touching or up to 20 mm
+    apart, the nearer one lying flat (120 mm high), the farther one standing on its end (250 mm),
+    where the side camera sees them from ahead (0.85 to 1 m upstream of it): the nearer one's end
+    and top, seen at a slant, run from its near face back to the farther one's face, with no step
+    in depth. No face of the nearer one lies square to the camera there (its near face is all but
+    out of view), and nothing of a parcel lies nearer the camera than the face it shows squarely:
+    what does is another's. Under the realistic suite's depth error each is found, with its box."""
+    near = make_parcel(2, "small", "z-horizontal", yaw_deg=90.0, y_mm=50.0, x0_mm=x_mm)
+    far = make_parcel(1, "small", "horizontal", yaw_deg=90.0, x0_mm=x_mm)
+    far = replace(far, y_mm=50.0 + SIZE_CLASSES_MM["small"][0] / 2 + gap_mm + SIZE_CLASSES_MM["small"][2] / 2)
+    scenario = replace(realistic(edge_mm=8.0), depth=load_scenario("realistic/base").depth)
+    frame, truth = ConveyorSim(scenario, parcels=[far, near]).render(View.SIDE, 0)
+    config = Config()
+    found = BeltDetector(replace(config.detect, face=config.cameras[View.SIDE].face)).detect(frame)
+    assert len(truth.parcels) == 2 and len(found) == 2
+    assert len(match([t.box_xyxy for t in truth.parcels], [d.box_xyxy for d in found], min_iou=0.7).pairs) == 2
+
+
 @pytest.mark.parametrize("noise", [2.5, 3.0, 3.5])
 @pytest.mark.parametrize("tilt_deg", [0.0, 5.0, 10.0])
 def test_the_side_camera_judges_a_farther_cartons_face_by_its_own_noise(noise, tilt_deg):

@@ -7,7 +7,9 @@ seeds a watershed of the region on the colour image, which gives it its sides.
 
 "Top" and "height" are those of the frame the points are given in: the belt frame for the top
 camera, and for the side camera one whose vertical points across the belt towards it
-(parcelorient.detect.belt.detector.facing), where its parcels' near faces are the tops.
+(parcelorient.detect.belt.detector.facing), where its parcels' near faces are the tops. There a
+parcel may show no face squarely at all (its end and its top seen at a slant, its near face out
+of view): what of a region lies well in front of its nearest face is such a parcel (`_in_front`).
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ def split_touching(labels: np.ndarray, small: np.ndarray, points: np.ndarray, de
     gap between them (`_parted`; the side camera's near faces: seen in perspective, a lone yawed
     parcel's face and the edge of its end face beside it make no rectangle, and its face spreads
     over a range of distances; faces in one line along the belt are parted at their seams before;
-    there, too, what of a region no face reached goes to the face it lies behind: `_reseed`)."""
+    there, too, a piece in front of the nearest face is a face of its own: `_in_front`, and what
+    of a region no face reached goes to the face it lies behind: `_reseed`)."""
     if s.min_face_mm == 0:
         return labels
     out, n = labels, int(labels.max())
@@ -178,7 +181,10 @@ def _one_face(comp: np.ndarray, p: np.ndarray, win: Window, mm_per_px: float, gr
     if coarse or not shapes:
         flat = z[comp & level_pixels(np.ascontiguousarray(p))]
         levels = _levels(flat, min_px, s.jump_mm, plateau)
-        return len(levels if shapes else _parted(levels, flat, plateau)) <= 1
+        if shapes:
+            return len(levels) <= 1
+        levels = _parted(levels, flat, plateau)
+        return len(levels) <= 1 and not (levels and _in_front(comp, z, levels[0], min_px, plateau))
     heights = z[comp][::2]  # every other pixel tells the levels as well
     levels = _levels(heights, max(2, min_px // 2), s.jump_mm, plateau)
     if len(levels) > 1:
@@ -208,7 +214,11 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
     rays = grid.rays[win]
     faces = []
     levels = _levels(z[flat], min_px, s.jump_mm, plateau)
-    for height in levels if shapes else _parted(levels, z[flat], plateau):
+    if not shapes:
+        levels = _parted(levels, z[flat], plateau)
+        if levels:  # another parcel, in front of the nearest face seen squarely
+            faces.extend(_in_front(comp, z, levels[0], min_px, plateau))
+    for height in levels:
         level = cv2.morphologyEx((flat & (np.abs(z - height) < plateau)).astype(np.uint8), cv2.MORPH_CLOSE,
                                  np.ones((3, 3), np.uint8))
         level = cv2.morphologyEx(level & comp.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -233,6 +243,20 @@ def _top_faces(comp: np.ndarray, flat: np.ndarray, p: np.ndarray, win: Window, s
                 mask[piece] = face == j
                 faces.append(mask)
     return faces
+
+
+def _in_front(comp: np.ndarray, z: np.ndarray, level: float, min_px: int, plateau: float) -> list[np.ndarray]:
+    """The pieces of a region (its pixels `comp`, their heights `z` in the frame whose vertical
+    points towards a camera beside the belt) that lie in front of its nearest level face (at
+    `level`) by more than twice that face's reach (`plateau`), each of at least `min_px`: nothing
+    of a parcel lies nearer that camera than the face it shows squarely (its end and its top lie
+    behind it), so such a piece is another parcel's, nearer across the belt, whose own near face
+    shows no level of its own: out of view, hidden, or turned too far from the camera (what the
+    camera sees of it is its end and its top at a slant, which reach back to the face behind)."""
+    front = (comp & (z > level + 2 * plateau)).astype(np.uint8)
+    front = cv2.morphologyEx(front, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    count, pieces, stats, _ = cv2.connectedComponentsWithStats(front, connectivity=4)
+    return [pieces == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= min_px]
 
 
 def _smallest(face: np.ndarray) -> int:
