@@ -237,10 +237,10 @@ def test_the_side_camera_parts_a_carton_from_a_taller_one_behind_it(near, far, g
 def test_the_side_camera_parts_a_carton_whose_end_it_sees_from_one_behind_it(x_mm, gap_mm):
     """Two small cartons side by side across the belt, square to it, touching or up to 20 mm
     apart, the nearer one lying flat (120 mm high), the farther one standing on its end (250 mm),
-    where the side camera sees them from ahead (0.85 to 1 m upstream of it): the nearer one's end
-    and top, seen at a slant, run from its near face back to the farther one's face, with no step
-    in depth. No face of the nearer one lies square to the camera there (its near face is all but
-    out of view), and nothing of a parcel lies nearer the camera than the face it shows squarely:
+    0.85 to 1 m upstream of the side camera, at the image's left edge: the nearer one's end and
+    top, seen at a slant, run from its near face back to the farther one's face, with no step in
+    depth, and of its near face, the one the camera would see squarely, the image's edge leaves
+    little or nothing. Nothing of a parcel lies nearer the camera than the face it shows squarely:
     what does is another's. Under the realistic suite's depth error each is found, with its box."""
     near = make_parcel(2, "small", "z-horizontal", yaw_deg=90.0, y_mm=50.0, x0_mm=x_mm)
     far = make_parcel(1, "small", "horizontal", yaw_deg=90.0, x0_mm=x_mm)
