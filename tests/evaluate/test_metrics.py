@@ -40,6 +40,20 @@ def test_matching_pairs_best_first_and_counts_duplicates_and_misses():
     assert m.extra == (0, 3, 4)
 
 
+def test_a_parcel_hardly_in_view_takes_only_a_detection_no_parcel_in_view_takes():
+    """A carton stacked on a larger one that is mostly hidden under it (COCO's ignored ground
+    truth): one detection overlaps both, the hidden one more (IoU 108/110 = 0.98 against the
+    one in view's 100/108 = 0.93); it is the hit of the one in view. A second detection of
+    nothing in view may still go to the hidden one (and so be ignored, not false)."""
+    truth = [(0, 0, 100, 100), (0, 0, 110, 100)]
+    detected = [(0, 0, 108, 100)]
+    assert match(truth, detected).pairs == ((1, 0),)  # unmarked: by IoU alone
+    m = match(truth, detected, ignored={1})
+    assert m.pairs == ((0, 0),) and m.missed == (1,) and m.extra == ()
+    m = match(truth, [(0, 0, 108, 100), (1, 0, 111, 100)], ignored={1})
+    assert m.pairs == ((0, 0), (1, 1)) and m.extra == ()
+
+
 def test_matching_with_nothing_on_one_side():
     assert match([], [(0, 0, 1, 1)]).extra == (0,)
     assert match([(0, 0, 1, 1)], []).missed == (0,)

@@ -9,7 +9,8 @@ Who is judged on what:
   detection   every parcel with at least MIN_VISIBLE of its visible faces in a camera's image
               must be detected there (IoU >= 0.5); a parcel less in view is ignored, and so is a
               detection matched to it or lying mostly (half its box) on it: neither a hit nor a
-              false positive, as in the COCO protocol's ignore regions.
+              false positive, as in the COCO protocol's ignore regions; and as there, it takes
+              only a detection that no parcel in view takes (pair_views).
   final       every parcel whose top face lies entirely inside the top camera's image and is
               MIN_TOP_VISIBLE unoccluded: the decision of the parcel id its top detection got (the
               line numbers both cameras' observations by the parcel it tracks them to), against
@@ -23,11 +24,11 @@ judged against; read the wrong way, it is wrong; not read, no mark is right.
 from __future__ import annotations
 
 from parcelorient.camera import Intrinsics
-from parcelorient.evaluate.metrics import covered, match
+from parcelorient.evaluate.metrics import Matching, covered, match
 from parcelorient.evaluate.samples import ArrowSample, AssociationSample, DetectionSample, ParcelSample, Sample
 from parcelorient.sim.scenario import Scenario
 from parcelorient.sim.truth import FrameTruth, ParcelViewTruth, true_type
-from parcelorient.types import ArrowDirection, ArrowPosition, Decision, FrameObservations, View
+from parcelorient.types import ArrowDirection, ArrowPosition, Decision, FrameObservations, ParcelObservation, View
 
 MIN_VISIBLE = 0.5
 MIN_TOP_VISIBLE = 0.9
@@ -61,14 +62,23 @@ def _top_face_in_view(t: ParcelViewTruth, width: int, height: int) -> bool:
     return t.visible_fraction >= MIN_TOP_VISIBLE and all(0 <= u < width and 0 <= v < height for u, v in t.top_face_uv)
 
 
+def pair_views(judged: list[ParcelViewTruth], parcels: tuple[ParcelObservation, ...]) -> tuple[Matching, list[bool]]:
+    """The detections of a camera's frame paired with the truths of the parcels in it (each with a
+    box), and which of these must be detected (MIN_VISIBLE in view): the others are ignored, and
+    take a detection only where none of those must (metrics.match)."""
+    expected = [t.visible_fraction >= MIN_VISIBLE for t in judged]
+    m = match([t.box_xyxy for t in judged if t.box_xyxy is not None], [p.box_xyxy for p in parcels],
+              ignored={ti for ti, e in enumerate(expected) if not e})
+    return m, expected
+
+
 def _camera_samples(method: str, bucket: str, suite: str, view: View, obs: FrameObservations,
                     truth: FrameTruth) -> tuple[list[Sample], dict[int, int]]:
     """One camera's detection and arrow samples; {truth parcel id: index of its observation}."""
     judged = [t for t in truth.parcels if t.box_xyxy is not None]
     boxes = [t.box_xyxy for t in truth.parcels if t.box_xyxy is not None]  # the judged truths' boxes
     parcels = obs.parcels
-    m = match(boxes, [p.box_xyxy for p in parcels])
-    expected = [t.visible_fraction >= MIN_VISIBLE for t in judged]
+    m, expected = pair_views(judged, parcels)
     tp = [(ti, di) for ti, di in m.pairs if expected[ti]]
     # a detection mostly on a parcel that is hardly in view is ignored, like the parcel itself
     fp = [di for di in m.extra if not any(not expected[ti] and covered(parcels[di].box_xyxy, box) >= 0.5

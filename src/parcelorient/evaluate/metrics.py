@@ -9,7 +9,7 @@ face is 2 degrees off too.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -27,22 +27,27 @@ class Matching:
     extra: tuple[int, ...]  # detection indices with no truth (false positives, duplicates among them)
 
 
-def match(truth: Sequence[Box], detected: Sequence[Box], min_iou: float = 0.5) -> Matching:
+def match(truth: Sequence[Box], detected: Sequence[Box], min_iou: float = 0.5,
+          ignored: Collection[int] = ()) -> Matching:
     """Greedy one-to-one matching by IoU, highest first (as in the PASCAL VOC and COCO protocols):
-    a second detection of the same parcel is an extra, not a second hit."""
-    candidates = sorted(((iou(t, d), ti, di) for ti, t in enumerate(truth) for di, d in enumerate(detected)),
-                        reverse=True)
+    a second detection of the same parcel is an extra, not a second hit. The truths `ignored`
+    (indices: parcels hardly in view) take only the detections that no other truth takes, as
+    COCO's ignored ground truth does: a detection of a parcel in view is its hit, even where it
+    overlaps one hardly in view more."""
     used_t: set[int] = set()
     used_d: set[int] = set()
     pairs = []
-    for overlap, ti, di in candidates:
-        if overlap < min_iou:
-            break
-        if ti in used_t or di in used_d:
-            continue
-        used_t.add(ti)
-        used_d.add(di)
-        pairs.append((ti, di))
+    for judged in (True, False):
+        candidates = sorted(((iou(t, d), ti, di) for ti, t in enumerate(truth) if (ti not in ignored) is judged
+                             for di, d in enumerate(detected)), reverse=True)
+        for overlap, ti, di in candidates:
+            if overlap < min_iou:
+                break
+            if ti in used_t or di in used_d:
+                continue
+            used_t.add(ti)
+            used_d.add(di)
+            pairs.append((ti, di))
     return Matching(tuple(sorted(pairs)), tuple(i for i in range(len(truth)) if i not in used_t),
                     tuple(i for i in range(len(detected)) if i not in used_d))
 

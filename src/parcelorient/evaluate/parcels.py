@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from parcelorient.camera import Intrinsics
-from parcelorient.evaluate.metrics import WITHIN_DEG, angle_error_deg, match
+from parcelorient.evaluate.frames import pair_views
+from parcelorient.evaluate.metrics import WITHIN_DEG, angle_error_deg
 from parcelorient.line import Step
 from parcelorient.line.fuse import arrow_vote
 from parcelorient.line.sightings import FinishedTrack
@@ -122,7 +123,7 @@ class ParcelLedger:
     def _frame(self, obs: FrameObservations, truth: FrameTruth) -> None:
         k, view = self._k, obs.view
         judged = [t for t in truth.parcels if t.box_xyxy is not None]
-        m = match([t.box_xyxy for t in truth.parcels if t.box_xyxy is not None], [p.box_xyxy for p in obs.parcels])
+        m, _ = pair_views(judged, obs.parcels)
         for ti, di in m.pairs:
             pid = judged[ti].parcel_id
             self._owner[(view, obs.frame_index, obs.parcels[di].box_number)] = pid
