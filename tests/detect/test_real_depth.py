@@ -22,11 +22,11 @@ from parcelorient.detect.belt.grid import belt_grid, grid_scale
 from parcelorient.detect.belt.segment import depth_foreground, noise_mm, seams, segmentation_depth, unmeasured_edges
 from parcelorient.evaluate.metrics import match
 from parcelorient.sim.conveyor import ConveyorSim
-from parcelorient.sim.scenario import SIZE_CLASSES_MM, CartonSpec, DepthSpec, Scenario, load_scenario
+from parcelorient.sim.scenario import SIZE_CLASSES_MM, CartonSpec, DepthSpec, RigSpec, Scenario, load_scenario
 from parcelorient.evaluate.parcels import lying_size_mm
 from parcelorient.placement import footprint
 from parcelorient.sim.scene import Parcel, make_parcel, tilt
-from parcelorient.types import View
+from parcelorient.types import Face, View
 
 MEDIUM_WIDTH_MM = 300.0
 
@@ -209,6 +209,26 @@ def test_a_tilted_top_is_one_face_and_the_carton_is_measured_in_its_plane(tilt_d
     size, _ = footprint(frame.camera, found[0])
     assert size is not None
     assert np.allclose(size, lying_size_mm(truth.parcels[0]), atol=6.0)
+
+
+@pytest.mark.parametrize("size", ["small", "medium"])
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0])
+@pytest.mark.parametrize("x_mm", [0.0, 200.0])
+def test_a_camera_looking_down_at_a_slant_measures_the_top_not_the_sides_below_its_edges(size, yaw_deg, x_mm):
+    """A camera 0.9 m beside the belt and 1 m above it, aimed at the belt's middle, looks down
+    at 48 degrees (the real frames of rgbd-pcl at 46): it sees a carton's top and, below the
+    top's near edges, its sides, whose cells next to the edge share the top's smoothed slope.
+    Their heights do not: they fall away below the top by more than its own noise, so its top
+    face, and the size measured from it, end at the top's edges (within 6 mm; the sides reach
+    6 to 11 mm further)."""
+    rig = RigSpec(side_distance_mm=900.0, side_height_mm=1000.0, side_target_height_mm=0.0)
+    carton = make_parcel(1, size, "horizontal", yaw_deg=yaw_deg, x0_mm=x_mm)
+    frame, truth = ConveyorSim(replace(quiet_scenario(), cameras=rig), parcels=[carton]).render(View.SIDE, 0)
+    found = BeltDetector(replace(Config().detect, face=Face.HORIZONTAL)).detect(frame)
+    assert len(found) == 1 and not found[0].truncated
+    measured, _ = footprint(frame.camera, found[0])
+    assert measured is not None
+    assert np.allclose(measured[:2], lying_size_mm(truth.parcels[0])[:2], atol=6.0)
 
 
 @pytest.mark.parametrize("near, far", [("small", "large"), ("small", "medium"), ("medium", "large")])

@@ -27,6 +27,7 @@ MAX_TILT = 0.45  # a top face's plane rises at most this much per mm (about 24 d
 FLAT_SLOPE = 0.35  # a surface rising less than this (about 19 degrees) lies level
 LEVEL_SHARE = 0.2  # a level surface this share of a parcel's pixels, or more, can be its top
 LEVEL_REACH = 3  # grid pixels: a top face's pixels lie this near a level one (level_pixels smooths over 2)
+EDGE_SPREAD = 3.0  # a top's edge cells that do not lie level stand within this many times its own noise of its middle
 SLOPE_ONLY = 0.1  # a parcel's pixels of which less than this share lies level show only slopes
 
 
@@ -52,9 +53,13 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
     at least): what stands above it and does not lie level, such as open flaps or a standing
     label, is no part of its top face (where no surface of that size lies level, all of it counts),
     nor is a slope that passes through the top's height (an open flap reaching over a neighbour)
-    further than LEVEL_REACH from any level pixel. Pixels of which almost none lies level
-    (SLOPE_ONLY) and whose plane is steeper than MAX_TILT (an open flap parted from its carton)
-    show no top face: then none is returned."""
+    further than LEVEL_REACH from any level pixel. Those near-level cells that do not lie level
+    themselves count only where they stand less than EDGE_SPREAD times the top's own noise (the
+    spread of its level cells' heights about their median, robustly) below that median: a
+    camera looking down at a slant sees, below the top's near edges, the parcel's sides, whose
+    cells next to the edge share the top's smoothed slope but not its height. Pixels of which
+    almost none lies level (SLOPE_ONLY) and whose plane is steeper than MAX_TILT (an open flap
+    parted from its carton) show no top face: then none is returned."""
     z = p[..., 2]
     ref, near_level, sloping = _level_top(c, p)
     if sloping and _steep(_sample(p, c)):
@@ -68,7 +73,11 @@ def top_face(c: np.ndarray, p: np.ndarray, plateau: float = PLATEAU_MM) -> tuple
         if math.hypot(a, b) <= MAX_TILT:
             above = z - (a * (p[..., 0] - mid[0]) + b * (p[..., 1] - mid[1]))  # the height above the plane's slope
             high, slope = _pct95(above[ref]), (float(a), float(b))
-    return c & near_level & (above > high - plateau) & (above < high + plateau), slope
+    top = c & near_level & (above > high - plateau) & (above < high + plateau)
+    level = above[ref]
+    middle = float(np.median(level))
+    noise = 1.4826 * float(np.median(np.abs(level - middle)))  # the MAD as a standard deviation
+    return top & (ref | (above > middle - EDGE_SPREAD * noise)), slope
 
 
 def _plane(pts: np.ndarray) -> tuple[float, float]:
