@@ -220,7 +220,7 @@ def test_a_camera_looking_down_at_a_slant_measures_the_top_not_the_sides_below_i
     top's near edges, its sides, whose cells next to the edge share the top's smoothed slope.
     Their heights do not: they fall away below the top by more than its own noise, so its top
     face, and the size measured from it, end at the top's edges (within 6 mm; the sides reach
-    6 to 11 mm further)."""
+    7 to 11 mm further)."""
     rig = RigSpec(side_distance_mm=900.0, side_height_mm=1000.0, side_target_height_mm=0.0)
     carton = make_parcel(1, size, "horizontal", yaw_deg=yaw_deg, x0_mm=x_mm)
     frame, truth = ConveyorSim(replace(quiet_scenario(), cameras=rig), parcels=[carton]).render(View.SIDE, 0)

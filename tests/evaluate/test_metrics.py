@@ -43,8 +43,9 @@ def test_matching_pairs_best_first_and_counts_duplicates_and_misses():
 def test_a_parcel_hardly_in_view_takes_only_a_detection_no_parcel_in_view_takes():
     """A carton stacked on a larger one that is mostly hidden under it (COCO's ignored ground
     truth): one detection overlaps both, the hidden one more (IoU 108/110 = 0.98 against the
-    one in view's 100/108 = 0.93); it is the hit of the one in view. A second detection of
-    nothing in view may still go to the hidden one (and so be ignored, not false)."""
+    one in view's 100/108 = 0.93); it is the hit of the one in view. A second detection, left
+    over once the one in view has its hit, may go to the hidden one (and so be ignored, not
+    false)."""
     truth = [(0, 0, 100, 100), (0, 0, 110, 100)]
     detected = [(0, 0, 108, 100)]
     assert match(truth, detected).pairs == ((1, 0),)  # unmarked: by IoU alone
