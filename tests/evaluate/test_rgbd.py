@@ -5,17 +5,19 @@ outlines; and the real development frames with our own labels, where they are be
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from parcelorient.camera import Intrinsics
 from parcelorient.cli import main
 from parcelorient.config import Config
 from parcelorient.evaluate import EvaluationError
 from parcelorient.evaluate.parcels import lying_size_mm
-from parcelorient.evaluate.rgbd import classify, evaluate_rgbd
+from parcelorient.evaluate.rgbd import RgbdFrame, camera_of, classify, evaluate_rgbd
 from parcelorient.sim.conveyor import ConveyorSim
 from parcelorient.sim.scenario import load_scenario
 from parcelorient.types import View
@@ -81,6 +83,19 @@ def test_the_overlap_rules():
     assert classify([face_a, face_b], [one_over_both], shape)[:2] == (["merged", "merged"], 0)
     assert classify([face_a], [left, right], shape)[:2] == (["split"], 0)
     assert classify([face_a], [stray], shape)[:2] == (["missed"], 1)
+
+
+def test_the_plane_is_fitted_where_the_frame_says_the_belt_is():
+    """A camera 1.2 m straight above a belt that fills only the image's bottom quarter, the floor
+    2 m below it elsewhere, across the band `calibrate --plane` searches by default: with the
+    frame's `plane_region` on the belt, the belt is the plane; without, the floor."""
+    k = Intrinsics(640, 480, 525.0, 525.0, 320.0, 240.0)
+    depth = np.full((480, 640), 2000, np.uint16)
+    depth[360:] = 1200
+    region = np.array([[0, 370], [639, 370], [639, 479], [0, 479]], float)
+    frame = RgbdFrame("belt", np.zeros((480, 640, 3), np.uint8), depth, k, None, 0.0, (), (), (), region)
+    assert abs(camera_of(frame).centre_mm[2] - 1200.0) < 5.0
+    assert abs(camera_of(replace(frame, plane_region=None)).centre_mm[2] - 2000.0) < 5.0
 
 
 def test_a_broken_manifest_is_one_line(tmp_path, capsys):

@@ -7,6 +7,8 @@ A dataset folder holds `rgbd.json`, paths in it relative to that file:
                  "intrinsics": {"width", "height", "fx", "fy", "cx", "cy"}   # or "intrinsics_file": a JSON of them
                  "pose": [[...] x 4],   # optional: 4 x 4 camera-to-belt, metres (none: the belt plane is fitted)
                  "belt_axis_deg": 0.0,  # the running direction in the image, for the fitted plane
+                 "plane_region": [[u, v], ...],   # optional: where the plane is fitted (default: a band
+                                                  # along the running direction, as `calibrate --plane`)
                  "faces": [{"corners": [[u, v], ...], "size_mm": [L, W, H] or null}, ...],
                  "ignore": [[[u, v], ...], ...]}]}   # optional: regions to judge nothing in
 `faces` are the parcels' top faces (4 corners; more where the image's edge cuts one, which is
@@ -65,6 +67,7 @@ class RgbdFrame:
     faces: tuple[np.ndarray, ...]  # N x 2 image corners each (4 for a face wholly in view)
     sizes_mm: tuple[tuple[float, float, float] | None, ...]
     ignore: tuple[np.ndarray, ...] = ()
+    plane_region: np.ndarray | None = None  # polygon (pixels) the belt plane is fitted in, where no pose is given
 
 
 def read_dataset(folder: Path) -> list[RgbdFrame]:
@@ -122,18 +125,23 @@ def _frame(folder: Path, f: dict) -> RgbdFrame:
     sizes = tuple(None if face.get("size_mm") is None else tuple(map(float, face["size_mm"])) for face in f["faces"])
     pose = None if f.get("pose") is None else np.asarray(f["pose"], np.float64).reshape(4, 4)
     ignore = tuple(np.asarray(p, np.float64).reshape(-1, 2) for p in f.get("ignore", []))
+    region = None if f.get("plane_region") is None else np.asarray(f["plane_region"], np.float64).reshape(-1, 2)
+    if region is not None and len(region) < 3:
+        raise ValueError(f"frame {f.get('name')}: plane_region needs 3 corners or more, got {len(region)}")
     return RgbdFrame(str(f.get("name", f["color"])), color, depth,
                      Intrinsics(int(k["width"]), int(k["height"]), k["fx"], k["fy"], k["cx"], k["cy"]), pose,
-                     float(f.get("belt_axis_deg", 0.0)), faces, sizes, ignore)  # type: ignore[arg-type]
+                     float(f.get("belt_axis_deg", 0.0)), faces, sizes, ignore, region)  # type: ignore[arg-type]
 
 
 def camera_of(frame: RgbdFrame) -> CameraModel:
-    """The frame's camera: its labelled pose, or the belt plane fitted in its depth."""
+    """The frame's camera: its labelled pose, or the belt plane fitted in its depth (in its
+    `plane_region`, or the band `calibrate --plane` searches)."""
     if frame.pose is not None:
         rotation, centre = camera_pose(frame.pose)
         return CameraModel(frame.intrinsics, rotation, centre)
     k = frame.intrinsics
-    plane = fit_belt_plane(region_points(frame.depth_mm, k, band_region(k, frame.belt_axis_deg)))
+    region = frame.plane_region if frame.plane_region is not None else band_region(k, frame.belt_axis_deg)
+    plane = fit_belt_plane(region_points(frame.depth_mm, k, region))
     return pose_from_plane(plane, k, frame.belt_axis_deg)
 
 
